@@ -1,0 +1,217 @@
+"""Shared fixtures. Blender tests (``test_blender_*.py``) run on the bpy module, headless.
+
+- Blender's user folder is a fresh temp dir (``BLENDER_USER_RESOURCES``, set here before
+  anything imports bpy), so installing the extension never touches the real user's setup.
+- ``refit`` builds the extension zip with Blender's own tool, installs it the way a user
+  does (``extensions.package_install_files``) and hands out the *installed* package.
+- Every Blender test starts from an empty file (``read_homefile``, which keeps the
+  installed extension enabled; ``read_factory_settings`` would disable it).
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import shutil
+import sys
+import tarfile
+import tempfile
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_USER_DIR = tempfile.mkdtemp(prefix="refit-blender-user-")
+os.environ["BLENDER_USER_RESOURCES"] = _USER_DIR
+atexit.register(shutil.rmtree, _USER_DIR, ignore_errors=True)
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA_DIR = Path(os.environ.get("REFIT_DATA", ROOT.parent / "shared" / "data"))
+BANDAI_CLIP = "dataset-1_bye_feminine_001.bvh"
+EXTENSION_MODULE = "bl_ext.user_default.refit"
+
+
+def _is_blender_test(request) -> bool:
+    return request.node.path.name.startswith("test_blender_")
+
+
+@pytest.fixture(autouse=True)
+def _empty_file(request):
+    """Reset Blender to an empty file around each Blender test."""
+    if not _is_blender_test(request):
+        yield
+        return
+    import bpy
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    yield
+    bpy.ops.wm.read_homefile(use_empty=True)
+
+
+@pytest.fixture(scope="session")
+def extension_zip(tmp_path_factory) -> Path:
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import build_extension
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    return build_extension.build(tmp_path_factory.mktemp("dist"))
+
+
+@pytest.fixture(scope="session")
+def refit(extension_zip) -> types.SimpleNamespace:
+    """The installed, enabled extension: its modules, as Blender imported them."""
+    import bpy
+
+    result = bpy.ops.extensions.package_install_files(
+        repo='user_default', filepath=str(extension_zip), enable_on_install=True)
+    assert result == {'FINISHED'}
+    # FINISHED is answered even when the add-on was refused: check it really is enabled.
+    assert EXTENSION_MODULE in bpy.context.preferences.addons, "the extension installed but did not enable"
+    pkg = sys.modules[EXTENSION_MODULE + ".refit_addon"]
+    from importlib import import_module
+
+    mods = {name: import_module(f"{pkg.__name__}.{path}") for name, path in (
+        ("api", "api"), ("compat", "blender.compat"), ("deps", "blender.deps"), ("read", "blender.read"),
+        ("write", "blender.write"), ("ops", "ui.ops"), ("skeleton", "core.skeleton"))}
+    return types.SimpleNamespace(package=pkg, module_name=EXTENSION_MODULE, **mods)
+
+
+# ---------------------------------------------------------------------------------------------
+# Test rigs
+
+
+#: Rotation modes of a few ReFit-body bones, so every writer path is exercised.
+ROTATION_MODES = {"L_Elbow": 'XYZ', "R_Knee": 'ZXY', "Spine2": 'AXIS_ANGLE', "R_Shoulder": 'YXZ'}
+
+
+def build_refit_armature(refit, name: str = "Armature"):
+    """The ReFit body (core.skeleton.refit_body) as a Blender armature, bones pointing at a child."""
+    import bpy
+
+    skel = refit.skeleton.refit_body()
+    _, pos = skel.rest_pose()
+    arm = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, arm)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode='EDIT')
+    children = {j: [c for c, p in enumerate(skel.parents) if p == j] for j in range(len(skel))}
+    edit_bones = []
+    for j, bone_name in enumerate(skel.names):
+        eb = arm.edit_bones.new(bone_name)
+        eb.head = pos[j]
+        if bone_name == "Pelvis":
+            eb.tail = pos[skel.index("Spine1")]
+        elif bone_name == "Spine3":
+            eb.tail = pos[skel.index("Neck")]
+        elif children[j]:
+            eb.tail = pos[children[j][0]]
+        elif "Wrist" in bone_name:
+            eb.tail = pos[j] + np.array([0.08 * np.sign(pos[j][0]), 0.0, 0.0])
+        elif "Foot" in bone_name:
+            eb.tail = pos[j] + np.array([0.0, -0.06, 0.0])
+        else:
+            eb.tail = pos[j] + np.array([0.0, 0.0, 0.12])
+        if skel.parents[j] >= 0:
+            eb.parent = edit_bones[skel.parents[j]]
+        edit_bones.append(eb)
+    bpy.ops.object.mode_set(mode='OBJECT')
+    for pb in obj.pose.bones:
+        pb.rotation_mode = ROTATION_MODES.get(pb.name, 'QUATERNION')
+    return obj
+
+
+_SWINGS = {  # bone: (amplitude rad, axis index, rest offset rad)
+    "L_Hip": (0.5, 0, 0.0), "R_Hip": (-0.5, 0, 0.0), "L_Knee": (0.6, 0, 0.3), "R_Knee": (0.6, 0, 0.3),
+    "L_Shoulder": (0.4, 1, 0.9), "R_Shoulder": (-0.4, 1, -0.9), "L_Elbow": (0.5, 2, 0.2), "R_Elbow": (0.7, 2, -0.2),
+    "Spine1": (0.1, 0, 0.0), "Spine2": (0.1, 1, 0.0), "Neck": (0.2, 2, 0.0), "Head": (0.2, 0, 0.0),
+    "L_Collar": (0.1, 1, 0.0), "R_Wrist": (0.4, 2, 0.0), "L_Ankle": (0.3, 0, 0.0), "Pelvis": (0.15, 2, 0.0),
+}
+
+
+def animate_walk(refit, obj, frames: int = 48, start: int = 1, name: str = "walk"):
+    """A procedural walk cycle keyed on every frame, in each bone's own rotation mode."""
+    import mathutils
+
+    action = refit.compat.new_object_action(obj, name)
+    slot = refit.compat.slot_identifier(obj)
+    t = np.arange(frames) / 30.0
+    axes = [(1, 0, 0), (0, 1, 0), (0, 0, 1)]
+    for pb in obj.pose.bones:
+        amp, axis, offset = _SWINGS.get(pb.name, (0.05, 1, 0.0))
+        angles = offset + amp * np.sin(2 * math.pi * t + 0.4 * axis)
+        mats = [mathutils.Matrix.Rotation(float(a), 3, axes[axis]) for a in angles]
+        if pb.rotation_mode == 'QUATERNION':
+            curves = [("rotation_quaternion", np.array([list(m.to_quaternion()) for m in mats]))]
+        elif pb.rotation_mode == 'AXIS_ANGLE':
+            curves = [("rotation_axis_angle",
+                       np.array([[q.angle, *q.axis] for q in (m.to_quaternion() for m in mats)]))]
+        else:
+            curves = [("rotation_euler", np.array([list(m.to_euler(pb.rotation_mode)) for m in mats]))]
+        if pb.name == "Pelvis":
+            curves.append(("location", np.stack(
+                [0.03 * np.sin(2 * math.pi * t), -0.8 * t, 0.03 * np.sin(4 * math.pi * t)], -1)))
+        for prop, values in curves:
+            for i in range(values.shape[1]):
+                fc = refit.compat.new_fcurve(action, slot, pb.path_from_id(prop), i, pb.name)
+                fc.keyframe_points.add(frames)
+                co = np.stack([start + np.arange(frames), values[:, i]], -1)
+                fc.keyframe_points.foreach_set("co", co.astype(np.float32).ravel())
+                fc.update()
+    return action
+
+
+@pytest.fixture
+def walking_rig(refit):
+    """The ReFit body with a 48-frame walk (frames 1-48), active and selected."""
+    obj = build_refit_armature(refit)
+    animate_walk(refit, obj)
+    return obj
+
+
+@pytest.fixture(scope="session")
+def bandai_bvh(tmp_path_factory) -> Path:
+    """One Bandai Namco clip, streamed out of the shared archive (skips without the data)."""
+    archive = DATA_DIR / "bandai-namco.tar.xz"
+    if not archive.exists():
+        pytest.skip(f"Bandai Namco data not found at {archive}")
+    out = tmp_path_factory.mktemp("bvh") / BANDAI_CLIP
+    with tarfile.open(archive, "r:xz") as tf:
+        for member in tf:
+            if member.name.endswith("/" + BANDAI_CLIP):
+                out.write_bytes(tf.extractfile(member).read())
+                return out
+    pytest.skip(f"{BANDAI_CLIP} is not in {archive}")
+
+
+def import_bvh(path: Path):
+    """Blender's own BVH importer, centimetres to metres; returns the new armature."""
+    import bpy
+
+    assert bpy.ops.import_anim.bvh(filepath=str(path), global_scale=0.01, update_scene_fps=True,
+                                   update_scene_duration=True) == {'FINISHED'}
+    return bpy.context.active_object
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading results back
+
+
+def fcurve_table(refit, action, slot_id) -> dict[tuple[str, int], np.ndarray]:
+    """(data_path, index) -> (n, 2) keyframe co of every F-curve of an action."""
+    out = {}
+    for fc in refit.compat.fcurves(action, slot_id):
+        co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+        fc.keyframe_points.foreach_get("co", co)
+        out[(fc.data_path, fc.array_index)] = co.reshape(-1, 2)
+    return out
+
+
+def world_keypoints(refit, obj, action, frames=None) -> np.ndarray:
+    """(T, 28, 3) world keypoints of ``action`` on ``obj`` through the detected rig map."""
+    job = refit.api.prepare_edit(obj, [], action=action,
+                                 frame_range=frames and (frames[0], frames[-1]))
+    return job.keypoints

@@ -1,0 +1,132 @@
+"""Packaging: the zip Blender's tool builds, installing it, and registering without the engine."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import tomllib
+import zipfile
+
+import pytest
+
+from conftest import EXTENSION_MODULE, ROOT
+
+
+def test_zip_holds_only_what_runs(extension_zip):
+    names = zipfile.ZipFile(extension_zip).namelist()
+    assert "__init__.py" in names and "blender_manifest.toml" in names
+    assert "refit_addon/api.py" in names and "refit_addon/ui/ops.py" in names
+    assert "refit_addon/core/posefit.py" in names
+    for name in names:
+        assert not name.startswith(("blender_tests/", "scripts/", "docs/", ".")), name
+        assert "__pycache__" not in name and not name.endswith(".pyc"), name
+
+
+def test_manifest_versions():
+    manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
+    assert manifest["id"] == "refit" and manifest["schema_version"] == "1.0.0"
+    assert manifest["blender_version_min"] == "4.2.0"
+    assert manifest["blender_version_max"] == "5.1.0"  # exclusive: admits 5.0.x
+    assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
+    assert set(manifest["permissions"]) == {"files", "network"}
+
+
+def test_installed_and_enabled(refit):
+    import bpy
+
+    assert EXTENSION_MODULE in bpy.context.preferences.addons
+    prefs = bpy.context.preferences.addons[EXTENSION_MODULE].preferences
+    assert type(prefs).bl_idname == EXTENSION_MODULE
+    assert refit.package.ADDON_PACKAGE == EXTENSION_MODULE
+    for op in ("edit_motion", "edit_add", "show_action", "compare", "refine", "delete_result",
+               "detect_rig_map", "install_dependencies"):
+        assert hasattr(bpy.ops.refit, op)
+    assert hasattr(bpy.types, "REFIT_PT_main")
+    deps_dir = refit.deps.deps_dir(EXTENSION_MODULE)
+    assert deps_dir.startswith(os.environ["BLENDER_USER_RESOURCES"]) and deps_dir.endswith("deps")
+
+
+def test_state_changing_operators_are_undoable(refit):
+    for cls in refit.ops.CLASSES:
+        if cls.bl_idname.startswith("refit.") and cls.bl_idname not in (
+                "refit.install_dependencies", "refit.use_external_python"):
+            assert {'REGISTER', 'UNDO'} <= cls.bl_options, cls.bl_idname
+
+
+_WITHOUT_TORCH = textwrap.dedent("""
+    import importlib.machinery, os, sys, tempfile
+    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp()
+
+    class WithoutEngine(importlib.machinery.PathFinder):
+        # The path finder, blind to the engine packages: as if they were not installed.
+        @classmethod
+        def find_spec(cls, name, path=None, target=None):
+            if name.split(".")[0] in ("torch", "safetensors", "sentence_transformers"):
+                return None
+            return importlib.machinery.PathFinder.find_spec(name, path, target)
+
+    sys.meta_path[:] = [WithoutEngine if f is importlib.machinery.PathFinder else f for f in sys.meta_path]
+    import bpy
+    bpy.ops.extensions.package_install_files(repo="user_default", filepath=sys.argv[1], enable_on_install=True)
+    assert "bl_ext.user_default.refit" in bpy.context.preferences.addons, "not enabled"
+    assert "torch" not in sys.modules
+    deps = sys.modules["bl_ext.user_default.refit.refit_addon.blender.deps"]
+    print("MISSING", deps.missing(edit=True))
+    bpy.ops.wm.read_homefile(use_empty=True)
+    arm = bpy.data.objects.new("Rig", bpy.data.armatures.new("Rig"))
+    bpy.context.scene.collection.objects.link(arm)
+    bpy.context.view_layer.objects.active = arm
+    arm.animation_data_create()
+    arm.animation_data.action = bpy.data.actions.new("walk")
+    try:
+        bpy.ops.refit.edit_motion(refit_only=True)
+    except RuntimeError as err:
+        print("ERROR", err)
+""")
+
+
+def test_registers_and_reports_without_torch(extension_zip, tmp_path):
+    script = tmp_path / "no_torch.py"
+    script.write_text(_WITHOUT_TORCH)
+    done = subprocess.run([sys.executable, str(script), str(extension_zip)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "MISSING ['torch==2.13.0', 'safetensors'" in done.stdout
+    error = next(line for line in done.stdout.splitlines() if line.startswith("ERROR"))
+    assert "packages are missing: torch==2.13.0" in error and "Install Dependencies" in error
+
+
+def test_installer_runs_pip_into_a_target_folder(refit, tmp_path):
+    """The installer machinery (subprocess pip --target, then sys.path) on a local package."""
+    pkg = tmp_path / "src"
+    (pkg / "refit_probe_pkg").mkdir(parents=True)
+    (pkg / "refit_probe_pkg" / "__init__.py").write_text("VALUE = 42\n")
+    (pkg / "pyproject.toml").write_text(textwrap.dedent("""
+        [build-system]
+        requires = ["setuptools"]
+        build-backend = "setuptools.build_meta"
+        [project]
+        name = "refit-probe-pkg"
+        version = "1.0"
+    """))
+    target = tmp_path / "deps"
+    installer = refit.deps.Installer(str(target), [str(pkg)], extra_args=["--no-index", "--no-build-isolation"])
+    assert installer.start().wait(timeout=180) == 0, "\n".join(installer.lines)
+    assert installer.status == "Dependencies installed"
+    refit.deps.add_to_path(str(target))
+    try:
+        import refit_probe_pkg
+
+        assert refit_probe_pkg.VALUE == 42
+    finally:
+        sys.path.remove(str(target))
+        sys.modules.pop("refit_probe_pkg", None)
+
+
+def test_external_python_must_match_blender(refit, tmp_path):
+    python = refit.deps.inspect_python(sys.executable)
+    assert python.version == sys.version_info[:2] and python.site_packages
+    with pytest.raises(ValueError, match="no Python interpreter"):
+        refit.deps.inspect_python(str(tmp_path / "nope"))

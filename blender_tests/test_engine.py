@@ -1,0 +1,90 @@
+"""The editing engine's contract: shapes, determinism, untouched frames, bad input.
+
+These tests run the real sampling code on a tiny randomly initialised model written in the
+shipped checkpoint format, so they check the machinery, not the trained model's quality
+(scripts/evaluate.py measures that).
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from refit_addon.core.canonical import NormalizationStats
+from refit_addon.core.diffusion import SchedulerConfig
+from refit_addon.core.engine import Editor, save_editor, validate_edits
+from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
+from refit_addon.core.procedural import walk_keypoints
+
+
+@pytest.fixture(scope="module")
+def editor(tmp_path_factory):
+    torch.manual_seed(0)
+    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    path = tmp_path_factory.mktemp("editor") / "tiny.safetensors"
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    save_editor(path, MotionDenoiser(cfg), BodyPartCoordinator(cfg), stats, SchedulerConfig(),
+                window=16, context=2, fp16=False)
+    return Editor(path)
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return walk_keypoints(90, fps=30.0).astype(np.float32)
+
+
+def test_frames_outside_the_ranges_are_the_source(editor, walk):
+    out = editor.edit(walk, 30.0, [(20, 50, "raise the right hand"), (51, 70, "walk like an old man")],
+                      sampler="ddim")
+    assert out.shape == walk.shape and out.dtype == np.float32
+    np.testing.assert_array_equal(out[:20], walk[:20])
+    np.testing.assert_array_equal(out[71:], walk[71:])
+    assert np.abs(out[30:60] - walk[30:60]).max() > 1e-4  # the (random) model changed something
+
+
+def test_same_seed_same_result_and_seeds_differ(editor, walk):
+    a = editor.edit(walk, 30.0, [(10, 60, "kick higher")], seed=7, sampler="ddim")
+    b = editor.edit(walk, 30.0, [(10, 60, "kick higher")], seed=7, sampler="ddim")
+    c = editor.edit(walk, 30.0, [(10, 60, "kick higher")], seed=8, sampler="ddpm")
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - c).max() > 1e-5
+
+
+def test_boundaries_fade_without_a_pop(editor, walk):
+    out = editor.edit(walk, 30.0, [(15, 75, "lean forward")], sampler="ddim")
+    # At the first and last edited frame the edit has barely started / almost ended.
+    step_in = np.abs(out[15] - walk[15]).max()
+    middle = np.abs(out[45] - walk[45]).max()
+    assert step_in < 0.25 * middle + 1e-6
+
+
+def test_empty_edit_list_returns_the_source(editor, walk):
+    np.testing.assert_array_equal(editor.edit(walk, 30.0, []), walk)
+
+
+def test_progress_callback_reports_to_one(editor, walk):
+    seen = []
+    editor.edit(walk, 30.0, [(0, 89, "walk faster")], sampler="ddim", progress=seen.append)
+    assert seen and seen[-1] == pytest.approx(1.0) and all(b >= a for a, b in zip(seen, seen[1:]))
+
+
+@pytest.mark.parametrize("edits, message", [
+    ([(10, 20, "  ")], "empty instruction"),
+    ([(10, 200, "raise the arm")], "outside the motion's frames 0-89"),
+    ([(10, 40, "raise the arm"), (30, 60, "bow")], "overlap"),
+    ([(40, 10, "raise the arm")], "before it starts"),
+    ([(10, 20)], "must be"),
+])
+def test_bad_edits_raise_clear_errors(edits, message):
+    with pytest.raises(ValueError, match=message):
+        validate_edits(90, edits)
+
+
+def test_bad_motion_raises(editor, walk):
+    with pytest.raises(ValueError, match="shape"):
+        editor.edit(walk[:, :22], 30.0, [(0, 10, "bow")])
+    bad = walk.copy()
+    bad[5, 3, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        editor.edit(bad, 30.0, [(0, 10, "bow")])
+    with pytest.raises(ValueError, match="sampler"):
+        editor.edit(walk, 30.0, [(0, 10, "bow")], sampler="euler")

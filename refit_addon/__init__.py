@@ -1,0 +1,62 @@
+"""ReFit for Blender: edit character animation from text instructions (MotionReFit).
+
+``register()`` is cheap and never needs torch: it registers the UI and puts the engine's
+installed packages (the extension's user folder, an external Python) on ``sys.path``.
+Missing packages are shown in the panel and the preferences, with an Install button.
+Scripting API: ``refit_addon.api.edit_action``.
+"""
+
+from __future__ import annotations
+
+
+def _addon_package() -> str:
+    """The add-on's module name: the extension root (``bl_ext.<repo>.refit``) that holds this package."""
+    parent = __package__.rpartition(".")[0]
+    return parent if parent.startswith("bl_ext.") else __package__
+
+
+ADDON_PACKAGE = _addon_package()
+
+
+def _ui_classes():
+    from .ui import ops, panel, prefs, props
+
+    return props, [*props.CLASSES, *ops.CLASSES, *panel.CLASSES, *prefs.CLASSES]
+
+
+def _activate_dependencies() -> None:
+    """Put installed engine packages on sys.path: the user folder, then an external Python's."""
+    import bpy
+
+    from .blender import deps
+
+    deps.add_to_path(deps.deps_dir(ADDON_PACKAGE, create=False))
+    addon = bpy.context.preferences.addons.get(ADDON_PACKAGE)
+    prefs = addon.preferences if addon else None
+    if prefs is not None and prefs.external_python:
+        try:
+            python = deps.inspect_python(bpy.path.abspath(prefs.external_python))
+        except ValueError as err:
+            prefs.external_status = str(err)
+        else:
+            deps.add_to_path(*python.site_packages)
+            prefs.external_status = f"Using {len(python.site_packages)} folder(s) of Python {python.version[0]}.{python.version[1]}"
+
+
+def register() -> None:
+    import bpy
+
+    props, classes = _ui_classes()
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    props.register_pointers()
+    _activate_dependencies()
+
+
+def unregister() -> None:
+    import bpy
+
+    props, classes = _ui_classes()
+    props.unregister_pointers()
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,354 @@
+"""ReFit's scripting API: edit an armature's action from text instructions.
+
+    from bl_ext.user_default.refit.refit_addon import api
+    result = api.edit_action(bpy.data.objects["Armature"],
+                             [(20, 60, "raise the right hand higher"), (61, 140, "walk like an old man")])
+    result.action, result.fit_error_cm
+
+An edit runs in three steps, which the UI spreads over two threads:
+
+1. ``prepare_edit`` (main thread, bpy): validate the request, sample the armature into
+   arrays, turn them into the 28 keypoints through the rig map;
+2. ``EditJob.solve`` (any thread, no bpy): the editing engine changes the keypoints inside
+   the edit ranges, the pose fit turns them back into the rig's rotations;
+3. ``EditJob.finish`` (main thread, bpy): write a new action ``<source>.refit`` and assign it.
+
+Nothing in the scene changes before step 3, and a failing step 3 removes what it made, so a
+ValueError (bad request) or MissingDependencyError leaves the file as it was.
+An empty edit list re-fits the source unchanged: a check of the rig map and the fit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Mapping, Sequence
+
+import bpy
+import numpy as np
+
+from .blender import compat
+from .blender.deps import MissingDependencyError, require
+from .blender.read import ArmatureMotion, sample_motion
+
+__all__ = ["Edit", "EditJob", "EditResult", "Cancelled", "MissingDependencyError",
+           "edit_action", "prepare_edit", "detect_rig", "action_frame_range"]
+
+#: Frames fitted on each side of an edit range, so the fit's smoothing sees context.
+FIT_MARGIN = 8
+#: Adam steps of the pose fit: the paper's 120 after the MLP initializer; from the rest pose
+#: (no initializer weights) 120 leave ~2 cm of error on a walk, 400 reach ~0.2 cm.
+FIT_STEPS = {True: 120, False: 400}
+#: Plausible body sizes relative to the ReFit body (about 1.7 m) for the engine, which works in metres.
+BODY_SIZE_RANGE = (0.3, 2.5)
+
+
+@dataclass(frozen=True)
+class Edit:
+    """One instruction over scene frames ``first``..``last`` inclusive."""
+
+    first: int
+    last: int
+    text: str
+
+
+@dataclass
+class EditResult:
+    """The new action and how well the fit reproduced its targets."""
+
+    action: "bpy.types.Action"
+    source: "bpy.types.Action"
+    fit_error_cm: float          # mean keypoint distance, fitted pose vs targets, on written frames
+    max_fit_error_cm: float
+    edits: tuple[Edit, ...]
+    frame_range: tuple[int, int]
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+class Cancelled(Exception):
+    """The job was cancelled before it finished; nothing was written."""
+
+
+def action_frame_range(action) -> tuple[int, int]:
+    """The action's frame range (its manual range if set) as whole frames."""
+    start, end = action.frame_range
+    return int(np.floor(start + 1e-6)), int(np.ceil(end - 1e-6))
+
+
+def _normalize_edits(edits: Iterable, span: tuple[int, int]) -> tuple[Edit, ...]:
+    out = []
+    for e in edits:
+        first, last, text = (e.first, e.last, e.text) if isinstance(e, Edit) else e
+        text = (text or "").strip()
+        if not text:
+            raise ValueError(f"the edit over frames {first}-{last} has no instruction: type what to change")
+        if int(first) != first or int(last) != last:
+            raise ValueError(f"edit {text!r}: frames must be whole numbers, got {first}-{last}")
+        first, last = int(first), int(last)
+        if first > last:
+            raise ValueError(f"edit {text!r}: first frame {first} is after last frame {last}")
+        if first < span[0] or last > span[1]:
+            raise ValueError(f"edit {text!r} covers frames {first}-{last}, outside the action's "
+                             f"frames {span[0]}-{span[1]}")
+        out.append(Edit(first, last, text))
+    out.sort(key=lambda e: e.first)
+    for a, b in zip(out, out[1:]):
+        if b.first <= a.last:
+            raise ValueError(f"edits {a.text!r} ({a.first}-{a.last}) and {b.text!r} ({b.first}-{b.last}) "
+                             "overlap: give each frame at most one instruction")
+    return tuple(out)
+
+
+def _source_action(obj, action):
+    if obj is None or getattr(obj, "type", None) != 'ARMATURE':
+        name = "nothing" if obj is None else f"{obj.name!r} ({obj.type.lower()})"
+        raise ValueError(f"ReFit edits an armature, but {name} is selected")
+    anim = obj.animation_data
+    if action is None:
+        action = anim.action if anim else None
+    if action is None:
+        raise ValueError(f"armature {obj.name!r} has no action to edit: assign or record one first")
+    if anim and anim.use_tweak_mode:
+        raise ValueError("leave NLA tweak mode first: ReFit edits the active action")
+    if anim and any(not track.mute and len(track.strips) for track in anim.nla_tracks):
+        raise ValueError(f"armature {obj.name!r} has active NLA strips; mute them (or bake the NLA "
+                         "into one action) so the edited action is all that moves the rig")
+    return action
+
+
+def detect_rig(obj, bone_map=None):
+    """The rig map for ``obj``: auto-detected, or ``bone_map`` (keypoint -> bone) validated.
+
+    Raises RigMapError (a ValueError) naming the missing bones.
+    """
+    require(edit=False)
+    from .core.rigmaps import RigMap, detect_rig_map, rig_map_from_dict, validate_rig_map
+
+    names = [b.name for b in obj.pose.bones]
+    if bone_map is None:
+        return detect_rig_map(names)
+    if isinstance(bone_map, RigMap):
+        return validate_rig_map(bone_map, names)
+    return rig_map_from_dict("Custom", bone_map, names)
+
+
+def _load_initializer():
+    """The pose initializer MLP when its weights ship, else None (the fit starts from rest)."""
+    from .core.posefit import INITIALIZER_PATH, load_initializer
+
+    return load_initializer() if INITIALIZER_PATH.exists() else None
+
+
+@contextlib.contextmanager
+def _single_threaded_torch():
+    """Run torch on one intra-op thread: the fit is many tiny ops, where thread hand-offs cost
+    more than they give (48 frames, 400 steps: 0.4 s on one thread, 8.6 s on two, 2 busy cores)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _engine():
+    try:
+        from .core import engine
+    except ModuleNotFoundError as err:
+        if err.name and err.name.endswith("core.engine"):
+            raise MissingDependencyError("the editing engine is not installed/trained in this build of "
+                                         "ReFit; an empty edit list still re-fits the motion") from err
+        raise MissingDependencyError(f"the editing engine needs {err.name!r}: install ReFit's "
+                                     "dependencies from its preferences") from err
+    return engine
+
+
+class EditJob:
+    """An edit read from Blender: arrays in, arrays out. ``solve`` never touches bpy."""
+
+    def __init__(self, *, obj, action, motion: ArmatureMotion, rig, keypoints: np.ndarray,
+                 edits: tuple[Edit, ...], fps: float, unit_scale: float, engine_options: dict,
+                 slot_id: str | None, timings: dict):
+        self.object_name = obj.name
+        self.action_name = action.name
+        self.motion = motion
+        self.rig = rig
+        self.keypoints = keypoints            # (T, 28, 3) source keypoints, scene units
+        self.edits = edits
+        self.fps = fps
+        self.unit_scale = unit_scale          # metres per scene unit
+        self.engine_options = engine_options
+        self.slot_id = slot_id
+        self.timings = timings
+        self.progress = (0.0, "Ready")
+        self._cancel = threading.Event()
+        self._solved = None
+
+    @property
+    def frames(self) -> np.ndarray:
+        return self.motion.frames
+
+    def cancel(self) -> None:
+        """Ask ``solve`` to stop at its next step (it then raises Cancelled)."""
+        self._cancel.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancel.is_set()
+
+    def _step(self, fraction: float, text: str) -> None:
+        if self._cancel.is_set():
+            raise Cancelled("cancelled")
+        self.progress = (fraction, text)
+
+    def edit_mask(self) -> np.ndarray:
+        """(T,) True on frames inside an edit range."""
+        mask = np.zeros(len(self.frames), dtype=bool)
+        for e in self.edits:
+            mask |= (self.frames >= e.first) & (self.frames <= e.last)
+        return mask
+
+    def solve(self) -> None:
+        """Engine (if there are edits) and pose fit. Safe to run on a worker thread."""
+        from .core.posefit import fit_pose
+
+        targets = self.keypoints
+        written = self.edit_mask() if self.edits else np.ones(len(self.frames), dtype=bool)
+        if self.edits:
+            engine = _engine()
+            self._step(0.1, "Editing the motion")
+            start = time.perf_counter()
+            f0 = int(self.frames[0])
+            spans = [(e.first - f0, e.last - f0, e.text) for e in self.edits]
+            edited = engine.edit_keypoints((targets * self.unit_scale).astype(np.float32), self.fps, spans,
+                                           **self.engine_options)
+            targets = np.asarray(edited, dtype=np.float64) / self.unit_scale
+            if targets.shape != self.keypoints.shape:
+                raise RuntimeError(f"the engine returned keypoints of shape {targets.shape}, "
+                                   f"expected {self.keypoints.shape}")
+            self.timings["engine_s"] = time.perf_counter() - start
+        self._step(0.6, "Fitting the rig")
+        start = time.perf_counter()
+        near = np.zeros_like(written)
+        for i in np.flatnonzero(written):
+            near[max(0, i - FIT_MARGIN):i + FIT_MARGIN + 1] = True
+        fit_frames = np.flatnonzero(near)
+        initializer = _load_initializer()
+        with _single_threaded_torch():
+            fit = fit_pose(self.rig, targets[fit_frames], initializer=initializer,
+                           steps=FIT_STEPS[initializer is not None])
+        self.timings["fit_s"] = time.perf_counter() - start
+        self._step(0.95, "Writing keys")
+
+        # Frames the fit did not cover keep the source pose (they are not written anyway).
+        index = {b: i for i, b in enumerate(self.motion.bone_names)}
+        sel = [index[b] for b in self.rig.bone_names]
+        world_rotations = self.motion.world_rotations()[:, sel]
+        root = self.motion.world_heads()[:, sel[0]].copy()
+        world_rotations[fit_frames] = fit.world_rotations
+        root[fit_frames] = fit.root
+        on_written = written[fit_frames]
+        error_cm = fit.error[on_written] * self.unit_scale * 100.0
+        self._solved = (world_rotations, root, written, float(error_cm.mean()), float(error_cm.max()))
+
+    def finish(self) -> EditResult:
+        """Write the new action and assign it (main thread). Call after ``solve``."""
+        from .blender.write import PoseTrack, write_action
+
+        if self._solved is None:
+            raise RuntimeError("EditJob.finish() called before solve()")
+        obj = bpy.data.objects.get(self.object_name)
+        source = bpy.data.actions.get(self.action_name)
+        if obj is None or source is None:
+            raise ValueError("the armature or its action was removed while ReFit was working")
+        world_rotations, root, written, mean_cm, max_cm = self._solved
+        start = time.perf_counter()
+        track = PoseTrack(self.rig.bone_names, world_rotations, self.rig.bone_names[0], root)
+        action = write_action(obj, self.motion, source, track, ~written, slot_id=self.slot_id)
+        action["refit"] = json.dumps({
+            "source": source.name,
+            "edits": [[e.first, e.last, e.text] for e in self.edits],
+            "options": self.engine_options,
+            "fit_error_cm": round(mean_cm, 3),
+            "created": time.strftime("%Y-%m-%d %H:%M:%S"),
+        })
+        self.timings["write_s"] = time.perf_counter() - start
+        span = (int(self.frames[0]), int(self.frames[-1]))
+        return EditResult(action, source, mean_cm, max_cm, self.edits, span, dict(self.timings))
+
+
+def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
+                 sampler: str | None = None, guidance: float | None = None,
+                 frame_range: tuple[int, int] | None = None, action=None, scene=None) -> EditJob:
+    """Validate an edit request and read the armature (main thread). See ``edit_action``."""
+    action = _source_action(obj, action)
+    span = action_frame_range(action)
+    if frame_range is not None:
+        lo, hi = (int(f) for f in frame_range)
+        if lo > hi or lo < span[0] or hi > span[1]:
+            raise ValueError(f"frame range {lo}-{hi} is outside the action's frames {span[0]}-{span[1]}")
+        span = (lo, hi)
+    edits = _normalize_edits(edits, span)
+    if sampler not in (None, "ddpm", "ddim"):
+        raise ValueError(f"sampler must be 'ddpm' (quality) or 'ddim' (fast), not {sampler!r}")
+    require(edit=bool(edits))
+    if edits:
+        _engine()
+    from .blender.write import check_bones
+    from .core.posefit import rig_size
+    from .core.rigmaps import KeypointRig
+
+    rig_map = detect_rig(obj, bone_map)
+    check_bones(obj, rig_map.bones.values())
+    scene = scene or bpy.context.scene
+    start = time.perf_counter()
+    motion = sample_motion(obj, np.arange(span[0], span[1] + 1), scene=scene, action=action)
+    read_s = time.perf_counter() - start
+    rest_rot, rest_pos = motion.rest_world()
+    rig = KeypointRig.from_rest(rig_map, motion.bone_names, rest_rot, rest_pos)
+    keypoints = rig.keypoints_from_world(motion.world_rotations(), motion.world_heads(), motion.bone_names)
+    unit_scale = float(scene.unit_settings.scale_length) or 1.0
+    if edits:
+        size = rig_size(rig) * unit_scale
+        if not BODY_SIZE_RANGE[0] <= size <= BODY_SIZE_RANGE[1]:
+            raise ValueError(f"the character is {1.7 * size:.2f} m tall in scene units; ReFit's engine "
+                             "works in metres: scale the rig (a BVH in centimetres imports at scale 0.01) "
+                             "or set Scene > Units > Unit Scale")
+    options = {"seed": int(seed)}
+    if sampler is not None:
+        options["sampler"] = sampler
+    if guidance is not None:
+        options["guidance"] = float(guidance)
+    fps = scene.render.fps / scene.render.fps_base
+    slot_id = compat.slot_identifier(obj) if obj.animation_data.action == action else None
+    if compat.SLOTTED and slot_id is None:
+        slot_id = next((s.identifier for s in action.slots if s.target_id_type == 'OBJECT'), None)
+    return EditJob(obj=obj, action=action, motion=motion, rig=rig, keypoints=keypoints, edits=edits, fps=fps,
+                   unit_scale=unit_scale, engine_options=options, slot_id=slot_id,
+                   timings={"read_s": read_s})
+
+
+def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
+                sampler: str | None = None, guidance: float | None = None,
+                frame_range: tuple[int, int] | None = None, action=None) -> EditResult:
+    """Edit ``obj``'s action (or ``action``) and assign the result, a new action ``<source>.refit``.
+
+    edits: (first_frame, last_frame, text) in scene frames, inclusive, not overlapping; an
+        empty list re-fits the source unchanged.
+    seed, sampler ("ddpm" quality / "ddim" fast), guidance: passed to the editing engine
+        (None: the engine's defaults).
+    bone_map: keypoint name -> bone name, replacing the auto-detected rig map.
+    frame_range: (first, last) scene frames to work on (default: the action's range).
+
+    Raises ValueError (bad request; the message says what to fix) or MissingDependencyError;
+    either way the scene is left as it was.
+    """
+    job = prepare_edit(obj, edits, seed=seed, bone_map=bone_map, sampler=sampler, guidance=guidance,
+                       frame_range=frame_range, action=action)
+    job.solve()
+    return job.finish()

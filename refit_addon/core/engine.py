@@ -1,0 +1,301 @@
+"""The editing engine: keypoints + instructions in, edited keypoints out (the stable API).
+
+    edit_keypoints(joints, fps, [(20, 60, "raise the right hand higher")]) -> joints'
+
+How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
+
+1. Blender world -> model space (Y up), resampled to the model's 10 fps.
+2. Edit ranges that touch (one ends where the next begins) form one auto-regressive run,
+   so a time-variant edit switches instruction at the exact frame. Each window is 16
+   frames: 2 clean context frames (the last frames already produced, or the source just
+   before the range) + 14 new. The source window is canonicalized by its own first frame,
+   the context by its own (first context frame); the network predicts the edited window as
+   a residual over the source in normalized canonical space, so "no change" is exactly 0.
+3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
+   classifier-free guidance (w = 3), and in the final 20 steps the body-part coordinator's
+   gradient pushes the sample away from "spatially composed" (lambda = 1).
+4. Back to the input's frame rate; frames outside every range are the source, exactly;
+   inside, the edit fades in and out over a few frames at each range boundary.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from . import keypoints as kp
+from .canonical import NormalizationStats, blender_to_model, canonicalize_segment, model_to_blender, resample
+from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
+from .model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser, guided_epsilon_or_x0, load_checkpoint
+
+WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
+EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
+MODEL_FPS = 10.0
+SAMPLERS = {"ddpm": 100, "ddim": 10}     # sampler -> steps (ddpm: every training step)
+COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appendix B.6, Fig. A1)
+COORDINATOR_SCALE = 1.0
+BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
+
+Edit = tuple[int, int, str]
+Progress = Callable[[float], None]
+
+
+class EditCancelled(Exception):
+    """Raised inside edit() when the caller's progress callback asks to stop."""
+
+
+def validate_edits(n_frames: int, edits: Sequence) -> list[Edit]:
+    """Check (first, last, text) triples against a clip of n_frames; sorted, or ValueError."""
+    out = []
+    for i, edit in enumerate(edits):
+        try:
+            first, last, text = edit
+        except (TypeError, ValueError):
+            raise ValueError(f"edit {i + 1} must be (first_frame, last_frame, text), got {edit!r}") from None
+        if not isinstance(text, str) or not text.strip():
+            raise ValueError(f"edit {i + 1} has an empty instruction: type what should change")
+        if int(first) != first or int(last) != last:
+            raise ValueError(f"edit {i + 1} frames must be whole numbers, got {first}, {last}")
+        first, last = int(first), int(last)
+        if first > last:
+            raise ValueError(f"edit {i + 1} ('{text}') ends (frame {last}) before it starts (frame {first})")
+        if first < 0 or last >= n_frames:
+            raise ValueError(f"edit {i + 1} ('{text}') covers frames {first}-{last}, outside the motion's "
+                             f"frames 0-{n_frames - 1}")
+        out.append((first, last, text.strip()))
+    out.sort()
+    for (a0, a1, at), (b0, b1, bt) in zip(out, out[1:]):
+        if b0 <= a1:
+            raise ValueError(f"edits '{at}' ({a0}-{a1}) and '{bt}' ({b0}-{b1}) overlap: give each frame "
+                             "at most one instruction")
+    return out
+
+
+def validate_joints(joints, fps) -> np.ndarray:
+    joints = np.asarray(joints)
+    if joints.ndim != 3 or joints.shape[1:] != (kp.NUM_KEYPOINTS, 3):
+        raise ValueError(f"joints must have shape (frames, 28, 3), got {joints.shape}")
+    if len(joints) < 2:
+        raise ValueError("the motion needs at least 2 frames")
+    if not np.isfinite(joints).all():
+        raise ValueError("joints contain NaN or infinite values")
+    if not np.isfinite(fps) or fps <= 0:
+        raise ValueError(f"fps must be a positive number, got {fps}")
+    return joints.astype(np.float64)
+
+
+@dataclass
+class _Run:
+    """One auto-regressive run over touching edits, in 10 fps frames."""
+
+    first: int
+    last: int
+    texts: list[tuple[int, int, str]]   # (first, last, text) per edit, 10 fps frames
+
+
+def _runs(edits: list[Edit], fps: float, n10: int) -> list[_Run]:
+    runs: list[_Run] = []
+    prev_last = None
+    for first, last, text in edits:
+        f10 = int(np.floor(first * MODEL_FPS / fps))
+        l10 = min(int(np.ceil(last * MODEL_FPS / fps)), n10 - 1)
+        touching = prev_last is not None and first == prev_last + 1
+        prev_last = last
+        if touching:
+            f10 = runs[-1].last + 1  # the next instruction takes over right after the previous one
+            if f10 <= l10:
+                runs[-1].last = l10
+                runs[-1].texts.append((f10, l10, text))
+        else:
+            runs.append(_Run(f10, l10, [(f10, l10, text)]))
+    return runs
+
+
+def save_editor(path: str | Path, denoiser: MotionDenoiser, coordinator: BodyPartCoordinator | None,
+                stats: NormalizationStats, scheduler_config: SchedulerConfig, *, window: int, context: int,
+                fp16: bool = True, extra: dict | None = None) -> None:
+    """Write what `Editor` loads: weights, configs, normalization and the text encoder's id."""
+    from .model import save_checkpoint
+    from .text import TextEncoder
+
+    modules = {"denoiser": denoiser}
+    if coordinator is not None:
+        modules["coordinator"] = coordinator
+    config = {"denoiser": asdict(denoiser.config), "scheduler": asdict(scheduler_config),
+              "window": window, "context": context, "target": "residual over the source, canonical, normalized"}
+    save_checkpoint(path, modules, config, {"normalization": stats.to_dict(),
+                                            "text_encoder": TextEncoder.ENCODER_ID, **(extra or {})}, fp16=fp16)
+
+
+class Editor:
+    """A loaded editing model (denoiser, coordinator, text encoder); thread-safe to call."""
+
+    def __init__(self, path: str | Path = EDITOR_PATH):
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"editing model not found at {path}; train it with scripts/train.py")
+        states, meta = load_checkpoint(path)
+        cfg = meta["config"]
+        self.config = DenoiserConfig(**cfg["denoiser"])
+        self.scheduler_config = SchedulerConfig(**cfg["scheduler"])
+        self.window = int(cfg["window"])
+        self.context = int(cfg["context"])
+        self.stats = NormalizationStats.from_dict(meta["normalization"])
+        self.denoiser = MotionDenoiser(self.config)
+        self.denoiser.load_state_dict(states["denoiser"])
+        self.denoiser.eval()
+        self.coordinator = None
+        if "coordinator" in states:
+            self.coordinator = BodyPartCoordinator(self.config)
+            self.coordinator.load_state_dict(states["coordinator"])
+            self.coordinator.eval().requires_grad_(False)
+        self.denoiser.requires_grad_(False)
+        from .text import TextEncoder
+
+        if meta.get("text_encoder") != TextEncoder.ENCODER_ID:
+            raise ValueError(f"{path} was trained with text encoder {meta.get('text_encoder')!r}")
+        self.text = TextEncoder()
+        self.metadata = meta
+        self._lock = threading.Lock()
+
+    # -- the API --------------------------------------------------------------------------------
+
+    def edit(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
+             guidance: float = 3.0, progress: Progress | None = None) -> np.ndarray:
+        """See `edit_keypoints`. ``progress(fraction)`` may raise EditCancelled to stop."""
+        joints = validate_joints(joints, fps)
+        edits = validate_edits(len(joints), edits)
+        if sampler not in SAMPLERS:
+            raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+        if not np.isfinite(guidance) or guidance < 0:
+            raise ValueError(f"guidance must be a number >= 0, got {guidance}")
+        if not edits:
+            return joints.astype(np.float32)
+        with self._lock, torch.no_grad():
+            return self._edit(joints, float(fps), edits, int(seed), sampler, float(guidance), progress)
+
+    def _edit(self, joints, fps, edits, seed, sampler, guidance, progress) -> np.ndarray:
+        source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
+        out10 = source10.copy()
+        runs = _runs(edits, fps, len(source10))
+        texts = sorted({t for run in runs for *_, t in run.texts})
+        embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
+        generator = torch.Generator().manual_seed(seed)
+        sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))
+        sched.set_timesteps(SAMPLERS[sampler])
+        new = self.window - self.context
+        total = sum(int(np.ceil((r.last - max(r.first - self.context, 0) - self.context + 1) / new))
+                    for r in runs) or 1
+        done = 0
+        for run in runs:
+            a = max(run.first - self.context, 0)
+            while a + self.context <= run.last:
+                first_new = a + self.context
+                e_first, e_last, text = next(t for t in run.texts if t[0] <= first_new <= t[1])
+                keep_to = min(a + self.window - 1, e_last)              # stop at the edit's end
+                p = min((first_new - e_first) / max(e_last - e_first + 1, 1), 0.9 - 1e-6)
+                window = self._sample_window(out10, source10, a, embeddings[text], p, sched,
+                                             guidance, generator)
+                out10[first_new:keep_to + 1] = window[self.context:keep_to - a + 1]
+                a = keep_to + 1 - self.context
+                done += 1
+                if progress is not None:
+                    progress(min(done / total, 1.0))
+        return self._compose(joints, fps, model_to_blender(out10), edits)
+
+    def _sample_window(self, out10, source10, a, text_emb, progress, sched, guidance, generator):
+        """Generate frames a .. a+W-1 (model space) given clean context out10[a:a+context]."""
+        w, c = self.window, self.context
+        src = _padded(source10, a, w)
+        src_canon, _ = canonicalize_segment(src)
+        ctx_canon, ctx_tf = canonicalize_segment(out10[a:a + c])
+        src_n = torch.from_numpy(self.stats.normalize(src_canon)).float().reshape(1, w, -1)
+        ctx_res = torch.from_numpy(self.stats.normalize(ctx_canon)).float().reshape(1, c, -1) - src_n[:, :c]
+
+        x = torch.randn(src_n.shape, generator=generator)
+        x[:, :c] = ctx_res
+        text = text_emb[None]
+        null = torch.zeros_like(text)
+        for t in sched.timesteps:
+            out = guided_epsilon_or_x0(self.denoiser, x, src_n, t, progress, text, null, guidance)
+            x = sched.step(out, t, x, generator=generator)
+            if self.coordinator is not None and 0 < int(t) < COORDINATOR_STEPS and isinstance(sched, DDPMScheduler):
+                x = x - COORDINATOR_SCALE * sched.variance(int(t)) * self._composed_gradient(x + src_n, int(t))
+            x[:, :c] = ctx_res
+        motion = self.stats.denormalize((x + src_n).reshape(w, kp.NUM_KEYPOINTS, 3).double().numpy())
+        return ctx_tf.inverse(motion)
+
+    def _composed_gradient(self, motion: torch.Tensor, t: int) -> torch.Tensor:
+        """d log P(composed | motion) / d motion: the direction the coordinator pushes against."""
+        with torch.enable_grad():
+            m = motion.detach().requires_grad_(True)
+            logit = self.coordinator(m, torch.full((m.shape[0],), t, dtype=torch.long))
+            torch.nn.functional.logsigmoid(logit).sum().backward()
+        return m.grad
+
+    @staticmethod
+    def _compose(joints, fps, edited10, edits) -> np.ndarray:
+        """Back to the input's frames: source outside the ranges, faded edit inside."""
+        n = len(joints)
+        t = np.arange(n) * MODEL_FPS / fps
+        k0 = np.minimum(np.floor(t).astype(int), len(edited10) - 1)
+        k1 = np.minimum(k0 + 1, len(edited10) - 1)
+        frac = (t - k0)[:, None, None]
+        edited = (1 - frac) * edited10[k0] + frac * edited10[k1]
+        weight = np.zeros(n)
+        blend = max(int(round(BLEND_SECONDS * fps)), 1)
+        for first, last, _ in _merged(edits):
+            idx = np.arange(first, last + 1)
+            ramp = np.minimum(np.minimum(idx - first + 1, last - idx + 1) / (blend + 1), 1.0)
+            weight[idx] = ramp * ramp * (3 - 2 * ramp)                     # smoothstep
+        out = joints.copy()
+        inside = weight > 0
+        out[inside] = (1 - weight[inside, None, None]) * joints[inside] + weight[inside, None, None] * edited[inside]
+        return out.astype(np.float32)
+
+
+def _merged(edits: list[Edit]) -> list[Edit]:
+    """Touching edits as one range: no fade where one instruction hands over to the next."""
+    out: list[Edit] = []
+    for first, last, text in edits:
+        if out and first == out[-1][1] + 1:
+            out[-1] = (out[-1][0], last, out[-1][2])
+        else:
+            out.append((first, last, text))
+    return out
+
+
+def _padded(x: np.ndarray, start: int, length: int) -> np.ndarray:
+    """x[start:start+length], the last frame repeated past the end."""
+    idx = np.minimum(np.arange(start, start + length), len(x) - 1)
+    return x[idx]
+
+
+_DEFAULT: Editor | None = None
+_DEFAULT_LOCK = threading.Lock()
+
+
+def default_editor() -> Editor:
+    """The shipped model, loaded once per process."""
+    global _DEFAULT
+    with _DEFAULT_LOCK:
+        if _DEFAULT is None:
+            _DEFAULT = Editor()
+        return _DEFAULT
+
+
+def edit_keypoints(joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0) -> np.ndarray:
+    """Edit (T, 28, 3) float32 keypoints (Blender world, Z up, metres) at ``fps``.
+
+    ``edits``: (first_frame, last_frame, text) with 0-based inclusive frame indices into
+    ``joints``. Returns (T, 28, 3) at the same fps; frames outside every edit are the source
+    exactly. Same seed, same result. Bad input raises ValueError with a message to act on.
+    """
+    joints = validate_joints(joints, fps)
+    validate_edits(len(joints), edits)
+    return default_editor().edit(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance)

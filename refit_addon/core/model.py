@@ -1,0 +1,298 @@
+"""The MotionReFit denoiser and body-part coordinator, in plain PyTorch.
+
+Follows appendix B.4 and C.1 of "Dynamic Motion Blending for Versatile Motion Editing"
+(CVPR 2025) and the authors' released inference code, as summarised in REFERENCE §2-3:
+
+    x_t (B,W,84) --Linear--+                        condition token =
+                           +-- frames (B,W,d)         Linear(text) + MLP(sin(1000 p)) + MLP(sin(t))
+    source (B,W,84) -Linear+
+    [cond, frames] + learned positions -> pre-norm Transformer encoder -> drop cond -> Linear -> (B,W,84)
+
+What the network outputs (x0 or epsilon) is the scheduler's business (diffusion.py); the
+model is the same either way. Two departures from the release, both deliberate:
+- The text encoder is all-MiniLM-L6-v2 (384-d, text.py) instead of CLIP, so its embedding is
+  projected by a Linear instead of being added with a fixed 1/10 scale.
+- Noisy and source frames are combined by a plain learned sum, not the release's
+  (a + b) * sqrt(d) / 2: the two Linear layers learn any scale a constant would give, and
+  in a pre-norm Transformer a large constant on the residual stream only shrinks every
+  block's relative contribution at initialisation.
+
+Also here: classifier-free guidance in one batched forward, and a self-describing
+safetensors checkpoint (weights + config + normalisation + text-encoder id). No bpy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+
+@dataclass
+class DenoiserConfig:
+    n_joints: int = 28  # keypoints per frame, xyz each: 84 numbers
+    d_model: int = 256  # sized for 2 CPU cores, to be re-measured (paper: 512)
+    n_layers: int = 4  # paper: 6 (released config: 8)
+    n_heads: int = 4  # head width 64 (paper: 16 heads of 32)
+    ffn: int = 512  # feed-forward width (paper/release: 2048)
+    dropout: float = 0.1
+    text_dim: int = 384  # all-MiniLM-L6-v2 (the paper's CLIP ViT-B/32: 512)
+    max_frames: int = 16  # window length at 10 fps: 2 context frames + 14 new
+
+    def __post_init__(self):
+        if self.d_model % self.n_heads:
+            raise ValueError(f"d_model={self.d_model} is not divisible by n_heads={self.n_heads}")
+
+    @property
+    def n_features(self) -> int:
+        return 3 * self.n_joints
+
+    @classmethod
+    def paper(cls) -> "DenoiserConfig":
+        """The paper's size (appendix B.4): d=512, 6 layers, 16 heads, FFN 2048; ~20M parameters."""
+        return cls(d_model=512, n_layers=6, n_heads=16, ffn=2048)
+
+    @classmethod
+    def cpu(cls) -> "DenoiserConfig":
+        """The default: sized for 2 CPU cores (~2.5M parameters), to be re-measured."""
+        return cls()
+
+
+# ----------------------------------------------------------------------------- blocks
+
+
+def sinusoidal_embedding(x: Tensor, dim: int, max_period: float = 10000.0) -> Tensor:
+    """(B,) -> (B, dim): the Transformer position code, for the diffusion step and progress."""
+    half = dim // 2
+    freqs = torch.exp(
+        -math.log(max_period) * torch.arange(half, dtype=torch.float32, device=x.device) / half
+    )  # (half,)
+    args = x.float()[:, None] * freqs[None]  # (B, half)
+    emb = torch.cat([torch.cos(args), torch.sin(args)], dim=-1)  # (B, 2*half)
+    if dim % 2:
+        emb = nn.functional.pad(emb, (0, 1))
+    return emb
+
+
+class ScalarEmbedding(nn.Module):
+    """A scalar per sample -> (B, d): sinusoid(scale * s) -> Linear-SiLU-Linear (authors' form).
+
+    scale = 1 for the step t (0..99); 1000 for the progress p in [0, 1), so the sinusoid
+    sees p at a resolution of 1/1000 of the clip instead of a few barely different angles.
+    """
+
+    def __init__(self, d_model: int, scale: float = 1.0):
+        super().__init__()
+        self.d_model = d_model
+        self.scale = scale
+        self.mlp = nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
+
+    def forward(self, s: Tensor) -> Tensor:
+        return self.mlp(sinusoidal_embedding(s * self.scale, self.d_model))  # (B, d)
+
+
+class Backbone(nn.Module):
+    """Learned positions + pre-norm Transformer encoder over [condition token, frames]."""
+
+    def __init__(self, config: DenoiserConfig):
+        super().__init__()
+        self.config = config
+        d = config.d_model
+        # position 0 is the condition token, 1..max_frames the frames
+        self.pos = nn.Parameter(torch.randn(1, config.max_frames + 1, d) * 0.02)
+        layer = nn.TransformerEncoderLayer(
+            d,
+            config.n_heads,
+            config.ffn,
+            config.dropout,
+            activation="gelu",  # the string (not a module) keeps PyTorch's fused inference path
+            batch_first=True,
+            norm_first=True,
+        )
+        # pre-norm blocks leave the residual stream unnormalised: one LayerNorm at the end.
+        # (nested tensors only serve padding masks, and warn with norm_first)
+        self.encoder = nn.TransformerEncoder(
+            layer, config.n_layers, norm=nn.LayerNorm(d), enable_nested_tensor=False
+        )
+
+    def forward(self, cond: Tensor, frames: Tensor) -> Tensor:
+        B, W, d = frames.shape  # cond: (B, d)
+        if W > self.config.max_frames:
+            raise ValueError(f"window of {W} frames, the model takes at most {self.config.max_frames}")
+        h = torch.cat([cond[:, None], frames], dim=1) + self.pos[:, : W + 1]  # (B, 1+W, d)
+        return self.encoder(h)  # (B, 1+W, d)
+
+
+# ----------------------------------------------------------------------------- models
+
+
+class MotionDenoiser(nn.Module):
+    """f(x_t, source, t, p, text) -> (B, W, 84): the edited window's x0 or noise."""
+
+    def __init__(self, config: DenoiserConfig):
+        super().__init__()
+        self.config = config
+        d, f = config.d_model, config.n_features
+        self.motion_in = nn.Linear(f, d)  # the noisy motion x_t
+        self.source_in = nn.Linear(f, d)  # the original motion being edited
+        self.text_in = nn.Linear(config.text_dim, d)
+        self.progress_emb = ScalarEmbedding(d, scale=1000.0)
+        self.step_emb = ScalarEmbedding(d)
+        self.backbone = Backbone(config)
+        self.out = nn.Linear(d, f)
+
+    def forward(
+        self, x_t: Tensor, source: Tensor, t: Tensor, progress: Tensor, text_emb: Tensor
+    ) -> Tensor:
+        # x_t, source: (B, W, 84); t: (B,) long; progress: (B,) in [0, 1); text_emb: (B, 384)
+        frames = self.motion_in(x_t) + self.source_in(source)  # (B, W, d), learned sum
+        cond = self.text_in(text_emb) + self.progress_emb(progress) + self.step_emb(t)  # (B, d)
+        h = self.backbone(cond, frames)  # (B, 1+W, d)
+        return self.out(h[:, 1:])  # (B, W, 84), condition token dropped
+
+
+class BodyPartCoordinator(nn.Module):
+    """D(x_t, t) -> (B,) logit of P(composed): was this noised window stitched from several
+    motions? Its gradient steers the last sampling steps towards coherent bodies (REFERENCE §3).
+    Same backbone config as the denoiser; the step token tells it how noisy x_t is."""
+
+    def __init__(self, config: DenoiserConfig):
+        super().__init__()
+        self.config = config
+        d = config.d_model
+        self.motion_in = nn.Linear(config.n_features, d)
+        self.step_emb = ScalarEmbedding(d)
+        self.backbone = Backbone(config)
+        self.head = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, 1))
+
+    def forward(self, x: Tensor, t: Tensor) -> Tensor:
+        # x: (B, W, 84); t: (B,) long
+        h = self.backbone(self.step_emb(t), self.motion_in(x))  # (B, 1+W, d)
+        pooled = h[:, 1:].mean(dim=1)  # (B, d), mean over frames
+        return self.head(pooled).squeeze(-1)  # (B,)
+
+
+# --------------------------------------------------------------------------- guidance
+
+
+def guided_epsilon_or_x0(
+    model: MotionDenoiser,
+    x_t: Tensor,
+    source: Tensor,
+    t: Tensor | int,
+    progress: Tensor | float,
+    text_emb: Tensor,
+    null_emb: Tensor,
+    guidance: float,
+) -> Tensor:
+    """Classifier-free guidance (Ho & Salimans 2022): u + w (c - u), in ONE batched forward.
+
+    Only the text differs between the branches (null text = zeros, as in training's 10%
+    text dropout); source motion and progress condition both (REFERENCE §3). w = 0 gives the
+    unconditional output, w = 1 the conditional one, the paper uses w = 3. t and progress
+    may be scalars for the whole batch. Returns whatever the model predicts (x0 or epsilon).
+    """
+    B = x_t.shape[0]
+    t = _per_sample(t, B, torch.long, x_t.device)  # (B,)
+    progress = _per_sample(progress, B, x_t.dtype, x_t.device)  # (B,)
+    null_emb = null_emb.to(text_emb).expand(B, -1) if null_emb.dim() == 1 else null_emb  # (B, 384)
+    out = model(
+        torch.cat([x_t, x_t]),
+        torch.cat([source, source]),
+        torch.cat([t, t]),
+        torch.cat([progress, progress]),
+        torch.cat([text_emb, null_emb]),
+    )  # (2B, W, 84)
+    cond, uncond = out.chunk(2)  # (B, W, 84) each
+    return uncond + guidance * (cond - uncond)
+
+
+def _per_sample(value: Tensor | float | int, B: int, dtype: torch.dtype, device) -> Tensor:
+    value = torch.as_tensor(value, dtype=dtype, device=device)
+    return value.expand(B) if value.dim() == 0 else value
+
+
+# ------------------------------------------------------------------------- checkpoint
+
+CHECKPOINT_FORMAT = "refit-checkpoint/1"
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    modules: dict[str, nn.Module],
+    config: dict,
+    extra_metadata: dict | None = None,
+    fp16: bool = False,
+) -> None:
+    """Write modules' weights as one safetensors file that describes itself.
+
+    Tensors are named "<module>.<parameter>" (e.g. "denoiser.out.weight"). The metadata
+    holds JSON strings: "config" (e.g. {"denoiser": asdict(DenoiserConfig), "scheduler": ...}),
+    and each extra_metadata entry (normalisation stats, text-encoder id, training step...),
+    so load_checkpoint needs nothing else. fp16 halves the file (floating tensors only).
+    """
+    tensors = {}
+    for name, module in modules.items():
+        if not name or "." in name:
+            raise ValueError(f"module name {name!r} must be non-empty and contain no '.'")
+        for key, value in module.state_dict().items():
+            value = value.detach().cpu()
+            if fp16 and value.is_floating_point():
+                value = value.half()
+            tensors[f"{name}.{key}"] = value.contiguous()
+
+    metadata = {
+        "format": CHECKPOINT_FORMAT,
+        "modules": list(modules),
+        "config": config,
+        "dtype": "float16" if fp16 else "float32",
+    }
+    for key, value in (extra_metadata or {}).items():
+        if key in metadata:
+            raise ValueError(f"extra_metadata may not override {key!r}")
+        metadata[key] = value
+    metadata = {key: json.dumps(value, default=_to_json) for key, value in metadata.items()}
+
+    from safetensors.torch import save_file
+
+    path = os.fspath(path)
+    tmp = path + ".tmp"
+    save_file(tensors, tmp, metadata=metadata)
+    os.replace(tmp, path)  # a crash mid-write leaves the previous checkpoint intact
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[dict[str, dict[str, Tensor]], dict]:
+    """-> ({module name: state dict}, metadata with every JSON value decoded).
+
+    fp16 tensors come back as float32, ready for load_state_dict on a float32 module.
+    """
+    from safetensors import safe_open
+
+    with safe_open(os.fspath(path), framework="pt") as f:
+        raw = f.metadata() or {}
+        tensors = {key: f.get_tensor(key) for key in f.keys()}
+    metadata = {key: json.loads(value) for key, value in raw.items()}
+    if metadata.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a ReFit checkpoint (format={metadata.get('format')!r})")
+
+    state_dicts: dict[str, dict[str, Tensor]] = {name: {} for name in metadata["modules"]}
+    for key, value in tensors.items():
+        name, param = key.split(".", 1)
+        if value.dtype in (torch.float16, torch.bfloat16):
+            value = value.float()
+        state_dicts[name][param] = value
+    return state_dicts, metadata
+
+
+def _to_json(value):
+    """json.dumps fallback: numpy / torch arrays and scalars (e.g. normalisation stats)."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        return value.tolist()
+    if isinstance(value, Tensor):
+        return value.detach().cpu().tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")

@@ -1,0 +1,221 @@
+"""Pose fitting: target keypoints -> a rig's own rotations (appendix B.3, extended to any rig).
+
+Two stages, all frames in one batch:
+
+1. Initializer: the paper's 3-layer MLP (512 hidden, LayerNorm, ReLU) maps pelvis-centred
+   keypoints to the 22 joints' world delta rotations of the ReFit body. We remove the
+   heading first (the net sees every frame facing -Y) and scale by rig size, so it learns
+   poses, not directions or body sizes. Other rigs reuse it through rest-pose alignment:
+   ``D_rig = D_refit @ A`` with A turning the rig's rest bones onto the ReFit body's.
+2. Adam refinement (120 steps, lr 0.01) of an axis-angle correction per joint and the root
+   position, minimising keypoint error plus a temporal term on the *second difference of
+   the error*: it damps frame-to-frame fit jitter without pulling real accelerations.
+
+Outputs are world rotations per bone; `local_quaternions` turns them into the rig's local
+pose rotations, sign-continuous over time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from . import keypoints as kp
+from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
+from .rotations import (axis_angle_to_matrix, make_sign_continuous, matrix_to_quaternion,
+                        rotation_6d_to_matrix, rotation_between)
+
+WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
+INITIALIZER_PATH = WEIGHTS_DIR / "pose_initializer.safetensors"
+
+
+# ---------------------------------------------------------------------------------------------
+# Heading and size normalization shared by training and inference
+
+
+def heading_rotation(joints: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) rotations about world Z that turn each frame to face -Y (Blender's front)."""
+    i = kp.KEYPOINT_INDEX
+    across = (joints[..., i["left_hip"], :] - joints[..., i["right_hip"], :]
+              + joints[..., i["left_shoulder"], :] - joints[..., i["right_shoulder"], :])
+    angle = torch.atan2(across[..., 1], across[..., 0])  # angle of 'left' from +X
+    c, s = torch.cos(-angle), torch.sin(-angle)
+    zero, one = torch.zeros_like(c), torch.ones_like(c)
+    return torch.stack([c, -s, zero, s, c, zero, zero, zero, one], -1).reshape(angle.shape + (3, 3))
+
+
+def initializer_input(joints: torch.Tensor, scale: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pelvis-centred, heading-free, size-normalized keypoints (..., 84) and the heading used."""
+    heading = heading_rotation(joints)
+    centred = joints - joints[..., :1, :]
+    local = torch.einsum("...ab,...kb->...ka", heading, centred) / scale
+    return local.flatten(-2), heading
+
+
+class PoseInitializer(nn.Module):
+    """84 keypoint coordinates -> 22 world delta rotations (6D) of the ReFit body."""
+
+    def __init__(self, hidden: int = 512):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(kp.NUM_KEYPOINTS * 3, hidden), nn.LayerNorm(hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden), nn.LayerNorm(hidden), nn.ReLU(),
+            nn.Linear(hidden, kp.NUM_BODY_JOINTS * 6),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(..., 84) -> (..., 22, 3, 3)."""
+        return rotation_6d_to_matrix(self.net(x).unflatten(-1, (kp.NUM_BODY_JOINTS, 6)))
+
+
+def load_initializer(path: Path = INITIALIZER_PATH) -> PoseInitializer:
+    from safetensors.torch import load_file
+
+    if not Path(path).exists():
+        raise FileNotFoundError(f"pose initializer weights not found at {path}; "
+                                "train them with scripts/train_pose_initializer.py")
+    model = PoseInitializer()
+    state = {k: v.float() for k, v in load_file(str(path)).items()}
+    model.load_state_dict(state)
+    return model.eval()
+
+
+_REFIT = refit_keypoint_rig()
+
+
+def rig_size(rig: KeypointRig) -> float:
+    """Rig size relative to the ReFit body (pelvis-neck plus leg length, at rest)."""
+    def size(r):
+        return body_size(dict(zip(kp.KEYPOINT_NAMES, r.rest_keypoints())))
+    return float(size(rig) / size(_REFIT))
+
+
+def rest_alignment(rig: KeypointRig) -> np.ndarray:
+    """(J, 3, 3) A with D_rig = D_refit @ A: turns each rig rest bone onto the ReFit body's.
+
+    Each joint's bone towards the mean of its fit children is aligned exactly; the twist
+    about it (and joints without children) follows the whole-body alignment of the rest
+    anatomies (up, left, forward), so an A-pose, a T-pose or Bandai's on-its-side BVH rest all work.
+    """
+    rig_kp = dict(zip(kp.KEYPOINT_NAMES, rig.rest_keypoints()))
+    ref_kp = dict(zip(kp.KEYPOINT_NAMES, _REFIT.rest_keypoints()))
+
+    def frame(p):
+        a = rest_anatomy(p)
+        return np.stack([a["left"], a["forward"], a["up"]], -1)
+
+    body = frame(ref_kp) @ frame(rig_kp).T
+    children: dict[int, list[str]] = {j: [] for j in range(rig.num_joints)}
+    for j, p in enumerate(rig.parents):
+        if p >= 0:
+            children[p].append(rig.joint_names[j])
+    for k in np.flatnonzero(rig.carrier >= 0):
+        children[rig.carrier[k]].append(kp.KEYPOINT_NAMES[k])
+    out = np.tile(body, (rig.num_joints, 1, 1))
+    for j, name in enumerate(rig.joint_names):
+        if j == 0 or not children[j]:
+            continue
+        v_rig = np.mean([rig_kp[c] for c in children[j]], 0) - rig_kp[name]
+        v_ref = np.mean([ref_kp[c] for c in children[j]], 0) - ref_kp[name]
+        out[j] = rotation_between(body @ v_rig, v_ref) @ body
+    return out
+
+
+def retarget_to_refit(rig: KeypointRig, world_rotations: np.ndarray, bone_names) -> np.ndarray:
+    """(T, 22, 3, 3) ReFit-body world deltas for a rig pose given as world bone rotations (T, B, 3, 3).
+
+    A joint the rig lacks (a shorter spine) turns with its nearest mapped ancestor.
+    """
+    index = {b: i for i, b in enumerate(bone_names)}
+    g = world_rotations[:, [index[b] for b in rig.bone_names]]
+    d_ref = g @ np.swapaxes(rig.rest_rotations, -1, -2) @ np.swapaxes(rest_alignment(rig), -1, -2)
+    j_of = {n: i for i, n in enumerate(rig.joint_names)}
+    cols = []
+    for name in BODY_NAMES:
+        while name not in j_of:
+            name = kp.KEYPOINT_NAMES[kp.BODY_PARENTS[kp.KEYPOINT_INDEX[name]]]
+        cols.append(j_of[name])
+    return d_ref[:, cols]
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class PoseFit:
+    """A fitted pose sequence on a KeypointRig."""
+
+    rig: KeypointRig
+    deltas: np.ndarray           # (T, J, 3, 3) world rotation away from rest
+    root: np.ndarray             # (T, 3) pelvis (root bone head) position
+    keypoints: np.ndarray        # (T, 28, 3) keypoints of the fitted pose
+    error: np.ndarray            # (T, 28) distance to the target, metres
+    seconds: float
+
+    @property
+    def world_rotations(self) -> np.ndarray:
+        """(T, J, 3, 3) world orientation of each fit bone."""
+        return self.deltas @ self.rig.rest_rotations
+
+    def joint_positions(self) -> np.ndarray:
+        """(T, J, 3) world head position of each fit bone."""
+        return self.rig.positions_from_deltas(torch.from_numpy(self.deltas), torch.from_numpy(self.root)).numpy()
+
+    def local_quaternions(self) -> np.ndarray:
+        """(T, J, 4) local pose rotations in the fit tree (G_j = G_p @ L_rest_j @ R_j), sign-continuous."""
+        g = self.world_rotations
+        rest = self.rig.rest_rotations
+        parents = self.rig.parents.clip(min=0)
+        g_parent = np.where((self.rig.parents < 0)[:, None, None], np.eye(3), g[:, parents])
+        rest_parent = np.where((self.rig.parents < 0)[:, None, None], np.eye(3), rest[parents])
+        local = np.swapaxes(rest, -1, -2) @ rest_parent @ np.swapaxes(g_parent, -1, -2) @ g
+        return make_sign_continuous(matrix_to_quaternion(local), axis=0)
+
+
+def initial_deltas(rig: KeypointRig, targets: torch.Tensor, initializer: PoseInitializer | None) -> torch.Tensor:
+    """(T, J, 3, 3) starting deltas: the MLP through rest alignment, or the rest pose if None."""
+    t = targets.shape[0]
+    if initializer is None:
+        return torch.eye(3, dtype=targets.dtype).expand(t, rig.num_joints, 3, 3).clone()
+    with torch.no_grad():
+        x, heading = initializer_input(targets.float(), rig_size(rig))
+        d_refit = heading.transpose(-1, -2)[:, None] @ initializer(x)        # (T, 22, 3, 3)
+    cols = [BODY_NAMES.index(n) for n in rig.joint_names]
+    align = torch.as_tensor(rest_alignment(rig), dtype=targets.dtype)
+    return d_refit.to(targets.dtype)[:, cols] @ align
+
+
+def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitializer | None = None,
+             steps: int = 120, lr: float = 0.01, smoothness: float = 1.0) -> PoseFit:
+    """Fit rig rotations and root position to target keypoints (T, 28, 3), Blender world, metres."""
+    start = time.perf_counter()
+    target = torch.as_tensor(np.asarray(targets), dtype=torch.float32)
+    if target.ndim != 3 or target.shape[1:] != (kp.NUM_KEYPOINTS, 3):
+        raise ValueError(f"targets must be (frames, 28, 3), got {tuple(target.shape)}")
+    if not torch.isfinite(target).all():
+        raise ValueError("targets contain NaN or infinite values")
+    base = initial_deltas(rig, target, initializer).float()
+    correction = torch.zeros(base.shape[:2] + (3,), requires_grad=True)
+    root = target[:, 0].clone().requires_grad_(True)
+    optimizer = torch.optim.Adam([correction, root], lr=lr)
+    for _ in range(steps):
+        optimizer.zero_grad(set_to_none=True)
+        deltas = axis_angle_to_matrix(correction) @ base
+        residual = rig.keypoints_from_deltas(deltas, root) - target      # (T, 28, 3)
+        loss = residual.square().sum(-1).mean()
+        if smoothness and target.shape[0] > 2:
+            jerk = residual[2:] - 2 * residual[1:-1] + residual[:-2]
+            loss = loss + smoothness * jerk.square().sum(-1).mean()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        deltas = axis_angle_to_matrix(correction) @ base
+        fitted = rig.keypoints_from_deltas(deltas, root)
+        error = (fitted - target).norm(dim=-1)
+    return PoseFit(rig, deltas.double().numpy(), root.detach().double().numpy(), fitted.numpy(),
+                   error.numpy(), time.perf_counter() - start)

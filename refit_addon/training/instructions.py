@@ -1,0 +1,287 @@
+"""Edit instructions from templates: many paraphrases for every case the generators produce.
+
+The shared mocap has labels, not captions (data README), so instructions are written here:
+per style, per donor action and side, per adjustment kind, direction and amount. Every
+case expands to a fixed list of strings, so the set of all instructions is finite and the
+trainer embeds each string once (REFERENCE §9). All strings are lower case, and "left" and
+"right" only ever name the character's sides, which makes mirroring a word swap
+(``mirror_text``) that lands on another string of the same set.
+"""
+
+from __future__ import annotations
+
+import re
+
+#: Dataset style labels that mean the same thing in instructions.
+_STYLE_SYNONYMS = {"elderly": "old", "exhausted": "tired", "masculinity": "masculine"}
+
+
+def style_key(label: str) -> str:
+    """The instruction style of a dataset style label ("elderly" and "old" are one style)."""
+    return _STYLE_SYNONYMS.get(label, label)
+
+
+#: style -> (ways to say "how", adjectives for "make it look ...").
+STYLE_WORDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "old": (("like an old person", "like an elderly person", "the way an old man would", "like a frail old person"),
+            ("old", "elderly", "aged")),
+    "proud": (("proudly", "with pride", "like a proud person", "with the chest out, proudly"),
+              ("proud", "self-satisfied")),
+    "angry": (("angrily", "in an angry way", "like someone who is furious", "with anger"),
+              ("angry", "furious", "aggressive")),
+    "sad": (("sadly", "in a sad way", "like a depressed person", "dejectedly", "with a gloomy mood"),
+            ("sad", "depressed", "gloomy")),
+    "tired": (("tiredly", "like an exhausted person", "as if exhausted", "wearily", "like someone worn out"),
+              ("tired", "exhausted", "weary")),
+    "happy": (("happily", "cheerfully", "joyfully", "like a happy person", "in a cheerful way"),
+              ("happy", "cheerful", "joyful")),
+    "childish": (("childishly", "like a child", "playfully", "in a playful, childlike way"),
+                 ("childish", "playful", "childlike")),
+    "feminine": (("in a feminine way", "femininely", "with a feminine style"),
+                 ("feminine", "more feminine")),
+    "masculine": (("in a masculine way", "with a masculine style", "in a manly way"),
+                  ("masculine", "manly")),
+    "active": (("energetically", "actively", "with lots of energy", "vigorously", "in a lively way"),
+               ("energetic", "active", "lively")),
+    "youthful": (("youthfully", "like a young person", "in a youthful way", "with youthful energy"),
+                 ("youthful", "young")),
+    "not-confident": (("without confidence", "timidly", "shyly", "hesitantly", "like an insecure person"),
+                      ("unconfident", "timid", "insecure", "shy")),
+    "giant": (("like a giant", "like a huge, heavy giant", "as if you were a giant", "heavily, like a giant"),
+              ("giant-like", "huge and heavy")),
+    "musical": (("like in a musical", "theatrically, like a musical performer", "in a musical style",
+                 "with musical flair"),
+                ("theatrical", "musical")),
+    "chimpira": (("like a thug", "like a street punk", "in a thuggish way", "like a delinquent",
+                  "with a swaggering thug attitude"),
+                 ("thuggish", "like a thug")),
+}
+NEUTRAL_HOW = ("normally", "in a neutral way", "without any particular style", "in a plain, ordinary way")
+
+#: What the performer does in each content, as a verb phrase ("{verb} like an old person").
+CONTENT_VERBS: dict[str, tuple[str, ...]] = {
+    "walk": ("walk",), "run": ("run",), "dash": ("dash", "sprint"),
+    "walk-back": ("walk backwards",), "walk-left": ("walk to the left",), "walk-right": ("walk to the right",),
+    "walk-turn-left": ("walk and turn left",), "walk-turn-right": ("walk and turn right",),
+    "wave-left-hand": ("wave the left hand",), "wave-right-hand": ("wave the right hand",),
+    "wave-both-hands": ("wave both hands",), "raise-up-left-hand": ("raise the left hand",),
+    "raise-up-right-hand": ("raise the right hand",), "raise-up-both-hands": ("raise both hands",),
+    "bow": ("bow",), "bye": ("wave goodbye",), "byebye": ("wave bye-bye",), "guide": ("show the way",),
+    "respond": ("respond",), "call": ("call out",), "punch": ("punch",), "kick": ("kick",),
+    "slash": ("slash",), "dance-long": ("dance",), "dance-short": ("dance",),
+}
+_GENERIC_VERBS = ("move", "do it")
+
+_STYLE_TEMPLATES = ("{verb} {how}", "{verb} {how} instead", "now {verb} {how}", "do the same motion {how}",
+                    "perform it {how}", "same motion, but {how}", "redo this {how}")
+_ADJ_TEMPLATES = ("make it look {adj}", "make the motion {adj}", "change the style to {adj}",
+                  "make the movement look {adj}")
+_NEUTRAL_TEMPLATES = ("{verb} {how}", "just {verb} {how}", "do it {how}", "perform it {how}",
+                      "remove the style", "make it look normal", "go back to a neutral style")
+_FROM_TEMPLATES = ("{verb} {how} instead of {how_from}", "stop looking {adj_from}",
+                   "{verb} {how}, not {adj_from}")
+
+
+def _verbs(content: str) -> tuple[str, ...]:
+    return CONTENT_VERBS.get(content, ()) + _GENERIC_VERBS
+
+
+def style_instructions(source_style: str, target_style: str, content: str) -> list[str]:
+    """Ways to ask for ``target_style`` on a motion performed in ``source_style`` (dataset labels)."""
+    src, tgt = style_key(source_style), style_key(target_style)
+    verbs = _verbs(content)
+    out = []
+    if tgt == "normal":
+        out += [t.format(verb=v, how=h) for t in _NEUTRAL_TEMPLATES for v in verbs for h in NEUTRAL_HOW]
+    else:
+        how, adj = STYLE_WORDS[tgt]
+        out += [t.format(verb=v, how=h) for t in _STYLE_TEMPLATES for v in verbs for h in how]
+        out += [t.format(adj=a) for t in _ADJ_TEMPLATES for a in adj]
+    if src != "normal":
+        how_from, adj_from = STYLE_WORDS[src]
+        how = NEUTRAL_HOW if tgt == "normal" else STYLE_WORDS[tgt][0]
+        out += [t.format(verb=v, how=h, how_from=hf, adj_from=af) for t in _FROM_TEMPLATES
+                for v in verbs[:1] for h in how[:2] for hf in how_from[:2] for af in adj_from[:1]]
+    return _unique(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Body-part replacement: what the donor's part does
+
+_HAND = {"left": "the left hand", "right": "the right hand", "both": "both hands"}
+_ARM = {"left": "the left arm", "right": "the right arm", "both": "both arms"}
+_LEG = {"left": "the left leg", "right": "the right leg"}
+
+#: donor action -> templates ({hand}, {arm}, {leg} filled from the side).
+_PART_TEMPLATES: dict[str, tuple[str, ...]] = {
+    "wave": ("wave {hand}", "wave with {hand}", "wave {arm}", "raise {hand} and wave", "wave hello with {hand}"),
+    "raise": ("raise {hand}", "lift {arm} up", "put {hand} up", "raise {arm} above the head",
+              "put {hand} up in the air"),
+    "bye": ("wave goodbye with {hand}", "say goodbye with {hand}", "wave {hand} to say goodbye"),
+    "byebye": ("wave bye-bye with {hand}", "wave {hand} to say bye-bye", "say bye-bye with {hand}"),
+    "call": ("call someone over with {hand}", "beckon with {hand}", "call out with {hand} raised"),
+    "guide": ("show the way with {hand}", "point the way with {arm}", "guide someone with {hand}",
+              "gesture the direction with {hand}"),
+    "respond": ("respond with {hand}", "answer with a gesture of {hand}", "react with {hand}"),
+    "punch": ("punch with {arm}", "throw a punch with {hand}", "punch forward with {arm}", "strike with {hand}"),
+    "slash": ("slash with {arm}", "make a slashing motion with {arm}", "swing {arm} like a sword"),
+    "bow": ("bow", "do a bow", "do a bow with the upper body", "take a bow", "bend forward in a bow"),
+    "kick": ("kick with {leg}", "kick forward with {leg}", "do a kick with {leg}", "kick"),
+    "walk": ("walk forward", "walk", "start walking", "take steps forward", "walk with the legs"),
+    "run": ("run", "run forward", "jog forward", "run with the legs"),
+    "walk-back": ("walk backwards", "step backwards", "take steps backwards"),
+    "walk-left": ("walk to the left", "step sideways to the left", "side-step to the left"),
+    "walk-right": ("walk to the right", "step sideways to the right", "side-step to the right"),
+    "walk-turn-left": ("walk and turn left", "walk in a curve to the left", "turn left while walking"),
+    "walk-turn-right": ("walk and turn right", "walk in a curve to the right", "turn right while walking"),
+}
+PART_ACTIONS = tuple(_PART_TEMPLATES)
+
+
+def part_instructions(action: str, side: str) -> list[str]:
+    """Ways to ask for a donor's ``action`` done with ``side`` ("left", "right", "both", "")."""
+    fill = {"hand": _HAND.get(side, "the hands"), "arm": _ARM.get(side, "the arms"), "leg": _LEG.get(side, "a leg")}
+    return _unique(t.format(**fill) for t in _PART_TEMPLATES[action])
+
+
+# ---------------------------------------------------------------------------------------------
+# Fine-grained adjustments
+
+def _amount_words(amount: float, options: tuple[float, ...], unit: str) -> tuple[str, ...]:
+    """Adverbs for an amount among its direction's options: small, middle or large, plus the number."""
+    same_side = sorted(abs(a) for a in options if a * amount > 0)
+    size = abs(amount)
+    number = {"deg": f"by {size:g} degrees", "m": f"by {size * 100:g} centimetres"}.get(unit)
+    words = (("a bit", "slightly", "a little") if size == same_side[0] and len(same_side) > 1
+             else ("a lot", "much", "considerably") if size == same_side[-1] and len(same_side) > 1 else ("",))
+    return words + ((number,) if number else ())
+
+
+def _comparative(amount: float, options: tuple[float, ...], word: str) -> tuple[str, ...]:
+    same_side = sorted(abs(a) for a in options if a * amount > 0)
+    size = abs(amount)
+    if size == same_side[0] and len(same_side) > 1:
+        return (f"a bit {word}", f"slightly {word}")
+    if size == same_side[-1] and len(same_side) > 1:
+        return (f"much {word}", f"a lot {word}")
+    return (word,)
+
+
+_ARM_RAISE = {
+    1: ("raise {arm} {amt}", "lift {arm} {amt}", "raise {hand} {amt}", "hold {arm} {cmp}", "keep {arm} {cmp}"),
+    -1: ("lower {arm} {amt}", "drop {arm} {amt}", "lower {hand} {amt}", "hold {arm} {cmp}", "keep {arm} {cmp}"),
+}
+_SIMPLE = {  # kind -> direction -> templates with {amt} / {cmp}
+    "crouch": {-1: ("crouch lower {amt}", "bend the knees more {amt}", "lower the hips {amt}", "squat down {amt}",
+                    "get {cmp}", "crouch down {amt}"),
+               1: ("stand taller {amt}", "bend the knees less {amt}", "raise the hips {amt}",
+                   "straighten the legs {amt}", "stand up {cmp}")},
+    "lean": {1: ("lean forward {amt}", "bend the upper body forward {amt}", "lean the torso forward {amt}",
+                 "hunch forward {amt}", "tilt the upper body forward {amt}"),
+             -1: ("lean back {amt}", "lean backwards {amt}", "tilt the torso back {amt}",
+                  "bend the upper body backwards {amt}")},
+    "head_turn": {1: ("turn the head to the left {amt}", "look to the left {amt}", "turn the head left {amt}",
+                      "face the head to the left {amt}"),
+                  -1: ("turn the head to the right {amt}", "look to the right {amt}", "turn the head right {amt}",
+                       "face the head to the right {amt}")},
+    "head_pitch": {1: ("look up {amt}", "tilt the head up {amt}", "raise the chin {amt}", "lift the head {amt}"),
+                   -1: ("look down {amt}", "tilt the head down {amt}", "lower the head {amt}",
+                        "drop the chin {amt}")},
+    "stance": {1: ("widen the stance {amt}", "spread the feet {cmp}", "keep the feet {cmp} apart",
+                   "use a wider stance", "place the feet further apart {amt}"),
+               -1: ("narrow the stance {amt}", "keep the feet closer together {amt}", "bring the feet closer {amt}",
+                    "use a narrower stance")},
+    "kick_height": {1: ("kick higher", "kick {cmp}", "raise the kick {amt}", "lift {leg} higher in the kick",
+                        "make the kick higher {amt}")},
+}
+_COMPARATIVE_WORD = {("crouch", -1): "lower", ("crouch", 1): "taller", ("stance", 1): "wider",
+                     ("kick_height", 1): "higher", ("arm_raise", 1): "higher", ("arm_raise", -1): "lower"}
+_SWING = {1: ("swing {arms} more", "swing {arms} {cmp}", "make the arm swing bigger", "use a bigger arm swing"),
+          -1: ("swing {arms} less", "swing {arms} {cmp}", "make the arm swing smaller", "reduce the arm swing",
+               "keep {arms} stiller")}
+_SWING_ARMS = {"left": "the left arm", "right": "the right arm", "both": "the arms"}
+_SPEED = {1.25: ("do it a bit faster", "speed up a little", "move slightly faster"),
+          1.5: ("do it faster", "speed it up", "move faster", "go quicker"),
+          2.0: ("do it twice as fast", "much faster", "double the speed", "move a lot faster"),
+          0.75: ("do it a bit slower", "slow down a little", "move slightly slower"),
+          0.5: ("do it slower", "slow it down", "half the speed", "move in slow motion")}
+
+
+def adjustment_instructions(kind: str, amount: float, side: str, options: tuple[float, ...], unit: str) -> list[str]:
+    """Ways to ask for one fine-grained adjustment (see ``adjustments.KINDS``)."""
+    direction = 1 if amount > 0 else -1
+    if kind == "speed":
+        return list(_SPEED[amount])
+    if kind == "arm_swing":
+        factor_options = tuple(a - 1 for a in options)
+        words = _comparative(amount - 1, factor_options, "more" if direction > 0 else "less")
+        return _expand(_SWING[1 if amount > 1 else -1], arms=(_SWING_ARMS[side],), cmp=words)
+    amt = _amount_words(amount, options, unit)
+    cmp = _comparative(amount, options, _COMPARATIVE_WORD.get((kind, direction), ""))
+    if kind == "arm_raise":
+        return _expand(_ARM_RAISE[direction], arm=(_ARM[side],), hand=(_HAND[side],), amt=amt, cmp=cmp)
+    return _expand(_SIMPLE[kind][direction], amt=amt, cmp=cmp, leg=(_LEG.get(side, "the leg"),))
+
+
+def _expand(templates, **slots) -> list[str]:
+    out = []
+    for t in templates:
+        combos = [{}]
+        for name, values in slots.items():
+            if "{" + name + "}" in t:
+                combos = [{**c, name: v} for c in combos for v in values]
+        out += [t.format(**c) for c in combos]
+    return _unique(out)
+
+
+KEEP_INSTRUCTIONS = ("keep the motion the same", "no change", "leave it as it is", "keep everything unchanged",
+                     "don't change anything", "keep it exactly like this", "same motion, no edits")
+
+
+# ---------------------------------------------------------------------------------------------
+
+_SIDE_WORD = re.compile(r"\b(left|right)\b")
+
+
+def mirror_text(text: str) -> str:
+    """The instruction for the left/right mirrored motion: the two side words swapped."""
+    return _SIDE_WORD.sub(lambda m: "right" if m.group(1) == "left" else "left", text)
+
+
+def _unique(strings) -> list[str]:
+    """Whitespace-normalized, de-duplicated, order kept."""
+    seen = {}
+    for s in strings:
+        s = " ".join(s.replace(" ,", ",").split())
+        seen.setdefault(s, None)
+    return list(seen)
+
+
+class InstructionBank:
+    """All instruction strings in a fixed order (the cache's list) and the lookups the sampler needs."""
+
+    def __init__(self, strings: list[str]):
+        self.strings = list(strings)
+        self.index = {s: i for i, s in enumerate(self.strings)}
+        missing = [mirror_text(s) for s in self.strings if mirror_text(s) not in self.index]
+        if missing:
+            raise ValueError(f"instruction list is not closed under mirroring, e.g. {missing[0]!r}")
+        self.mirror = [self.index[mirror_text(s)] for s in self.strings]
+        self._cases: dict[tuple, list[int]] = {}
+
+    def indices(self, case: tuple, strings_for) -> list[int]:
+        """Indices of ``strings_for()`` (the case's paraphrases), memoized by ``case``."""
+        if case not in self._cases:
+            strings = strings_for()
+            unknown = [s for s in strings if s not in self.index]
+            if unknown:
+                raise KeyError(f"instruction {unknown[0]!r} is not in the cache: rebuild it with "
+                               "scripts/prepare_data.py")
+            self._cases[case] = [self.index[s] for s in strings]
+        return self._cases[case]
+
+
+def closed_under_mirroring(strings) -> list[str]:
+    """Sorted list of ``strings`` and their mirror images."""
+    strings = set(strings)
+    return sorted(strings | {mirror_text(s) for s in strings})

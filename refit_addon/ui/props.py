@@ -1,0 +1,96 @@
+"""ReFit's stored settings: per armature (``Object.refit``), per scene (``Scene.refit``), and
+the running job's progress (``WindowManager.refit_job``, not saved)."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
+from bpy.types import PropertyGroup
+
+SAMPLERS = (
+    ('ddpm', "Quality", "Full diffusion sampling (DDPM): best results, slower"),
+    ('ddim', "Fast", "Fewer denoising steps (DDIM): quicker previews"),
+)
+
+
+class RefitEdit(PropertyGroup):
+    """One instruction over a frame range."""
+
+    text: StringProperty(name="Instruction", description="What to change, e.g. 'raise the right hand higher'")
+    first: IntProperty(name="First", description="First frame of the edit (inclusive)")
+    last: IntProperty(name="Last", description="Last frame of the edit (inclusive)")
+    enabled: BoolProperty(name="Enabled", default=True, description="Include this edit in Edit Motion")
+
+
+class RefitBoneSlot(PropertyGroup):
+    """One keypoint of the rig map (``name`` is the keypoint) and the bone standing for it."""
+
+    bone: StringProperty(name="Bone", description="Bone for this keypoint; empty: synthesized or unmapped")
+
+
+class RefitResult(PropertyGroup):
+    """One edit result kept in the history."""
+
+    action: PointerProperty(name="Action", type=bpy.types.Action)
+    source: PointerProperty(name="Source", type=bpy.types.Action, description="The action this result edited")
+    summary: StringProperty(name="Instructions")
+    created: StringProperty(name="Created")
+    fit_error_cm: FloatProperty(name="Fit Error (cm)", precision=2,
+                                description="Mean keypoint distance of the fitted pose to its targets (cm)")
+
+
+class RefitObjectSettings(PropertyGroup):
+    """Per armature: its source action, edits, results and rig map."""
+
+    source_action: PointerProperty(
+        name="Source", type=bpy.types.Action,
+        description="The action edits start from (empty: the assigned action)")
+    edits: CollectionProperty(type=RefitEdit)
+    edit_index: IntProperty(name="Edit", default=0)
+    history: CollectionProperty(type=RefitResult)
+    history_index: IntProperty(name="Result", default=0)
+    rig_scheme: StringProperty(name="Scheme", description="Naming scheme of the rig map ('Custom' once edited)")
+    rig_bones: CollectionProperty(type=RefitBoneSlot)
+    rig_synthesized: StringProperty(name="Synthesized", description="Keypoints the rig has no bone for")
+    rig_error: StringProperty(name="Rig Map Problem")
+
+
+class RefitSceneSettings(PropertyGroup):
+    """Engine settings shared by every edit in the scene."""
+
+    guidance: FloatProperty(name="Guidance", default=3.0, min=0.0, soft_max=8.0,
+                            description="How strongly the motion follows the instruction "
+                                        "(classifier-free guidance scale)")
+    seed: IntProperty(name="Seed", default=0, min=0, description="Random seed: another seed, another take")
+    sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
+
+
+class RefitJobState(PropertyGroup):
+    """Progress of the edit or install running in the background (window manager: never saved)."""
+
+    running: BoolProperty(default=False)
+    progress: FloatProperty(default=0.0, min=0.0, max=1.0, subtype='FACTOR')
+    status: StringProperty(default="")
+    installing: BoolProperty(default=False)
+    install_status: StringProperty(default="")
+
+
+CLASSES = [RefitEdit, RefitBoneSlot, RefitResult, RefitObjectSettings, RefitSceneSettings, RefitJobState]
+
+#: (owner type, attribute, property) registered after the classes.
+POINTERS = [
+    (bpy.types.Object, "refit", lambda: PointerProperty(type=RefitObjectSettings)),
+    (bpy.types.Scene, "refit", lambda: PointerProperty(type=RefitSceneSettings)),
+    (bpy.types.WindowManager, "refit_job", lambda: PointerProperty(type=RefitJobState)),
+]
+
+
+def register_pointers() -> None:
+    for owner, attr, prop in POINTERS:
+        setattr(owner, attr, prop())
+
+
+def unregister_pointers() -> None:
+    for owner, attr, _ in POINTERS:
+        delattr(owner, attr)
