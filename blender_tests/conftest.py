@@ -197,6 +197,61 @@ def import_bvh(path: Path):
 
 
 # ---------------------------------------------------------------------------------------------
+# The editing engine's stand-in
+
+RIGHT_ARM = ("right_elbow", "right_wrist", "right_index1", "right_ring1")
+
+
+def snapshot(obj):
+    """The file's actions and the object's assigned action: what a failed request must not change."""
+    import bpy
+
+    return sorted(bpy.data.actions.keys()), obj.animation_data.action if obj and obj.animation_data else None
+
+
+class StandInEngine:
+    """Test double for core.engine: swings the right arm up about the shoulder inside each edit."""
+
+    def __init__(self, refit, angle: float = 0.35):
+        from importlib import import_module
+
+        self.kp = import_module(refit.package.__name__ + ".core.keypoints")
+        self.angle = angle
+        self.calls = []
+
+    def default_editor(self):
+        return self
+
+    def edit(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, progress=None):
+        if progress is not None:
+            progress(0.5)
+        return self.edit_keypoints(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance)
+
+    def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0):
+        self.calls.append(dict(shape=joints.shape, dtype=joints.dtype, fps=fps, edits=list(edits),
+                               seed=seed, sampler=sampler, guidance=guidance))
+        out = joints.copy()
+        c, s = np.cos(self.angle), np.sin(self.angle)
+        turn = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)  # the right arm (-X) goes up
+        idx = [self.kp.KEYPOINT_INDEX[n] for n in RIGHT_ARM]
+        pivot = self.kp.KEYPOINT_INDEX["right_shoulder"]
+        for first, last, _text in edits:
+            span = slice(first, last + 1)
+            rel = joints[span][:, idx] - joints[span][:, pivot:pivot + 1]
+            out[span, idx] = joints[span][:, pivot:pivot + 1] + rel @ turn.T
+        return out
+
+
+@pytest.fixture
+def stand_in_engine(refit, monkeypatch):
+    engine = StandInEngine(refit)
+    monkeypatch.setitem(sys.modules, refit.package.__name__ + ".core.engine", engine)
+    # `from .core import engine` reads the package attribute first: swap that too.
+    monkeypatch.setattr(sys.modules[refit.package.__name__ + ".core"], "engine", engine, raising=False)
+    return engine
+
+
+# ---------------------------------------------------------------------------------------------
 # Reading results back
 
 

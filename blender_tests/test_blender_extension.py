@@ -19,6 +19,9 @@ def test_zip_holds_only_what_runs(extension_zip):
     assert "__init__.py" in names and "blender_manifest.toml" in names
     assert "refit_addon/api.py" in names and "refit_addon/ui/ops.py" in names
     assert "refit_addon/core/posefit.py" in names
+    for weights in (ROOT / "refit_addon" / "weights").glob("*"):  # shipped checkpoints travel along
+        if weights.is_file():
+            assert f"refit_addon/weights/{weights.name}" in names
     for name in names:
         assert not name.startswith(("blender_tests/", "scripts/", "docs/", ".")), name
         assert "__pycache__" not in name and not name.endswith(".pyc"), name
@@ -31,6 +34,12 @@ def test_manifest_versions():
     assert manifest["blender_version_max"] == "5.1.0"  # exclusive: admits 5.0.x
     assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
     assert set(manifest["permissions"]) == {"files", "network"}
+
+
+def test_engine_requirements_match_requirements_txt(refit):
+    lines = {ln.split("#")[0].strip() for ln in (ROOT / "requirements.txt").read_text().splitlines()}
+    assert set(refit.deps.ENGINE_REQUIREMENTS) <= lines
+    assert set(refit.deps.EDIT_MODULES.values()) <= set(refit.deps.ENGINE_REQUIREMENTS)
 
 
 def test_installed_and_enabled(refit):
@@ -98,21 +107,26 @@ def test_registers_and_reports_without_torch(extension_zip, tmp_path):
     assert "packages are missing: torch==2.13.0" in error and "Install Dependencies" in error
 
 
+def _tiny_wheel(folder) -> str:
+    """A one-module wheel written by hand (no build backend needed, installs offline)."""
+    path = folder / "refit_probe_pkg-1.0-py3-none-any.whl"
+    dist = "refit_probe_pkg-1.0.dist-info"
+    files = {
+        "refit_probe_pkg/__init__.py": "VALUE = 42\n",
+        f"{dist}/METADATA": "Metadata-Version: 2.1\nName: refit-probe-pkg\nVersion: 1.0\n",
+        f"{dist}/WHEEL": "Wheel-Version: 1.0\nGenerator: hand\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
+    }
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, text in files.items():
+            zf.writestr(name, text)
+        zf.writestr(f"{dist}/RECORD", "".join(f"{n},,\n" for n in files) + f"{dist}/RECORD,,\n")
+    return str(path)
+
+
 def test_installer_runs_pip_into_a_target_folder(refit, tmp_path):
-    """The installer machinery (subprocess pip --target, then sys.path) on a local package."""
-    pkg = tmp_path / "src"
-    (pkg / "refit_probe_pkg").mkdir(parents=True)
-    (pkg / "refit_probe_pkg" / "__init__.py").write_text("VALUE = 42\n")
-    (pkg / "pyproject.toml").write_text(textwrap.dedent("""
-        [build-system]
-        requires = ["setuptools"]
-        build-backend = "setuptools.build_meta"
-        [project]
-        name = "refit-probe-pkg"
-        version = "1.0"
-    """))
+    """The installer machinery (pip --target in a subprocess, then sys.path) on a local wheel."""
     target = tmp_path / "deps"
-    installer = refit.deps.Installer(str(target), [str(pkg)], extra_args=["--no-index", "--no-build-isolation"])
+    installer = refit.deps.Installer(str(target), [_tiny_wheel(tmp_path)], extra_args=["--no-index"])
     assert installer.start().wait(timeout=180) == 0, "\n".join(installer.lines)
     assert installer.status == "Dependencies installed"
     refit.deps.add_to_path(str(target))
@@ -130,3 +144,49 @@ def test_external_python_must_match_blender(refit, tmp_path):
     assert python.version == sys.version_info[:2] and python.site_packages
     with pytest.raises(ValueError, match="no Python interpreter"):
         refit.deps.inspect_python(str(tmp_path / "nope"))
+
+
+def test_use_external_python_operator(refit, tmp_path):
+    import bpy
+
+    prefs = bpy.context.preferences.addons[EXTENSION_MODULE].preferences
+    try:
+        assert bpy.ops.refit.use_external_python(executable=sys.executable) == {'FINISHED'}
+        assert prefs.external_status.startswith("Using") and prefs.external_status.endswith("Python 3.11")
+        with pytest.raises(RuntimeError, match="no Python interpreter"):
+            bpy.ops.refit.use_external_python(executable=str(tmp_path / "python"))
+    finally:
+        prefs.external_python = prefs.external_status = ""
+
+
+def test_install_operator_modal_polls_pip(refit, tmp_path):
+    """Install Dependencies' modal path (run by hand: headless Blender has no event loop)."""
+    import time
+    import types
+
+    import bpy
+
+    methods = {k: v for k, v in vars(refit.ops.REFIT_OT_install_dependencies).items() if callable(v)}
+    op = type("Install", (), methods)()
+    op.reports = []
+    op.report = lambda kind, msg: op.reports.append((set(kind), msg))
+    wm = bpy.context.window_manager
+    context = types.SimpleNamespace(window_manager=types.SimpleNamespace(
+        refit_job=wm.refit_job, windows=[], event_timer_remove=lambda timer: None))
+    target = tmp_path / "deps"
+    op._install = refit.deps.Installer(str(target), [_tiny_wheel(tmp_path)], extra_args=["--no-index"]).start()
+    op._timer = object()
+    wm.refit_job.installing = True
+    deadline = time.monotonic() + 180
+    result = {'PASS_THROUGH'}
+    while result == {'PASS_THROUGH'} and time.monotonic() < deadline:
+        time.sleep(0.2)
+        result = op.modal(context, types.SimpleNamespace(type='TIMER', value='NOTHING'))
+    try:
+        assert result == {'FINISHED'}, op.reports
+        assert not wm.refit_job.installing and wm.refit_job.install_status == "Dependencies installed"
+        assert str(target) in sys.path
+    finally:
+        if str(target) in sys.path:
+            sys.path.remove(str(target))
+        wm.refit_job.install_status = ""

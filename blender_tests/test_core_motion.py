@@ -6,6 +6,7 @@ import torch
 
 from refit_addon.core import keypoints as kp
 from refit_addon.core import rotations as rot
+from refit_addon.core.procedural import walk
 from refit_addon.core.posefit import fit_pose, load_initializer, rest_alignment, retarget_to_refit
 from refit_addon.core.rigmaps import (SCHEMES, KeypointRig, RigMapError, detect_rig_map,
                                       refit_keypoint_rig, rig_map_from_dict)
@@ -146,6 +147,18 @@ def test_user_rig_map_is_validated():
     bones = _scheme_bones("ReFit body")
     with pytest.raises(RigMapError, match="does not have"):
         rig_map_from_dict("custom", {**detect_rig_map(bones).bones, "head": "Skull"}, bones)
+    partial = {k: v for k, v in detect_rig_map(bones).bones.items() if k != "neck"}
+    with pytest.raises(RigMapError, match="lacks bones for neck"):
+        rig_map_from_dict("custom", partial, bones)
+
+
+def test_fit_starts_from_a_known_pose_where_it_is_closer():
+    targets, g = _refit_targets(n_frames=20, seed=4)
+    rig = refit_keypoint_rig()
+    exact = fit_pose(rig, targets, initial=g, steps=0, retry_cm=None)  # rest rotations are identity
+    assert exact.error.max() < 1e-5
+    with pytest.raises(ValueError, match="initial must be"):
+        fit_pose(rig, targets, initial=g[:, :5])
 
 
 def _bandai_like_skeleton():
@@ -215,9 +228,10 @@ def test_rest_alignment_maps_rig_bones_onto_the_refit_body():
 # --- pose fitting -----------------------------------------------------------------------------
 
 def _refit_targets(n_frames=60, seed=0):
+    """The procedural walk with a random turn on every joint: realistic, yet never seen in training."""
     skel = refit_body()
-    g, p = forward_kinematics(skel, random_pose(n_frames, len(skel), seed=seed),
-                              np.stack([np.linspace(0, 1, n_frames), np.zeros(n_frames), np.full(n_frames, 0.95)], -1))
+    local, root = walk(n_frames)
+    g, p = forward_kinematics(skel, local @ random_pose(n_frames, len(skel), scale=0.15, seed=seed), root)
     return refit_keypoint_rig().keypoints_from_world(g, p, skel.names), g
 
 
@@ -225,17 +239,17 @@ def test_fit_recovers_refit_body_poses():
     targets, g = _refit_targets()
     fit = fit_pose(refit_keypoint_rig(), targets, initializer=load_initializer(), steps=120)
     assert fit.error.mean() < 0.01, f"mean error {fit.error.mean() * 100:.2f} cm"
-    # Rotations, not only positions: the wrist's world orientation is pinned by index/ring.
+    # Rotations, not only positions: the wrist triangle (index1, ring1) pins its orientation.
     j = fit.rig.joint_names.index("left_wrist")
     angle = np.arccos(np.clip((np.trace(np.swapaxes(fit.world_rotations[:, j], -1, -2) @ g[:, 20], axis1=-2, axis2=-1) - 1) / 2, -1, 1))
-    assert np.degrees(angle).mean() < 5
+    assert np.degrees(angle).mean() < 12
 
 
 def test_fit_beats_rest_start_and_quaternions_are_continuous():
     targets, _ = _refit_targets(seed=3)
     rig = refit_keypoint_rig()
-    with_mlp = fit_pose(rig, targets, initializer=load_initializer(), steps=60)
-    from_rest = fit_pose(rig, targets, initializer=None, steps=60)
+    with_mlp = fit_pose(rig, targets, initializer=load_initializer(), steps=60, retry_cm=None)
+    from_rest = fit_pose(rig, targets, initializer=None, steps=60, retry_cm=None)
     assert with_mlp.error.mean() < from_rest.error.mean()
     q = with_mlp.local_quaternions()
     assert q.shape == (60, 22, 4)

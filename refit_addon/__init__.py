@@ -35,12 +35,9 @@ def _activate_dependencies() -> None:
     prefs = addon.preferences if addon else None
     if prefs is not None and prefs.external_python:
         try:
-            python = deps.inspect_python(bpy.path.abspath(prefs.external_python))
+            prefs.external_status = deps.use_external_python(bpy.path.abspath(prefs.external_python)).describe()
         except ValueError as err:
             prefs.external_status = str(err)
-        else:
-            deps.add_to_path(*python.site_packages)
-            prefs.external_status = f"Using {len(python.site_packages)} folder(s) of Python {python.version[0]}.{python.version[1]}"
 
 
 def register() -> None:

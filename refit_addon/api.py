@@ -25,7 +25,7 @@ import json
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import bpy
 import numpy as np
@@ -125,13 +125,17 @@ def detect_rig(obj, bone_map=None):
     Raises RigMapError (a ValueError) naming the missing bones.
     """
     require(edit=False)
-    from .core.rigmaps import RigMap, detect_rig_map, rig_map_from_dict, validate_rig_map
+    from .core.rigmaps import REQUIRED, RigMap, RigMapError, detect_rig_map, rig_map_from_dict, validate_rig_map
 
     names = [b.name for b in obj.pose.bones]
     if bone_map is None:
         return detect_rig_map(names)
     if isinstance(bone_map, RigMap):
         return validate_rig_map(bone_map, names)
+    lacking = [n for n in REQUIRED if not bone_map.get(n)]
+    if lacking:
+        raise RigMapError("the rig map has no bone for " + ", ".join(lacking)
+                          + ": pick them in the ReFit panel's Rig Map")
     return rig_map_from_dict("Custom", bone_map, names)
 
 
@@ -157,6 +161,7 @@ def _single_threaded_torch():
 
 
 def _engine():
+    """The editing engine module; MissingDependencyError when it or its packages are absent."""
     try:
         from .core import engine
     except ModuleNotFoundError as err:
@@ -166,6 +171,14 @@ def _engine():
         raise MissingDependencyError(f"the editing engine needs {err.name!r}: install ReFit's "
                                      "dependencies from its preferences") from err
     return engine
+
+
+def _editor(engine):
+    """The engine's loaded model (loaded once per process; slow the first time)."""
+    try:
+        return engine.default_editor()
+    except FileNotFoundError as err:
+        raise MissingDependencyError(f"the editing engine is not installed/trained: {err}") from err
 
 
 class EditJob:
@@ -220,13 +233,15 @@ class EditJob:
         targets = self.keypoints
         written = self.edit_mask() if self.edits else np.ones(len(self.frames), dtype=bool)
         if self.edits:
-            engine = _engine()
+            self._step(0.02, "Loading the editing model")
+            editor = _editor(_engine())
             self._step(0.1, "Editing the motion")
             start = time.perf_counter()
             f0 = int(self.frames[0])
             spans = [(e.first - f0, e.last - f0, e.text) for e in self.edits]
-            edited = engine.edit_keypoints((targets * self.unit_scale).astype(np.float32), self.fps, spans,
-                                           **self.engine_options)
+            edited = editor.edit((targets * self.unit_scale).astype(np.float32), self.fps, spans,
+                                 progress=lambda done: self._step(0.1 + 0.5 * done, "Editing the motion"),
+                                 **self.engine_options)
             targets = np.asarray(edited, dtype=np.float64) / self.unit_scale
             if targets.shape != self.keypoints.shape:
                 raise RuntimeError(f"the engine returned keypoints of shape {targets.shape}, "
@@ -239,16 +254,18 @@ class EditJob:
             near[max(0, i - FIT_MARGIN):i + FIT_MARGIN + 1] = True
         fit_frames = np.flatnonzero(near)
         initializer = _load_initializer()
+        # The source pose starts the fit wherever it is closer than the initializer's guess.
+        index = {b: i for i, b in enumerate(self.motion.bone_names)}
+        sel = [index[b] for b in self.rig.bone_names]
+        world_rotations = self.motion.world_rotations()[:, sel]
+        source_deltas = world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2)
         with _single_threaded_torch():
-            fit = fit_pose(self.rig, targets[fit_frames], initializer=initializer,
+            fit = fit_pose(self.rig, targets[fit_frames], initializer=initializer, initial=source_deltas,
                            steps=FIT_STEPS[initializer is not None])
         self.timings["fit_s"] = time.perf_counter() - start
         self._step(0.95, "Writing keys")
 
         # Frames the fit did not cover keep the source pose (they are not written anyway).
-        index = {b: i for i, b in enumerate(self.motion.bone_names)}
-        sel = [index[b] for b in self.rig.bone_names]
-        world_rotations = self.motion.world_rotations()[:, sel]
         root = self.motion.world_heads()[:, sel[0]].copy()
         world_rotations[fit_frames] = fit.world_rotations
         root[fit_frames] = fit.root
@@ -270,6 +287,9 @@ class EditJob:
         start = time.perf_counter()
         track = PoseTrack(self.rig.bone_names, world_rotations, self.rig.bone_names[0], root)
         action = write_action(obj, self.motion, source, track, ~written, slot_id=self.slot_id)
+        # An ID pointer is a user: the source stays in the file as long as its result does,
+        # without touching the source itself (an unassigned action with no users is not saved).
+        action["refit_source"] = source
         action["refit"] = json.dumps({
             "source": source.name,
             "edits": [[e.first, e.last, e.text] for e in self.edits],
@@ -304,11 +324,11 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
     from .core.rigmaps import KeypointRig
 
     rig_map = detect_rig(obj, bone_map)
-    check_bones(obj, rig_map.bones.values())
     scene = scene or bpy.context.scene
     start = time.perf_counter()
     motion = sample_motion(obj, np.arange(span[0], span[1] + 1), scene=scene, action=action)
     read_s = time.perf_counter() - start
+    check_bones(obj, motion, rig_map.bones.values())
     rest_rot, rest_pos = motion.rest_world()
     rig = KeypointRig.from_rest(rig_map, motion.bone_names, rest_rot, rest_pos)
     keypoints = rig.keypoints_from_world(motion.world_rotations(), motion.world_heads(), motion.bone_names)
@@ -325,7 +345,8 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
     if guidance is not None:
         options["guidance"] = float(guidance)
     fps = scene.render.fps / scene.render.fps_base
-    slot_id = compat.slot_identifier(obj) if obj.animation_data.action == action else None
+    anim = obj.animation_data
+    slot_id = compat.slot_identifier(obj) if anim is not None and anim.action == action else None
     if compat.SLOTTED and slot_id is None:
         slot_id = next((s.identifier for s in action.slots if s.target_id_type == 'OBJECT'), None)
     return EditJob(obj=obj, action=action, motion=motion, rig=rig, keypoints=keypoints, edits=edits, fps=fps,

@@ -13,6 +13,7 @@ sampler run (DDIM 10/20 steps, DDPM 100), plus the coordinator's gradient (batch
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -49,6 +50,36 @@ def timed(fn, min_iters: int, min_seconds: float, warmup: int = 2) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+class OtherLoad:
+    """CPU time that other processes took while a measurement ran, in cores (Linux only).
+
+    The figures are only worth reporting when this stays near 0: with another process on the
+    2 cores, two OpenMP threads spin and wait for each other and a run can be 10x slower.
+    """
+
+    def __enter__(self):
+        self.busy, self.own, self.wall = _busy_seconds(), time.process_time(), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        busy = _busy_seconds()
+        wall = time.perf_counter() - self.wall
+        self.cores = None if busy is None else max(0.0, busy - self.busy - (time.process_time() - self.own)) / wall
+
+    def __str__(self):
+        return "n/a" if self.cores is None else f"{self.cores:.2f}"
+
+
+def _busy_seconds() -> float | None:
+    try:
+        with open("/proc/stat") as f:
+            ticks = [int(v) for v in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    idle = ticks[3] + ticks[4]  # idle + iowait
+    return (sum(ticks) - idle) / os.sysconf("SC_CLK_TCK")
 
 
 def inputs(config: DenoiserConfig, B: int, W: int):
@@ -126,7 +157,7 @@ def main():
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--iters", type=int, default=5, help="timed training steps, at least")
-    parser.add_argument("--seconds", type=float, default=5.0, help="per measurement, at least")
+    parser.add_argument("--seconds", type=float, default=2.0, help="per measurement, at least")
     parser.add_argument("--paper", action="store_true", help="also the paper's size (slow)")
     parser.add_argument("--no-sampling", action="store_true")
     args = parser.parse_args()
@@ -138,18 +169,22 @@ def main():
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
           f"batch {args.batch}, W={args.frames}")
 
-    print(f"\n{'training':34s} {'params':>8s} {'fwd+bwd win/s':>14s} {'+AdamW win/s':>13s}")
+    print(f"\n{'training':34s} {'params':>8s} {'fwd+bwd win/s':>14s} {'+AdamW win/s':>13s}"
+          f" {'others (cores)':>15s}")
     for name, config in configs.items():
         n_params = sum(p.numel() for p in MotionDenoiser(config).parameters())
-        fb, step = bench_training(config, args.batch, args.frames, args.iters, args.seconds)
-        print(f"{name:34s} {n_params / 1e6:7.2f}M {fb:14.0f} {step:13.0f}", flush=True)
+        with OtherLoad() as load:
+            fb, step = bench_training(config, args.batch, args.frames, args.iters, args.seconds)
+        print(f"{name:34s} {n_params / 1e6:7.2f}M {fb:14.0f} {step:13.0f} {load!s:>15s}", flush=True)
 
     if args.no_sampling:
         return
     print(f"\nsampling one window (guidance w=3, {NEW_FRAMES} new frames a window)")
     for name, config in configs.items():
-        print(name)
-        for what, seconds in bench_sampling(config, args.frames, args.seconds).items():
+        with OtherLoad() as load:
+            results = bench_sampling(config, args.frames, args.seconds)
+        print(f"{name}  (others: {load} cores)")
+        for what, seconds in results.items():
             rate = (f"{NEW_FRAMES / seconds:8.1f} new frames/s" if what.startswith("window")
                     else f"{1 / seconds:8.0f} calls/s")
             print(f"  {what:28s} {seconds * 1e3:9.2f} ms  {rate}", flush=True)

@@ -4,8 +4,9 @@ For each clip, two targets:
 - the ReFit body: the clip's poses retargeted onto it (posefit.retarget_to_refit), so the
   target is reachable and the figure measures the fitter, not a proportion mismatch;
 - the clip's own skeleton (Bandai / CMU iClone BVH), keypoints straight from its FK.
-Each is fitted with the shipped initializer + 120 Adam steps, and with the baseline: Adam
-alone from the rest pose, same steps. Segments of 300 frames at the clip's own rate.
+Each is fitted with the shipped initializer + 120 Adam steps (with and without the retries
+of badly fitted frames), and with the baseline: Adam alone from the rest pose, same steps,
+no retries. Segments of 300 frames at the clip's own rate.
 
     python scripts/benchmark_posefit.py --data ../shared/data --clips 12
 """
@@ -56,8 +57,10 @@ def main(argv=None) -> int:
         deltas = torch.from_numpy(retarget_to_refit(rig, rot, motion.skeleton.names))
         on_refit = refit.keypoints_from_deltas(deltas, torch.from_numpy(own[:, 0])).numpy()
         for body, target_rig, target in (("ReFit body", refit, on_refit), (info.dataset, rig, own)):
-            for method, init in (("MLP + Adam", initializer), ("Adam from rest (baseline)", None)):
-                fit = fit_pose(target_rig, target, initializer=init, steps=args.steps)
+            for method, init, retry in (("MLP + Adam (+ retries)", initializer, 3.0),
+                                        ("MLP + Adam, no retries", initializer, None),
+                                        ("Adam from rest (baseline)", None, None)):
+                fit = fit_pose(target_rig, target, initializer=init, steps=args.steps, retry_cm=retry)
                 rows.setdefault((body, method), []).append(
                     (fit.error.mean() * 100, fit.error.max() * 100, fit.seconds, len(target)))
         print(f"  {info.name}: {len(own)} frames", flush=True)

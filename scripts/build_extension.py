@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import glob
 import importlib.util
-import os
 import subprocess
 import sys
 import tomllib

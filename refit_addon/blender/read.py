@@ -5,10 +5,11 @@ One pass over the frames fills plain arrays (``ArmatureMotion``); everything dow
 
 - pose bone matrices and channel values come out with ``foreach_get`` (one call per frame
   and property, no Python loop over bones);
-- meshes deformed by the armature have their Armature modifiers switched off in the
-  viewport while sampling, so ``frame_set`` does not re-skin them every frame.
+- meshes deformed by the armature are disabled in viewports while sampling, so
+  ``frame_set`` does not skin them (or run their other modifiers) every frame: with a 32k
+  vertex skinned, subdivided mesh, 6 ms a frame becomes 0.1 ms.
 
-The scene's current frame, the object's assigned action and every modifier flag are put
+The scene's current frame, the object's assigned action and every visibility flag are put
 back as they were, whatever happens.
 """
 
@@ -67,33 +68,30 @@ def _normalized(m: np.ndarray) -> np.ndarray:
 
 
 def deforming_meshes(obj) -> list:
-    """Objects whose Armature modifiers use ``obj``, with those modifiers: [(object, modifier)]."""
-    out = []
-    for other in bpy.data.objects:
-        for mod in getattr(other, "modifiers", ()):
-            if mod.type == 'ARMATURE' and mod.object == obj:
-                out.append((other, mod))
-    return out
+    """Objects deformed by ``obj`` through an Armature modifier that none of its bones depend on."""
+    targets = {getattr(c, "target", None) for pb in obj.pose.bones for c in pb.constraints}
+    return [other for other in bpy.data.objects if other not in targets and any(
+        mod.type == 'ARMATURE' and mod.object == obj for mod in getattr(other, "modifiers", ()))]
 
 
 @contextlib.contextmanager
 def sampling_state(obj, scene, action=None):
-    """Switch off skinning of ``obj``'s meshes, optionally assign ``action``; restore all on exit."""
+    """Leave ``obj``'s skinned meshes out of evaluation, optionally assign ``action``; restore all on exit."""
     frame, subframe = scene.frame_current, scene.frame_subframe
-    skins = [(mod, mod.show_viewport) for _, mod in deforming_meshes(obj)]
+    meshes = [(mesh, mesh.hide_viewport) for mesh in deforming_meshes(obj)]
     anim = obj.animation_data
     previous = (anim.action, compat.slot_identifier(obj)) if anim else None
     try:
-        for mod, _ in skins:
-            mod.show_viewport = False
+        for mesh, _ in meshes:
+            mesh.hide_viewport = True  # disabled in viewports: not evaluated at all
         if action is not None and (anim is None or anim.action != action):
             compat.assign_action(obj, action, previous[1] if previous else None)
         yield
     finally:
         if action is not None and previous is not None and obj.animation_data.action != previous[0]:
             compat.assign_action(obj, previous[0], previous[1])
-        for mod, shown in skins:
-            mod.show_viewport = shown
+        for mesh, hidden in meshes:
+            mesh.hide_viewport = hidden
         scene.frame_set(frame, subframe=subframe)
 
 

@@ -59,18 +59,25 @@ def refit_action_name(source_name: str) -> str:
     return _REFIT_NAME.sub("", source_name) + REFIT_SUFFIX
 
 
-def check_bones(obj, bone_names) -> None:
-    """Raise ValueError if a mapped bone does not inherit the way ``solve_bases`` assumes."""
+def check_bones(obj, motion: ArmatureMotion, bone_names) -> None:
+    """Raise ValueError if a mapped bone does not inherit the way ``solve_bases`` assumes.
+
+    Inherit Rotation and Local Location are needed; an Inherit Scale other than Full only
+    matters (and is refused) under a parent that is scaled somewhere in the motion.
+    """
+    index = {name: i for i, name in enumerate(motion.bone_names)}
+    scale = np.linalg.norm(motion.pose_matrices[..., :3, :3], axis=-2)      # (T, B, 3)
     bad = []
     for name in bone_names:
         bone = obj.data.bones[name]
-        if not bone.use_inherit_rotation or not bone.use_local_location:
-            bad.append(name)
-        elif bone.inherit_scale not in ('FULL', 'NONE_LEGACY'):
+        parent = motion.parents[index[name]]
+        scaled = parent >= 0 and not np.allclose(scale[:, parent], 1.0, atol=1e-4)
+        if not bone.use_inherit_rotation or not bone.use_local_location or (
+                scaled and bone.inherit_scale != 'FULL'):
             bad.append(name)
     if bad:
-        raise ValueError("ReFit needs mapped bones to inherit rotation and scale and use local location; "
-                         "change Bone Properties > Relations for: " + ", ".join(bad))
+        raise ValueError("ReFit needs mapped bones to inherit rotation (and scale, under a scaled parent) and "
+                         "use local location; change Bone Properties > Relations for: " + ", ".join(bad))
 
 
 def _inv(m: np.ndarray) -> np.ndarray:
@@ -85,7 +92,6 @@ def _orthonormal(m: np.ndarray) -> np.ndarray:
 
 def solve_bases(motion: ArmatureMotion, track: PoseTrack) -> dict[str, BoneBasis]:
     """Local basis rotation (and the root's location) of each mapped bone at every sampled frame."""
-    index = {name: i for i, name in enumerate(motion.bone_names)}
     mapped = {name: j for j, name in enumerate(track.bone_names)}
     src = motion.pose_matrices                                       # (T, B, 4, 4)
     rest = motion.rest_matrices                                      # (B, 4, 4)
@@ -265,17 +271,10 @@ def _new_keys(frames: np.ndarray, values: np.ndarray) -> dict[str, np.ndarray]:
 
 def edited_spans(frames: np.ndarray, keep: np.ndarray) -> list[tuple[int, int]]:
     """Contiguous runs of edited (not kept) frames as inclusive (first, last) scene frames."""
-    spans, start = [], None
-    for f, k in zip(frames, keep):
-        if not k and start is None:
-            start = f
-        if k and start is not None:
-            spans.append((int(start), int(prev)))
-            start = None
-        prev = f
-    if start is not None:
-        spans.append((int(start), int(frames[-1])))
-    return spans
+    edited = np.concatenate([[False], ~np.asarray(keep, dtype=bool), [False]]).astype(np.int8)
+    starts = np.flatnonzero(np.diff(edited) == 1)          # first edited index of each run
+    ends = np.flatnonzero(np.diff(edited) == -1) - 1       # last edited index of each run
+    return [(int(frames[a]), int(frames[b])) for a, b in zip(starts, ends)]
 
 
 def _merge_keys(old: dict[str, np.ndarray], frames: np.ndarray, values: np.ndarray,

@@ -190,18 +190,11 @@ def initial_deltas(rig: KeypointRig, targets: torch.Tensor, initializer: PoseIni
     return d_refit.to(targets.dtype)[:, cols] @ align
 
 
-def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitializer | None = None,
-             steps: int = 120, lr: float = 0.01, smoothness: float = 1.0) -> PoseFit:
-    """Fit rig rotations and root position to target keypoints (T, 28, 3), Blender world, metres."""
-    start = time.perf_counter()
-    target = torch.as_tensor(np.asarray(targets), dtype=torch.float32)
-    if target.ndim != 3 or target.shape[1:] != (kp.NUM_KEYPOINTS, 3):
-        raise ValueError(f"targets must be (frames, 28, 3), got {tuple(target.shape)}")
-    if not torch.isfinite(target).all():
-        raise ValueError("targets contain NaN or infinite values")
-    base = initial_deltas(rig, target, initializer).float()
+def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: torch.Tensor,
+            steps: int, lr: float, smoothness: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Adam on a per-joint axis-angle correction of ``base`` and on the root; -> deltas, root, error."""
     correction = torch.zeros(base.shape[:2] + (3,), requires_grad=True)
-    root = target[:, 0].clone().requires_grad_(True)
+    root = root.clone().requires_grad_(True)
     optimizer = torch.optim.Adam([correction, root], lr=lr)
     for _ in range(steps):
         optimizer.zero_grad(set_to_none=True)
@@ -215,7 +208,55 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
         optimizer.step()
     with torch.no_grad():
         deltas = axis_angle_to_matrix(correction) @ base
+        error = (rig.keypoints_from_deltas(deltas, root) - target).norm(dim=-1)
+    return deltas, root.detach(), error
+
+
+def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitializer | None = None,
+             initial: np.ndarray | None = None, steps: int = 120, lr: float = 0.01, smoothness: float = 1.0,
+             retry_cm: float | None = 3.0) -> PoseFit:
+    """Fit rig rotations and root position to target keypoints (T, 28, 3), Blender world, metres.
+
+    ``initial`` (T, J, 3, 3): world deltas of a known nearby pose (the source motion, when
+    re-fitting an edit); each frame starts from it or from the initializer, whichever is closer.
+
+    Frames still off by more than ``retry_cm`` after the batch fit (an initializer guess in the
+    wrong basin, e.g. a ballet kick unlike any training pose) are fitted again with twice the
+    steps, from where they are and from the nearest good frame's solution; the best is kept.
+    ``retry_cm=None`` turns that off (the plain batch fit).
+    """
+    start = time.perf_counter()
+    target = torch.as_tensor(np.asarray(targets), dtype=torch.float32)
+    if target.ndim != 3 or target.shape[1:] != (kp.NUM_KEYPOINTS, 3):
+        raise ValueError(f"targets must be (frames, 28, 3), got {tuple(target.shape)}")
+    if not torch.isfinite(target).all():
+        raise ValueError("targets contain NaN or infinite values")
+    base = initial_deltas(rig, target, initializer).float()
+    if initial is not None:
+        known = torch.as_tensor(np.asarray(initial), dtype=torch.float32)
+        if known.shape != base.shape:
+            raise ValueError(f"initial must be (frames, {rig.num_joints}, 3, 3), got {tuple(known.shape)}")
+        with torch.no_grad():
+            def start_error(d):
+                return (rig.keypoints_from_deltas(d, target[:, 0]) - target).norm(dim=-1).mean(-1)
+            closer = start_error(known) < start_error(base)
+        base = torch.where(closer[:, None, None, None], known, base)
+    deltas, root, error = _refine(rig, target, base, target[:, 0], steps, lr, smoothness)
+    for _ in range(2 if retry_cm else 0):
+        worst = error.max(dim=1).values
+        bad = torch.nonzero(worst > retry_cm / 100).flatten()
+        good = torch.nonzero(worst <= retry_cm / 100).flatten()
+        if len(bad) == 0:
+            break
+        inits = [deltas[bad]]
+        if len(good):
+            inits.append(deltas[good[(bad[:, None] - good[None, :]).abs().argmin(dim=1)]])
+        for init in inits:
+            d2, r2, e2 = _refine(rig, target[bad], init, root[bad], 2 * steps, lr, 0.0)
+            better = e2.max(dim=1).values < error[bad].max(dim=1).values
+            idx = bad[better]
+            deltas[idx], root[idx], error[idx] = d2[better], r2[better], e2[better]
+    with torch.no_grad():
         fitted = rig.keypoints_from_deltas(deltas, root)
-        error = (fitted - target).norm(dim=-1)
-    return PoseFit(rig, deltas.double().numpy(), root.detach().double().numpy(), fitted.numpy(),
+    return PoseFit(rig, deltas.double().numpy(), root.double().numpy(), fitted.numpy(),
                    error.numpy(), time.perf_counter() - start)

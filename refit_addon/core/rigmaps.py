@@ -167,7 +167,8 @@ def validate_rig_map(rig_map: RigMap, bone_names: Iterable[str]) -> RigMap:
         raise RigMapError("unknown keypoint names in the rig map: " + ", ".join(bad_keys))
     missing = [n for n in REQUIRED if n not in rig_map.bones]
     if missing:
-        expected = ", ".join(f"{n} ({'/'.join(SCHEMES[rig_map.scheme].get(n, ('?',)))})" for n in missing)
+        names = SCHEMES.get(rig_map.scheme, {})
+        expected = ", ".join(f"{n} ({'/'.join(names[n])})" if n in names else n for n in missing)
         raise RigMapError(
             f"cannot map this rig: closest naming scheme is {rig_map.scheme}, but it lacks bones for "
             f"{expected}. Rename those bones or set them in the rig map.")

@@ -86,7 +86,7 @@ def _dtw_batch(sources: list[np.ndarray], targets: list[np.ndarray]) -> list[np.
         tgt[p, : lt[p]] = targets[p]
     cost = ((src ** 2).sum(-1)[:, :, None] + (tgt ** 2).sum(-1)[:, None, :]
             - 2 * np.einsum("psf,ptf->pst", src, tgt))                      # (P, Ls, Lt) squared distances
-    cost[np.arange(max_t)[None, None, :] >= lt[:, None, None]] = np.inf
+    cost = np.where(np.arange(max_t)[None, None, :] >= lt[:, None, None], np.inf, cost).astype(np.float32)
 
     acc = np.full((n_pairs, max_t), np.inf, np.float32)
     acc[:, 0] = cost[:, 0, 0]

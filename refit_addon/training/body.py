@@ -5,7 +5,7 @@ pelvis position (..., 3); keypoints come from the core's forward kinematics
 (``KeypointRig.keypoints_from_deltas``). On top of that the generators need to:
 
 - give every sample its own limb proportions without building a rig per sample,
-- read a clip at fractional frame times (DTW-aligned style targets, time warps),
+- read clips at fractional frame times (DTW-aligned style targets, time warps),
 - turn a joint's whole subtree about an axis through the joint (MotionCutMix, adjustments).
 """
 
@@ -35,15 +35,6 @@ def _subtree_table() -> np.ndarray:
 
 
 SUBTREE = _subtree_table()
-#: (28,) the body joint each keypoint moves with: itself, or the carrier of an eye/finger.
-KEYPOINT_JOINT = np.array([kp.RIGID_EXTRAS.get(i, i) for i in range(kp.NUM_KEYPOINTS)])
-
-
-def subtree_keypoints(joint: int) -> np.ndarray:
-    """(28,) bool: the keypoints that turning ``joint``'s subtree moves (the joint itself stays)."""
-    moved = SUBTREE[joint][KEYPOINT_JOINT]
-    moved[joint] = False
-    return moved
 
 
 def keypoints(deltas: torch.Tensor, root: torch.Tensor, bone_scale: torch.Tensor | None = None) -> torch.Tensor:
@@ -85,30 +76,52 @@ def rescale_root(root: torch.Tensor, ratio: torch.Tensor) -> torch.Tensor:
     return (root - ground) * r + ground
 
 
-def frames_at(quats: torch.Tensor, roots: torch.Tensor, at: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """World deltas (..., 22, 3, 3) and pelvis (..., 3) at fractional rows ``at`` (...) of the
-    frame table (quats (N, 22, 4), roots (N, 3)); neighbours are blended by normalized lerp,
-    which between frames 0.1 s apart is slerp to well under a degree."""
-    i0 = at.floor().long().clamp(0, len(quats) - 1)
-    i1 = (i0 + 1).clamp(max=len(quats) - 1)
-    w = (at - i0).to(quats.dtype)[..., None]
-    q0, q1 = quats[i0], quats[i1]
-    q1 = torch.where((q0 * q1).sum(-1, keepdim=True) < 0, -q1, q1)
-    q = (1 - w[..., None]) * q0 + w[..., None] * q1
-    root = (1 - w) * roots[i0] + w * roots[i1]
-    return quaternion_to_matrix(q), root
+class FrameTable:
+    """All cached frames in memory, read at integer or fractional rows.
+
+    Integer rows (most reads) gather precomputed matrices; fractional rows blend the two
+    neighbouring quaternions by normalized lerp, which between frames 0.1 s apart is slerp
+    to well under a degree.
+    """
+
+    def __init__(self, quats: np.ndarray, roots: np.ndarray):
+        self.quats = torch.from_numpy(np.asarray(quats, np.float32))       # (N, 22, 4)
+        self.matrices = quaternion_to_matrix(self.quats)                   # (N, 22, 3, 3)
+        self.roots = torch.from_numpy(np.asarray(roots, np.float32))       # (N, 3)
+
+    def __call__(self, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """World deltas (..., 22, 3, 3) and pelvis (..., 3) at ``rows`` (...) of the table."""
+        rows = np.asarray(rows, np.float64)
+        i0 = np.clip(np.floor(rows).astype(np.int64), 0, len(self.quats) - 1)
+        if np.all(rows == i0):
+            index = torch.from_numpy(i0)
+            return self.matrices[index], self.roots[index]
+        i1 = torch.from_numpy(np.minimum(i0 + 1, len(self.quats) - 1))
+        w = torch.from_numpy((rows - i0).astype(np.float32))[..., None]
+        i0 = torch.from_numpy(i0)
+        q0, q1 = self.quats[i0], self.quats[i1]
+        q1 = torch.where((q0 * q1).sum(-1, keepdim=True) < 0, -q1, q1)
+        q = (1 - w[..., None]) * q0 + w[..., None] * q1
+        return quaternion_to_matrix(q), (1 - w) * self.roots[i0] + w * self.roots[i1]
+
+
+def turn_subtrees(deltas: torch.Tensor, joints, rotations: torch.Tensor) -> torch.Tensor:
+    """Deltas with ``rotations[..., k, :, :]`` applied to ``joints[k]`` and all its descendants.
+
+    Rotating a subtree's world deltas turns every point below the joint about the joint's
+    position (which depends only on its ancestors), so bone lengths cannot change. The
+    subtrees must be disjoint (both arms, both legs); all are turned in one product.
+    """
+    moved = np.concatenate([np.flatnonzero(SUBTREE[j]) for j in joints])
+    owner = np.concatenate([np.full(SUBTREE[j].sum(), k) for k, j in enumerate(joints)])
+    out = deltas.clone()
+    out[..., moved, :, :] = rotations[..., owner, :, :] @ deltas[..., moved, :, :]
+    return out
 
 
 def turn_subtree(deltas: torch.Tensor, joint: int, rotation: torch.Tensor) -> torch.Tensor:
-    """Deltas with ``rotation`` (..., 3, 3) applied to ``joint`` and all its descendants.
-
-    Rotating a subtree's world deltas turns every point below the joint about the joint's
-    position (which depends only on its ancestors), so bone lengths cannot change.
-    """
-    out = deltas.clone()
-    sub = np.flatnonzero(SUBTREE[joint])
-    out[..., sub, :, :] = rotation[..., None, :, :] @ deltas[..., sub, :, :]
-    return out
+    """``turn_subtrees`` for one joint and one rotation (..., 3, 3)."""
+    return turn_subtrees(deltas, (joint,), rotation[..., None, :, :])
 
 
 def axis_rotation(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 
+from .adjustments import KINDS
+
 #: Dataset style labels that mean the same thing in instructions.
 _STYLE_SYNONYMS = {"elderly": "old", "exhausted": "tired", "masculinity": "masculine"}
 
@@ -26,7 +28,7 @@ STYLE_WORDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "old": (("like an old person", "like an elderly person", "the way an old man would", "like a frail old person"),
             ("old", "elderly", "aged")),
     "proud": (("proudly", "with pride", "like a proud person", "with the chest out, proudly"),
-              ("proud", "self-satisfied")),
+              ("proud", "self-satisfied", "dignified")),
     "angry": (("angrily", "in an angry way", "like someone who is furious", "with anger"),
               ("angry", "furious", "aggressive")),
     "sad": (("sadly", "in a sad way", "like a depressed person", "dejectedly", "with a gloomy mood"),
@@ -38,7 +40,7 @@ STYLE_WORDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "childish": (("childishly", "like a child", "playfully", "in a playful, childlike way"),
                  ("childish", "playful", "childlike")),
     "feminine": (("in a feminine way", "femininely", "with a feminine style"),
-                 ("feminine", "more feminine")),
+                 ("feminine", "ladylike")),
     "masculine": (("in a masculine way", "with a masculine style", "in a manly way"),
                   ("masculine", "manly")),
     "active": (("energetically", "actively", "with lots of energy", "vigorously", "in a lively way"),
@@ -54,7 +56,7 @@ STYLE_WORDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
                 ("theatrical", "musical")),
     "chimpira": (("like a thug", "like a street punk", "in a thuggish way", "like a delinquent",
                   "with a swaggering thug attitude"),
-                 ("thuggish", "like a thug")),
+                 ("thuggish", "delinquent")),
 }
 NEUTRAL_HOW = ("normally", "in a neutral way", "without any particular style", "in a plain, ordinary way")
 
@@ -74,8 +76,8 @@ _GENERIC_VERBS = ("move", "do it")
 
 _STYLE_TEMPLATES = ("{verb} {how}", "{verb} {how} instead", "now {verb} {how}", "do the same motion {how}",
                     "perform it {how}", "same motion, but {how}", "redo this {how}")
-_ADJ_TEMPLATES = ("make it look {adj}", "make the motion {adj}", "change the style to {adj}",
-                  "make the movement look {adj}")
+_ADJ_TEMPLATES = ("make it look {adj}", "make the motion {adj}", "make the movement look {adj}",
+                  "the motion should look {adj}")
 _NEUTRAL_TEMPLATES = ("{verb} {how}", "just {verb} {how}", "do it {how}", "perform it {how}",
                       "remove the style", "make it look normal", "go back to a neutral style")
 _FROM_TEMPLATES = ("{verb} {how} instead of {how_from}", "stop looking {adj_from}",
@@ -135,7 +137,6 @@ _PART_TEMPLATES: dict[str, tuple[str, ...]] = {
     "walk-turn-left": ("walk and turn left", "walk in a curve to the left", "turn left while walking"),
     "walk-turn-right": ("walk and turn right", "walk in a curve to the right", "turn right while walking"),
 }
-PART_ACTIONS = tuple(_PART_TEMPLATES)
 
 
 def part_instructions(action: str, side: str) -> list[str]:
@@ -147,35 +148,40 @@ def part_instructions(action: str, side: str) -> list[str]:
 # ---------------------------------------------------------------------------------------------
 # Fine-grained adjustments
 
-def _amount_words(amount: float, options: tuple[float, ...], unit: str) -> tuple[str, ...]:
-    """Adverbs for an amount among its direction's options: small, middle or large, plus the number."""
+def _size(amount: float, options: tuple[float, ...]) -> str:
+    """"small", "middle" or "large" among the options of the same direction."""
     same_side = sorted(abs(a) for a in options if a * amount > 0)
+    if len(same_side) > 1 and abs(amount) == same_side[0]:
+        return "small"
+    if len(same_side) > 1 and abs(amount) == same_side[-1]:
+        return "large"
+    return "middle"
+
+
+def _amount_words(amount: float, options: tuple[float, ...], unit: str) -> tuple[str, ...]:
+    """Adverbs for an amount ("a bit", "", "a lot") plus the number where it has a unit."""
     size = abs(amount)
     number = {"deg": f"by {size:g} degrees", "m": f"by {size * 100:g} centimetres"}.get(unit)
-    words = (("a bit", "slightly", "a little") if size == same_side[0] and len(same_side) > 1
-             else ("a lot", "much", "considerably") if size == same_side[-1] and len(same_side) > 1 else ("",))
-    return words + ((number,) if number else ())
+    words = {"small": ("a bit", "slightly", "a little"), "middle": ("",), "large": ("a lot", "considerably")}
+    return words[_size(amount, options)] + ((number,) if number else ())
 
 
-def _comparative(amount: float, options: tuple[float, ...], word: str) -> tuple[str, ...]:
-    same_side = sorted(abs(a) for a in options if a * amount > 0)
-    size = abs(amount)
-    if size == same_side[0] and len(same_side) > 1:
-        return (f"a bit {word}", f"slightly {word}")
-    if size == same_side[-1] and len(same_side) > 1:
-        return (f"much {word}", f"a lot {word}")
-    return (word,)
+def _comparatives(amount: float, options: tuple[float, ...]) -> dict[str, tuple[str, ...]]:
+    """Slots {more}, {higher}, ... filled with that word qualified by the amount's size."""
+    qualifiers = {"small": ("a bit ", "slightly "), "middle": ("",), "large": ("much ", "a lot ")}
+    qualifiers = qualifiers[_size(amount, options)]
+    return {w: tuple(q + w for q in qualifiers) for w in ("more", "less", "higher", "lower", "wider", "taller")}
 
 
 _ARM_RAISE = {
-    1: ("raise {arm} {amt}", "lift {arm} {amt}", "raise {hand} {amt}", "hold {arm} {cmp}", "keep {arm} {cmp}"),
-    -1: ("lower {arm} {amt}", "drop {arm} {amt}", "lower {hand} {amt}", "hold {arm} {cmp}", "keep {arm} {cmp}"),
+    1: ("raise {arm} {amt}", "lift {arm} {amt}", "raise {hand} {amt}", "hold {arm} {higher}", "keep {arm} {higher}"),
+    -1: ("lower {arm} {amt}", "drop {arm} {amt}", "lower {hand} {amt}", "hold {arm} {lower}", "keep {arm} {lower}"),
 }
-_SIMPLE = {  # kind -> direction -> templates with {amt} / {cmp}
-    "crouch": {-1: ("crouch lower {amt}", "bend the knees more {amt}", "lower the hips {amt}", "squat down {amt}",
-                    "get {cmp}", "crouch down {amt}"),
-               1: ("stand taller {amt}", "bend the knees less {amt}", "raise the hips {amt}",
-                   "straighten the legs {amt}", "stand up {cmp}")},
+_SIMPLE = {  # kind -> direction -> templates
+    "crouch": {-1: ("crouch lower {amt}", "bend the knees {more}", "lower the hips {amt}", "squat down {amt}",
+                    "get {lower}", "crouch down {amt}"),
+               1: ("stand taller {amt}", "bend the knees {less}", "raise the hips {amt}",
+                   "straighten the legs {amt}", "stand up {taller}")},
     "lean": {1: ("lean forward {amt}", "bend the upper body forward {amt}", "lean the torso forward {amt}",
                  "hunch forward {amt}", "tilt the upper body forward {amt}"),
              -1: ("lean back {amt}", "lean backwards {amt}", "tilt the torso back {amt}",
@@ -187,18 +193,15 @@ _SIMPLE = {  # kind -> direction -> templates with {amt} / {cmp}
     "head_pitch": {1: ("look up {amt}", "tilt the head up {amt}", "raise the chin {amt}", "lift the head {amt}"),
                    -1: ("look down {amt}", "tilt the head down {amt}", "lower the head {amt}",
                         "drop the chin {amt}")},
-    "stance": {1: ("widen the stance {amt}", "spread the feet {cmp}", "keep the feet {cmp} apart",
+    "stance": {1: ("widen the stance {amt}", "spread the feet {wider}", "keep the feet {wider} apart",
                    "use a wider stance", "place the feet further apart {amt}"),
                -1: ("narrow the stance {amt}", "keep the feet closer together {amt}", "bring the feet closer {amt}",
                     "use a narrower stance")},
-    "kick_height": {1: ("kick higher", "kick {cmp}", "raise the kick {amt}", "lift {leg} higher in the kick",
+    "kick_height": {1: ("kick {higher}", "raise the kick {amt}", "lift {leg} {higher} in the kick",
                         "make the kick higher {amt}")},
 }
-_COMPARATIVE_WORD = {("crouch", -1): "lower", ("crouch", 1): "taller", ("stance", 1): "wider",
-                     ("kick_height", 1): "higher", ("arm_raise", 1): "higher", ("arm_raise", -1): "lower"}
-_SWING = {1: ("swing {arms} more", "swing {arms} {cmp}", "make the arm swing bigger", "use a bigger arm swing"),
-          -1: ("swing {arms} less", "swing {arms} {cmp}", "make the arm swing smaller", "reduce the arm swing",
-               "keep {arms} stiller")}
+_SWING = {1: ("swing {arms} {more}", "make the arm swing bigger", "use a bigger arm swing"),
+          -1: ("swing {arms} {less}", "make the arm swing smaller", "reduce the arm swing", "keep {arms} stiller")}
 _SWING_ARMS = {"left": "the left arm", "right": "the right arm", "both": "the arms"}
 _SPEED = {1.25: ("do it a bit faster", "speed up a little", "move slightly faster"),
           1.5: ("do it faster", "speed it up", "move faster", "go quicker"),
@@ -209,18 +212,16 @@ _SPEED = {1.25: ("do it a bit faster", "speed up a little", "move slightly faste
 
 def adjustment_instructions(kind: str, amount: float, side: str, options: tuple[float, ...], unit: str) -> list[str]:
     """Ways to ask for one fine-grained adjustment (see ``adjustments.KINDS``)."""
-    direction = 1 if amount > 0 else -1
     if kind == "speed":
         return list(_SPEED[amount])
-    if kind == "arm_swing":
-        factor_options = tuple(a - 1 for a in options)
-        words = _comparative(amount - 1, factor_options, "more" if direction > 0 else "less")
-        return _expand(_SWING[1 if amount > 1 else -1], arms=(_SWING_ARMS[side],), cmp=words)
-    amt = _amount_words(amount, options, unit)
-    cmp = _comparative(amount, options, _COMPARATIVE_WORD.get((kind, direction), ""))
+    if kind == "arm_swing":  # amounts are factors: more swing above 1
+        return _expand(_SWING[1 if amount > 1 else -1], arms=(_SWING_ARMS[side],),
+                       **_comparatives(amount - 1, tuple(a - 1 for a in options)))
+    direction = 1 if amount > 0 else -1
+    slots = dict(amt=_amount_words(amount, options, unit), **_comparatives(amount, options))
     if kind == "arm_raise":
-        return _expand(_ARM_RAISE[direction], arm=(_ARM[side],), hand=(_HAND[side],), amt=amt, cmp=cmp)
-    return _expand(_SIMPLE[kind][direction], amt=amt, cmp=cmp, leg=(_LEG.get(side, "the leg"),))
+        return _expand(_ARM_RAISE[direction], arm=(_ARM[side],), hand=(_HAND[side],), **slots)
+    return _expand(_SIMPLE[kind][direction], leg=(_LEG.get(side, "the leg"),), **slots)
 
 
 def _expand(templates, **slots) -> list[str]:
@@ -257,6 +258,28 @@ def _unique(strings) -> list[str]:
     return list(seen)
 
 
+def instructions_for(case: tuple) -> list[str]:
+    """The paraphrases of one case: ("style", source style, target style, content),
+    ("part", action, side), ("fine", adjustment kind, amount, side) or ("keep",)."""
+    task, *args = case
+    if task == "style":
+        return style_instructions(*args)
+    if task == "part":
+        return part_instructions(*args)
+    if task == "fine":
+        kind, amount, side = args
+        return adjustment_instructions(kind, amount, side, KINDS[kind].amounts, KINDS[kind].unit)
+    if task == "keep":
+        return list(KEEP_INSTRUCTIONS)
+    raise ValueError(f"unknown instruction case {case!r}")
+
+
+def fine_cases() -> list[tuple]:
+    """Every ("fine", kind, amount, side) case."""
+    return [("fine", kind, amount, side) for kind, spec in KINDS.items() for amount in spec.amounts
+            for side in spec.sides]
+
+
 class InstructionBank:
     """All instruction strings in a fixed order (the cache's list) and the lookups the sampler needs."""
 
@@ -269,10 +292,10 @@ class InstructionBank:
         self.mirror = [self.index[mirror_text(s)] for s in self.strings]
         self._cases: dict[tuple, list[int]] = {}
 
-    def indices(self, case: tuple, strings_for) -> list[int]:
-        """Indices of ``strings_for()`` (the case's paraphrases), memoized by ``case``."""
+    def indices(self, case: tuple) -> list[int]:
+        """Indices of the case's paraphrases (``instructions_for``), memoized."""
         if case not in self._cases:
-            strings = strings_for()
+            strings = instructions_for(case)
             unknown = [s for s in strings if s not in self.index]
             if unknown:
                 raise KeyError(f"instruction {unknown[0]!r} is not in the cache: rebuild it with "

@@ -22,6 +22,7 @@ from bpy.types import Operator
 
 from .props import SAMPLERS
 
+
 def _user_errors():
     """Errors a user can act on (reported); anything else is a bug and keeps its traceback."""
     from ..blender.deps import MissingDependencyError
@@ -105,10 +106,9 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
             return False
         return True
 
-    def _prepare(self, context):
+    def _prepare(self, obj):
         from .. import api
 
-        obj = _armature(context, self.armature)
         settings = obj.refit
         edits = [] if self.refit_only else [(e.first, e.last, e.text) for e in settings.edits if e.enabled]
         return api.prepare_edit(obj, edits, seed=self.seed, guidance=self.guidance, sampler=self.sampler,
@@ -122,7 +122,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         return {'FINISHED'}
 
     def run(self, context, obj):
-        job = self._prepare(context)
+        job = self._prepare(obj)
         job.solve()
         return self._done(context, job)
 
@@ -130,7 +130,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         if bpy.app.background:
             return self.execute(context)
         try:
-            self._job = self._prepare(context)
+            self._job = self._prepare(_armature(context, self.armature))
         except _user_errors() as err:
             self.report({'ERROR'}, str(err))
             return {'CANCELLED'}
@@ -163,13 +163,18 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         context.workspace.status_text_set(None)
         _redraw(context)
 
+    def cancel(self, context):
+        """Blender ends the operator (a file is loaded, the window closes): stop and change nothing."""
+        self._job.cancel()
+        self._end(context)
+
     def modal(self, context, event):
         if event.type == 'ESC' and event.value == 'PRESS':
             self._job.cancel()
             self._end(context)
             self.report({'WARNING'}, "ReFit edit cancelled: nothing was changed")
             return {'CANCELLED'}
-        if event.type != 'TIMER' or event.timer is not self._timer:
+        if event.type != 'TIMER':  # any timer: polling more often is harmless
             return {'PASS_THROUGH'}
         state = context.window_manager.refit_job
         state.progress, state.status = self._job.progress
@@ -350,22 +355,20 @@ class REFIT_OT_detect_rig_map(_ArmatureOperator, Operator):
         from ..core.keypoints import KEYPOINT_NAMES
 
         settings = obj.refit
-        settings.rig_bones.clear()
         try:
             rig_map = api.detect_rig(obj)
         except _user_errors() as err:
-            settings.rig_scheme, settings.rig_synthesized, settings.rig_error = "Custom", "", str(err)
-            bones = {}
+            scheme, synthesized, error, bones = "Custom", "", str(err), {}
         else:
-            settings.rig_scheme = rig_map.scheme
-            settings.rig_synthesized = ", ".join(rig_map.missing)
-            settings.rig_error = ""
-            bones = rig_map.bones
+            scheme, synthesized, error, bones = rig_map.scheme, ", ".join(rig_map.missing), "", rig_map.bones
+        settings.rig_bones.clear()
         for name in KEYPOINT_NAMES:
             slot = settings.rig_bones.add()
             slot.name, slot.bone = name, bones.get(name, "")
-        if settings.rig_error:
-            self.report({'WARNING'}, settings.rig_error)
+        # After the slots: setting a bone marks the map as hand-made.
+        settings.rig_scheme, settings.rig_synthesized, settings.rig_error = scheme, synthesized, error
+        if error:
+            self.report({'WARNING'}, error)
         return {'FINISHED'}
 
 
@@ -373,7 +376,7 @@ class REFIT_OT_use_custom_rig_map(_ArmatureOperator, Operator):
     """Use the bones set below as the rig map (instead of auto-detection) and check them"""
 
     bl_idname = "refit.use_custom_rig_map"
-    bl_label = "Use These Bones"
+    bl_label = "Check Rig Map"
     bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj):
@@ -461,8 +464,13 @@ class REFIT_OT_install_dependencies(Operator):
         wm.modal_handler_add(self)
         return {'RUNNING_MODAL'}
 
+    def cancel(self, context):
+        self._install.cancel()
+        context.window_manager.event_timer_remove(self._timer)
+        context.window_manager.refit_job.installing = False
+
     def modal(self, context, event):
-        if event.type != 'TIMER' or event.timer is not self._timer:
+        if event.type != 'TIMER':  # any timer: polling more often is harmless
             return {'PASS_THROUGH'}
         context.window_manager.refit_job.install_status = self._install.status
         _redraw(context)
@@ -488,14 +496,13 @@ class REFIT_OT_use_external_python(Operator):
         prefs = context.preferences.addons[ADDON_PACKAGE].preferences
         executable = bpy.path.abspath(self.executable or prefs.external_python)
         try:
-            python = deps.inspect_python(executable)
+            python = deps.use_external_python(executable)
         except ValueError as err:
             prefs.external_status = str(err)
             self.report({'ERROR'}, str(err))
             return {'CANCELLED'}
         prefs.external_python = python.executable
-        deps.add_to_path(*python.site_packages)
-        prefs.external_status = f"Using {len(python.site_packages)} folder(s) of Python {python.version[0]}.{python.version[1]}"
+        prefs.external_status = python.describe()
         self.report({'INFO'}, "ReFit: " + prefs.external_status)
         return {'FINISHED'}
 

@@ -3,7 +3,6 @@ operator properties and call operators; every decision lives in the operators an
 
 from __future__ import annotations
 
-import bpy
 from bpy.types import Panel, UIList
 
 
@@ -164,4 +163,13 @@ def _wrap(text: str, width: int) -> list[str]:
     return textwrap.wrap(text, width) or [""]
 
 
+def _wrap(text: str, width: int) -> list[str]:
+    import textwrap
+
+    return textwrap.wrap(text, width) or [""]
+
+
 CLASSES = [REFIT_UL_edits, REFIT_UL_history, REFIT_PT_main, REFIT_PT_results, REFIT_PT_rig_map]
+
+
+

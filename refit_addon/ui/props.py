@@ -23,10 +23,16 @@ class RefitEdit(PropertyGroup):
     enabled: BoolProperty(name="Enabled", default=True, description="Include this edit in Edit Motion")
 
 
+def _bone_changed(self, context):
+    """A bone picked by hand makes the stored map the one edits use."""
+    self.id_data.refit.rig_scheme = "Custom"
+
+
 class RefitBoneSlot(PropertyGroup):
     """One keypoint of the rig map (``name`` is the keypoint) and the bone standing for it."""
 
-    bone: StringProperty(name="Bone", description="Bone for this keypoint; empty: synthesized or unmapped")
+    bone: StringProperty(name="Bone", description="Bone for this keypoint; empty: synthesized or unmapped",
+                         update=_bone_changed)
 
 
 class RefitResult(PropertyGroup):
@@ -76,8 +82,6 @@ class RefitJobState(PropertyGroup):
     install_status: StringProperty(default="")
 
 
-CLASSES = [RefitEdit, RefitBoneSlot, RefitResult, RefitObjectSettings, RefitSceneSettings, RefitJobState]
-
 #: (owner type, attribute, property) registered after the classes.
 POINTERS = [
     (bpy.types.Object, "refit", lambda: PointerProperty(type=RefitObjectSettings)),
@@ -94,3 +98,6 @@ def register_pointers() -> None:
 def unregister_pointers() -> None:
     for owner, attr, _ in POINTERS:
         delattr(owner, attr)
+
+
+CLASSES = [RefitEdit, RefitBoneSlot, RefitResult, RefitObjectSettings, RefitSceneSettings, RefitJobState]

@@ -1,0 +1,78 @@
+"""scripts/refit_batch.py on the bpy module: .blend in/out, BVH in/out, job files, one-line failures."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+BATCH = ROOT / "scripts" / "refit_batch.py"
+
+
+def _batch(*args, timeout=240):
+    return subprocess.run([sys.executable, str(BATCH), *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+@pytest.fixture
+def walk_blend(refit, walking_rig, tmp_path):
+    import bpy
+
+    path = tmp_path / "walk.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    return path
+
+
+def test_blend_in_blend_out(refit, walk_blend, tmp_path):
+    import bpy
+
+    out = tmp_path / "out.blend"
+    done = _batch(walk_blend, "--object", "Armature", "--frame-range", "1:24", "--save", out)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1].startswith("refit_batch: Armature: walk.refit (re-fit), fit error")
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    obj = bpy.data.objects["Armature"]
+    assert obj.animation_data.action.name == "walk.refit"
+    assert "walk" in bpy.data.actions  # the source is kept
+
+
+def test_failures_are_one_line(refit, walk_blend, tmp_path):
+    done = _batch(walk_blend, "--object", "Nope")
+    assert done.returncode == 1
+    assert done.stderr.strip() == "refit_batch: error: there is no object named 'Nope'"
+    done = _batch(walk_blend, "--edit", "5:10: ")
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines()[-1] == \
+        "refit_batch: error: the edit over frames 5-10 has no instruction: type what to change"
+    done = _batch(walk_blend, "--edit", "five:10:wave")
+    assert done.returncode == 2 and "FIRST and LAST must be frame numbers" in done.stderr
+
+
+def test_jobs_file(refit, walk_blend, tmp_path):
+    jobs = tmp_path / "jobs.json"
+    jobs.write_text(json.dumps([
+        {"blend": walk_blend.name, "frame_range": [1, 16], "save": "a.blend"},
+        {"blend": walk_blend.name, "edits": [[40, 90, "wave"]]},
+    ]))
+    done = _batch("--jobs", jobs)
+    assert done.returncode == 1
+    assert "refit_batch: job 1: Armature: walk.refit (re-fit)" in done.stdout
+    assert (tmp_path / "a.blend").exists()
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("refit_batch: error: job 2: edit 'wave' covers frames 40-90, outside")
+
+
+def test_bvh_in_bvh_out(refit, bandai_bvh, tmp_path):
+    out = tmp_path / "out.bvh"
+    done = _batch("--bvh", bandai_bvh, "--frame-range", "1:30", "--bvh-out", out)
+    assert done.returncode == 0, done.stderr
+    assert "fit error" in done.stdout and out.exists()
+    text, original = out.read_text(), bandai_bvh.read_text()
+    joints = lambda t: [ln.split()[1] for ln in t.splitlines() if ln.strip().startswith(("ROOT", "JOINT"))]  # noqa: E731
+    assert joints(text) == joints(original)
+    frames = lambda t: next(ln for ln in t.splitlines() if ln.startswith("Frames:")).split()[1]  # noqa: E731
+    assert frames(text) == frames(original)

@@ -1,0 +1,476 @@
+"""Training data: triplet generators, instructions, cache and window sampler (bpy-free).
+
+Most tests run on small synthetic motion on the ReFit body (the procedural walk, a wave and a
+kick made from it) assembled into an in-memory cache; the real cache is checked when present
+(REFIT_CACHE, default ../cache/refit_data beside the repository).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from refit_addon.core import keypoints as kp
+from refit_addon.core.canonical import blender_to_model, canonicalize_segment
+from refit_addon.core.datasets import BANDAI, ClipInfo
+from refit_addon.core.procedural import walk
+from refit_addon.core.rotations import axis_angle_to_matrix, matrix_to_quaternion
+from refit_addon.core.skeleton import REFIT_BONE_NAMES, forward_kinematics, refit_body
+from refit_addon.core.splits import split_of
+from refit_addon.training import adjustments, alignment, body, cutmix, instructions
+from refit_addon.training.evaluation import evaluation_triplets
+from refit_addon.training.motion_cache import MotionCache, assemble
+from refit_addon.training.sampler import TASKS, WindowSampler, canonicalize_pair, fit_normalization
+
+J = kp.KEYPOINT_INDEX
+BONE = {n: i for i, n in enumerate(REFIT_BONE_NAMES)}
+REAL_CACHE = Path(os.environ.get("REFIT_CACHE", Path(__file__).resolve().parents[2] / "cache" / "refit_data"))
+
+
+def _rot(axis: str, angle) -> np.ndarray:
+    aa = np.zeros(np.shape(angle) + (3,))
+    aa[..., "XYZ".index(axis)] = angle
+    return axis_angle_to_matrix(aa)
+
+
+def world_deltas(local: np.ndarray, root: np.ndarray) -> np.ndarray:
+    """World deltas of the ReFit body (its rest rotations are identity: world rotations)."""
+    rotations, _ = forward_kinematics(refit_body(), local, root)
+    return rotations
+
+
+def walking(n_frames=40, cadence=0.9, arm_swing=18.0):
+    local, root = walk(n_frames, fps=10.0, cadence_hz=cadence, arm_swing_deg=arm_swing)
+    return world_deltas(local, root), root
+
+
+def standing(n_frames):
+    """Local rotations of the ReFit body standing straight, arms hanging; its pelvis path."""
+    local = np.tile(np.eye(3), (n_frames, 22, 1, 1))
+    for side, sign in (("L", 1.0), ("R", -1.0)):
+        local[:, BONE[f"{side}_Shoulder"]] = _rot("Y", np.full(n_frames, sign * np.radians(75)))
+    return local, np.tile(body.REFIT.rest_positions[0], (n_frames, 1))
+
+
+def waving(n_frames=40):
+    """Standing with the right arm raised and waving at the elbow (a MotionCutMix donor)."""
+    local, root = standing(n_frames)
+    t = np.arange(n_frames) / 10.0
+    local[:, BONE["R_Collar"]] = _rot("Y", np.full(n_frames, np.radians(15)))
+    local[:, BONE["R_Shoulder"]] = _rot("Y", np.full(n_frames, np.radians(60)))
+    local[:, BONE["R_Elbow"]] = _rot("Z", 0.6 * np.sin(2 * np.pi * 1.2 * t))
+    return world_deltas(local, root), root
+
+
+def kicking(n_frames=40, peak_deg=70.0):
+    """Standing, the left leg kicking forward once (peak at frame 20)."""
+    local, root = standing(n_frames)
+    bump = np.exp(-0.5 * ((np.arange(n_frames) - 20) / 3.0) ** 2)
+    local[:, BONE["L_Hip"]] = _rot("X", -np.radians(peak_deg) * bump)
+    return world_deltas(local, root), root
+
+
+def _name_in(split: str, stem: str) -> str:
+    """A Bandai-style file name whose fixed split is ``split``."""
+    return next(f"{stem}_{k:03d}" for k in range(1, 1000) if split_of(BANDAI, f"{stem}_{k:03d}") == split)
+
+
+def _info(name: str) -> ClipInfo:
+    _, content, style, take = name.split("_")
+    return ClipInfo(BANDAI, name, name + ".bvh", content, style, int(take), None, None, f"{content} {style}",
+                    "CC BY-NC 4.0", 10.0, 0)
+
+
+@pytest.fixture(scope="module")
+def synthetic_cache() -> MotionCache:
+    clips = []
+    for split in ("train", "test"):
+        clips += [
+            (_info(_name_in(split, "dataset-2_walk_normal")), *walking(48, 0.9, 18.0)),
+            (_info(_name_in(split, "dataset-2_walk_elderly")), *walking(64, 0.65, 8.0)),
+            (_info(_name_in(split, "dataset-2_wave-right-hand_normal")), *waving(40)),
+            (_info(_name_in(split, "dataset-1_kick_normal")), *kicking(40)),
+        ]
+    cache = assemble(clips, log=lambda line: None)
+    cache.stats = fit_normalization(cache, n_windows=1000)
+    return cache
+
+
+def bone_lengths(joints) -> np.ndarray:
+    """(..., 27) distance of every keypoint to its parent keypoint."""
+    joints = np.asarray(joints)
+    parents = np.array(kp.KEYPOINT_PARENTS)
+    return np.linalg.norm(joints[..., 1:, :] - joints[..., parents[1:], :], axis=-1)
+
+
+REST_BONES = bone_lengths(body.REFIT.rest_keypoints())
+
+
+def fk(deltas, root) -> np.ndarray:
+    as64 = lambda x: torch.as_tensor(x, dtype=torch.float64)  # noqa: E731
+    return body.keypoints(as64(deltas), as64(root)).numpy()
+
+
+# --- body ---------------------------------------------------------------------------------------
+
+
+def test_bone_scales_resize_exactly_the_bones_below_each_joint():
+    deltas, root = walking(12)
+    rng = np.random.default_rng(3)
+    scale = body.random_bone_scales(rng, 1)[0]
+    assert np.allclose(scale, scale[kp.MIRROR_PERMUTATION[:22]]) and scale.min() >= 0.9 and scale.max() <= 1.1
+    joints = body.keypoints(torch.from_numpy(deltas), torch.from_numpy(root), torch.from_numpy(scale)).numpy()
+    parent_joint = np.array([kp.KEYPOINT_PARENTS[k] for k in range(1, kp.NUM_KEYPOINTS)])
+    assert np.allclose(bone_lengths(joints), REST_BONES * scale[parent_joint], atol=1e-6)
+    assert not np.allclose(bone_lengths(joints), REST_BONES, atol=1e-3)
+
+
+def test_frame_table_reads_between_frames_and_keeps_bones():
+    deltas, root = walking(20)
+    table = body.FrameTable(matrix_to_quaternion(deltas), root)
+    d, r = table(np.array([[3.0, 3.5, 4.0]]))
+    joints = fk(d.double(), r.double())[0]
+    assert np.allclose(bone_lengths(joints), REST_BONES, atol=1e-4)
+    ref = fk(deltas, root)
+    assert np.abs(joints[0] - ref[3]).max() < 1e-5 and np.abs(joints[2] - ref[4]).max() < 1e-5
+    halfway = 0.5 * (ref[3] + ref[4])
+    assert np.abs(joints[1] - halfway).max() < 0.01 < np.abs(ref[3] - ref[4]).max()
+
+
+# --- MotionCutMix -------------------------------------------------------------------------------
+
+
+def _base_and_donor():
+    base = tuple(torch.from_numpy(x)[None] for x in walking(20))
+    donor = tuple(torch.from_numpy(x)[None] for x in waving(20))
+    return base, donor
+
+
+@pytest.mark.parametrize("part", cutmix.PARTS)
+def test_cutmix_hard_mask_replaces_exactly_the_part(part):
+    base, donor = _base_and_donor()
+    weights = torch.from_numpy(cutmix.part_weights(part, 0.0))[None]
+    mixed = cutmix.cut_mix(base, donor, weights)
+    joints, base_joints = fk(*mixed)[0], fk(*base)[0]
+    assert np.allclose(bone_lengths(joints), REST_BONES, atol=1e-5)
+    outside = kp.part_mask(part) == 0
+    if part == "lower_body":  # the donor's root path: the rest keeps its pose relative to the pelvis
+        rel = lambda j: j[:, outside] - j[:, :1]  # noqa: E731
+        rel_base = np.einsum("tij,tki->tkj", base[0][0, :, 0].numpy(), rel(base_joints))
+        rel_mixed = np.einsum("tij,tki->tkj", mixed[0][0, :, 0].numpy(), rel(joints))
+        assert np.allclose(rel_base, rel_mixed, atol=1e-5)
+    else:
+        assert np.allclose(joints[:, outside], base_joints[:, outside], atol=1e-5)
+    # Inside, the donor's pose relative to where the part hangs from.
+    donor_joints = fk(*donor)[0]
+    wrist = J["right_wrist"]
+    if part in ("right_arm", "both_arms", "upper_body"):
+        anchor = J["right_collar"] if part != "upper_body" else J["spine1"]
+        attach = kp.BODY_PARENTS[anchor]
+        r_mixed, r_donor = mixed[0][0, :, attach].numpy(), donor[0][0, :, attach].numpy()
+        local = lambda r, j: np.einsum("tji,tj->ti", r, j[:, wrist] - j[:, anchor])  # noqa: E731
+        assert np.allclose(local(r_mixed, joints), local(r_donor, donor_joints), atol=1e-5)
+        assert not np.allclose(joints[:, wrist], base_joints[:, wrist], atol=0.05)
+
+
+def test_cutmix_soft_mask_feathers_the_boundary_joint():
+    base, donor = _base_and_donor()
+    weights = cutmix.part_weights("right_arm", 0.4)
+    assert weights[J["right_collar"]] == pytest.approx(0.6)
+    assert weights[J["right_shoulder"]] == 1.0 and weights[J["spine3"]] == 0.0
+    lower = cutmix.part_weights("lower_body", 0.4)
+    assert lower[J["spine1"]] == pytest.approx(0.4) and lower[J["pelvis"]] == 1.0 and lower[J["neck"]] == 0.0
+    mixed = cutmix.cut_mix(base, donor, torch.from_numpy(weights)[None])
+    hard = cutmix.cut_mix(base, donor, torch.from_numpy(cutmix.part_weights("right_arm", 0.0))[None])
+    collar = J["right_collar"]
+    local = lambda d: d[0, :, 9].transpose(-1, -2) @ d[0, :, collar]  # collar relative to spine3  # noqa: E731
+
+    def angle(a, b):
+        return np.degrees(np.arccos(np.clip((np.trace(np.swapaxes(a, -1, -2) @ b, axis1=-2, axis2=-1) - 1) / 2, -1, 1)))
+
+    full = angle(local(base[0]).numpy(), local(hard[0]).numpy())
+    part = angle(local(base[0]).numpy(), local(mixed[0]).numpy())
+    moving = full > 1.0
+    assert moving.any() and np.allclose(part[moving], 0.6 * full[moving], rtol=0.02, atol=0.05)
+    outside = kp.part_mask("right_arm") == 0
+    assert np.allclose(fk(*mixed)[0][:, outside], fk(*base)[0][:, outside], atol=1e-5)
+
+
+# --- fine-grained adjustments --------------------------------------------------------------------
+
+
+def _adjusted(kind, amount, side, motion, profile=None):
+    deltas, root = (torch.from_numpy(x)[None] for x in motion)
+    profile = torch.ones(1, deltas.shape[1]) if profile is None else torch.from_numpy(profile)[None]
+    joints = body.keypoints(deltas, root)
+    edited = adjustments.adjust(kind, deltas, root, joints, np.array([amount]), np.array([side], dtype=object),
+                                profile.double())
+    return joints[0].numpy(), fk(*edited)[0]
+
+
+CASES = [("arm_raise", 30.0, "left", walking), ("arm_raise", -30.0, "right", waving),
+         ("arm_raise", 45.0, "both", walking), ("lean", 20.0, "", walking), ("lean", -10.0, "", walking),
+         ("head_turn", -40.0, "", walking), ("head_pitch", 15.0, "", walking), ("crouch", -0.1, "", walking),
+         ("stance", 0.2, "", walking), ("stance", -0.05, "", walking), ("arm_swing", 2.0, "both", walking),
+         ("arm_swing", 0.5, "right", walking), ("kick_height", 15.0, "left", kicking)]
+
+
+@pytest.mark.parametrize("kind,amount,side,make", CASES)
+def test_adjustment_changes_its_quantity_by_the_amount(kind, amount, side, make):
+    source, target = _adjusted(kind, amount, side, make(40))
+    tolerance = {"deg": 0.05, "m": 1e-4, "x": 1e-3}[adjustments.KINDS[kind].unit]
+    assert adjustments.change(kind, source, target, side) == pytest.approx(amount, abs=tolerance)
+    assert np.allclose(bone_lengths(target), REST_BONES, atol=1e-5)
+    untouched = adjustments.edit_mask(kind, side) == 0
+    assert np.allclose(target[:, untouched], source[:, untouched], atol=1e-6)
+    assert np.abs(target - source).max() > 0.01
+
+
+def test_crouch_and_stance_keep_the_feet_planted():
+    motion = walking(40)
+    source, target = _adjusted("crouch", -0.2, "", motion)
+    feet = [J["left_ankle"], J["right_ankle"], J["left_foot"], J["right_foot"]]
+    assert np.abs(target[:, feet] - source[:, feet]).max() < 1e-4
+    assert (target[:, 0, 2] - source[:, 0, 2]) == pytest.approx(np.full(40, -0.2), abs=1e-6)
+    source, target = _adjusted("stance", 0.1, "", motion)
+    left, _ = adjustments.body_axes(torch.from_numpy(source))
+    shift = np.einsum("tkc,tc->tk", target[:, [J["left_ankle"], J["right_ankle"]]]
+                      - source[:, [J["left_ankle"], J["right_ankle"]]], left.numpy())
+    assert np.allclose(shift, [0.05, -0.05], atol=1e-4)
+    assert np.abs(target[:, feet, 2] - source[:, feet, 2]).max() < 1e-4   # not lifted off the ground
+
+
+def test_adjustment_over_a_sub_range_ramps_in_and_out():
+    motion = walking(40)
+    profile = adjustments.ramp_profile(40, 10, 30, 4)
+    assert profile[:10].max() == 0 and profile[30:].max() == 0 and profile[14:26].min() == 1
+    source, target = _adjusted("lean", 20.0, "", motion, profile)
+    assert adjustments.change("lean", source, target, frames=(14, 26)) == pytest.approx(20.0, abs=0.05)
+    assert np.allclose(target[:10], source[:10], atol=1e-6) and np.allclose(target[30:], source[30:], atol=1e-6)
+    steps = np.abs(np.diff(adjustments.series("lean", torch.from_numpy(target)).numpy()))
+    assert steps.max() < 8.0   # ramped, not switched
+
+
+def test_speed_warp_plays_the_motion_faster():
+    times = adjustments.warp_times(np.array([2.0, 0.5]), np.ones((2, 16)))
+    assert np.allclose(times[0], 2 * np.arange(16)) and np.allclose(times[1], 0.5 * np.arange(16))
+    # Turning on the spot while gliding forward: every keypoint at a constant speed.
+    t = np.arange(60) / 10.0
+    deltas = _rot("Z", 0.5 * t)[:, None].repeat(22, axis=1)
+    root = body.REFIT.rest_positions[0] + np.stack([0.3 * t, 0 * t, 0 * t], -1)
+    table = body.FrameTable(matrix_to_quaternion(deltas), root)
+    source = fk(*(x.double() for x in table(np.arange(16.0)[None])))[0]
+    faster = fk(*(x.double() for x in table(times[:1])))[0]
+    slower = fk(*(x.double() for x in table(times[1:])))[0]
+    assert adjustments.change("speed", source, faster) == pytest.approx(2.0, rel=0.05)
+    assert adjustments.change("speed", source, slower) == pytest.approx(0.5, rel=0.05)
+
+
+def test_feasibility_excludes_amounts_that_would_clamp():
+    joints = body.keypoints(*(torch.from_numpy(x)[None] for x in walking(30)))
+    ok = adjustments.feasible("arm_raise", joints, np.array(["left"], dtype=object))[0]
+    elevation = adjustments.series("arm_raise", joints[0], "left").numpy()
+    for amount, fits in zip(adjustments.KINDS["arm_raise"].amounts, ok.numpy()):
+        assert fits == (elevation.max() + amount <= 170 and elevation.min() + amount >= 5)
+    crouch = adjustments.feasible("crouch", joints, np.array([""], dtype=object))[0].numpy()
+    amounts = np.array(adjustments.KINDS["crouch"].amounts)
+    assert crouch[amounts < 0].all() and not crouch[amounts > 0].all()   # walking legs straighten fully
+
+
+def test_kick_peaks_and_donor_segments_find_the_action():
+    peaks = adjustments.kick_peaks(fk(*kicking(40)))
+    assert [side for _, side in peaks] == ["left"] and abs(peaks[0][0] - 20) <= 1
+    segments = cutmix.donor_segments("wave-right-hand", fk(*waving(40)))
+    assert segments == [(0, 40, "wave", "right")]
+    assert cutmix.donor_segments("walk", fk(*walking(40)))[0][2] == "walk"
+    assert cutmix.donor_segments("kick", fk(*kicking(40)))[0][2:] == ("kick", "left")
+
+
+# --- instructions and mirroring ------------------------------------------------------------------
+
+
+def test_mirror_text_swaps_side_words_only():
+    assert instructions.mirror_text("raise the left arm and turn right") == "raise the right arm and turn left"
+    assert instructions.mirror_text("walk like a bright person") == "walk like a bright person"
+    bank = instructions.InstructionBank(instructions.closed_under_mirroring(["wave the left hand", "bow"]))
+    assert bank.strings[bank.mirror[bank.index["wave the left hand"]]] == "wave the right hand"
+    with pytest.raises(ValueError):
+        instructions.InstructionBank(["wave the left hand"])
+
+
+def test_instructions_have_many_paraphrases_and_name_the_amount():
+    old = instructions.style_instructions("normal", "elderly", "walk")
+    assert len(old) >= 20 and "walk like an old person" in old
+    assert instructions.style_instructions("normal", "old", "walk") == old          # one style, two labels
+    back = instructions.style_instructions("sad", "normal", "walk")
+    assert "walk normally" in back and any("sad" in s for s in back)
+    spec = adjustments.KINDS["arm_raise"]
+    texts = instructions.adjustment_instructions("arm_raise", 30.0, "right", spec.amounts, spec.unit)
+    assert "raise the right arm by 30 degrees" in texts and all("left" not in t for t in texts)
+    small = instructions.adjustment_instructions("lean", 10.0, "", adjustments.KINDS["lean"].amounts, "deg")
+    assert "lean forward a bit" in small and "lean forward by 10 degrees" in small
+
+
+def test_mirrored_batches_mirror_keypoints_words_and_masks(synthetic_cache):
+    plain = WindowSampler(synthetic_cache, normalize=False, seed=5, mirror_share=0.0).sample(48)
+    flipped = WindowSampler(synthetic_cache, normalize=False, seed=5, mirror_share=1.0).sample(48)
+    for key in ("source", "target"):
+        a = plain[key].numpy().reshape(48, 16, 28, 3)
+        b = flipped[key].numpy().reshape(48, 16, 28, 3)
+        assert np.allclose(b, kp.mirror_keypoints(a), atol=1e-4)
+    assert flipped["text"] == [instructions.mirror_text(t) for t in plain["text"]]
+    assert torch.equal(flipped["mask"], plain["mask"][:, kp.MIRROR_PERMUTATION])
+    sided = [t for t in plain["text"] if "left" in t or "right" in t]
+    assert sided, "some instructions should name a side"
+
+
+# --- cache, splits, sampler ------------------------------------------------------------------------
+
+
+def test_pairs_segments_and_kicks_stay_within_a_split(synthetic_cache):
+    clips = synthetic_cache.clips
+    assert len(synthetic_cache.pairs) >= 4
+    for s, t, _ in synthetic_cache.pairs:
+        assert clips[s].split == clips[t].split and clips[s].style != clips[t].style
+        assert clips[s].content == clips[t].content and clips[s].subset == clips[t].subset
+        path = synthetic_cache.path(np.flatnonzero(synthetic_cache.pairs[:, 0] == s)[0])
+        assert path[0] < 1 and path[-1] > clips[t].n_frames - 3 and np.all(np.diff(path) >= 0)
+    assert {clips[c].split for c, *_ in synthetic_cache.segments} == {"train", "test"}
+    for split in ("train", "test"):
+        sampler = WindowSampler(synthetic_cache, split, normalize=False)
+        allowed = {i for i, c in enumerate(clips) if c.split == split}
+        assert set(sampler.clip_ids) <= allowed
+        assert {synthetic_cache.pairs[p, 0] for p in sampler.pair_ids} <= allowed
+        assert {s[0] for s in sampler.segments} <= allowed and {k[0] for k in sampler.kicks} <= allowed
+
+
+def test_cache_saves_and_loads_unchanged(synthetic_cache, tmp_path):
+    synthetic_cache.save(tmp_path)
+    loaded = MotionCache.load(tmp_path)
+    assert loaded.clips == synthetic_cache.clips and loaded.instructions == synthetic_cache.instructions
+    assert loaded.segments == synthetic_cache.segments and loaded.kicks == synthetic_cache.kicks
+    for name in ("quats", "roots", "pairs", "paths"):
+        assert np.array_equal(getattr(loaded, name), getattr(synthetic_cache, name)), name
+    assert np.array_equal(loaded.stats.lo, synthetic_cache.stats.lo)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["index.json", "motion.npz"]
+
+
+def test_alignment_recovers_a_time_warp():
+    deltas, root = walking(80)
+    joints = fk(deltas, root)
+    warp = 39 * (np.linspace(0, 1, 60) ** 1.3)                         # target frame of each source frame
+    lo = np.floor(warp).astype(int)
+    w = (warp - lo)[:, None, None]
+    source = (1 - w) * joints[lo] + w * joints[np.minimum(lo + 1, 79)]
+    path = alignment.align_pairs([alignment.alignment_features(source, 10.0)],
+                                 [alignment.alignment_features(joints[:40], 10.0)])[0]
+    assert np.abs(path - warp).mean() < 1.0 and np.all(np.diff(path) >= 0)
+
+
+def test_batched_canonicalization_equals_the_core(synthetic_cache):
+    batch = WindowSampler(synthetic_cache, normalize=False, seed=1).finish(
+        WindowSampler(synthetic_cache, normalize=False, seed=1)._draw("keep", 4), proportions=False, mirror=False,
+        shuffle=False)
+    assert np.abs(batch["source"].numpy().reshape(4, 16, 28, 3)[:, 0, 0, [0, 2]]).max() < 1e-5
+    rng = np.random.default_rng(0)
+    source = blender_to_model(rng.normal(size=(3, 16, 28, 3)))
+    target = source + 0.1
+    got_source, got_target = canonicalize_pair(source, target)
+    for i in range(3):
+        expected, transform = canonicalize_segment(source[i])
+        assert np.allclose(got_source[i], expected, atol=1e-9)
+        assert np.allclose(got_target[i], transform.apply(target[i]), atol=1e-9)
+
+
+def test_sampler_is_deterministic_and_shapes_are_right(synthetic_cache):
+    a = WindowSampler(synthetic_cache, seed=7, mcm_ratio=0.3).sample(64)
+    b = WindowSampler(synthetic_cache, seed=7, mcm_ratio=0.3).sample(64)
+    c = WindowSampler(synthetic_cache, seed=8, mcm_ratio=0.3).sample(64)
+    for key in a:
+        same = a[key] == b[key] if key == "text" else torch.equal(a[key], b[key])
+        assert same, key
+    assert not torch.equal(a["source"], c["source"])
+    assert a["source"].shape == a["target"].shape == (64, 16, 84) and a["source"].dtype == torch.float32
+    assert a["progress"].min() >= 0 and a["progress"].max() < 0.9
+    assert a["text_index"].max() < len(synthetic_cache.instructions)
+    assert [synthetic_cache.instructions[i] for i in a["text_index"]] == a["text"]
+    assert a["mask"].shape == (64, 28) and ((a["mask"] >= 0) & (a["mask"] <= 1)).all()
+    assert set(a["task"].tolist()) == set(range(len(TASKS)))
+    assert torch.equal(a["composed"] == 1, a["task"] == TASKS.index("body_part"))
+    keep = a["task"] == TASKS.index("keep")
+    assert torch.allclose(a["source"][keep], a["target"][keep])
+    assert a["source"].abs().max() < 3.0     # normalized: about [-1, 1]
+
+
+def test_context_frames_of_ramped_edits_are_unedited(synthetic_cache):
+    group, = WindowSampler(synthetic_cache, normalize=False, seed=2, ramp_share=1.0)._draw("fine", 40)
+    ramped = group.kind != "kick_height"          # a kick's peak gets the full amount
+    source, target = fk(*group.source)[ramped], fk(*group.target)[ramped]
+    assert len(source) > 20
+    assert np.allclose(source[:, :2], target[:, :2], atol=1e-5)
+    assert (np.abs(source[:, -1] - target[:, -1]).max(axis=(1, 2)) > 1e-3).mean() > 0.9
+
+
+def test_sampler_rejects_unknown_task_weights(synthetic_cache):
+    with pytest.raises(ValueError):
+        WindowSampler(synthetic_cache, task_weights={"body_part": 1.0})
+    only_keep = WindowSampler(synthetic_cache, mcm_ratio=0.0, task_weights={"keep": 1.0}).sample(16)
+    assert (only_keep["task"] == TASKS.index("keep")).all()
+
+
+def test_evaluation_triplets_are_fixed_and_measurable(synthetic_cache):
+    first = evaluation_triplets(synthetic_cache, "test", n=2, seed=0)
+    again = evaluation_triplets(synthetic_cache, "test", n=2, seed=0)
+    assert [t.text for t in first] == [t.text for t in again]
+    assert {t.task for t in first} == {"style", "body_part", "fine", "keep"}
+    for t in first:
+        assert t.source.shape == t.target.shape and t.source.shape[1:] == (28, 3)
+        assert np.allclose(bone_lengths(t.target), REST_BONES, atol=1e-4)
+        if t.adjustment:
+            assert t.adjustment.achieved(t.source, t.target) == pytest.approx(t.adjustment.measured)
+            if t.adjustment.kind != "speed":
+                assert t.adjustment.measured == pytest.approx(t.adjustment.asked, rel=0.05, abs=0.5)
+
+
+# --- the real cache (only where it has been built) ------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def real_cache() -> MotionCache:
+    if not (REAL_CACHE / "index.json").exists():
+        pytest.skip(f"no training cache at {REAL_CACHE} (scripts/prepare_data.py builds it)")
+    return MotionCache.load(REAL_CACHE)
+
+
+def test_real_cache_is_compact_and_complete(real_cache):
+    size = sum(f.stat().st_size for f in REAL_CACHE.iterdir() if f.name in ("motion.npz", "index.json"))
+    assert size <= 60 * 2 ** 20
+    assert real_cache.stats is not None and len(real_cache.clips) > 3000
+    assert {c.split for c in real_cache.clips} == {"train", "val", "test"}
+    for c in real_cache.clips:
+        assert c.split == split_of(c.dataset, c.name)
+    names = [c.name for c in real_cache.clips]
+    assert len(names) == len(set(names))      # one take, one record, one split
+    for s, t, _ in real_cache.pairs:
+        assert real_cache.clips[s].split == real_cache.clips[t].split
+
+
+def test_real_cache_motion_stands_on_the_ground(real_cache):
+    rng = np.random.default_rng(0)
+    walks = [i for i, c in enumerate(real_cache.clips) if c.content == "walk"]
+    for i in rng.choice(walks, 5, replace=False):
+        joints = fk(*real_cache.clip_motion(i))
+        lowest = joints[:, [J["left_ankle"], J["right_ankle"], J["left_foot"], J["right_foot"]], 2].min(1)
+        assert abs(np.median(lowest) - 0.025) < 0.03
+        assert np.allclose(bone_lengths(joints), REST_BONES, atol=2e-3)
+
+
+def test_real_cache_sampler_produces_normalized_windows(real_cache):
+    batch = WindowSampler(real_cache, seed=0).sample(128)
+    x = torch.cat([batch["source"], batch["target"]]).reshape(-1, 3)
+    inside = ((x >= -1) & (x <= 1)).float().mean(0)
+    assert (inside > 0.85).all()

@@ -1,0 +1,225 @@
+"""Training the editing model: denoiser + body-part coordinator, resumable, on a time budget.
+
+One step (appendix C.1, REFERENCE §2-3, with the cheap wins of §9):
+- a batch of canonical, normalized windows from the sampler (style / body part / fine-grained
+  / identity triplets); the target is learned as a residual over the source;
+- t uniform over the 100 steps, x_t = q(x_t | x0), context frames kept clean, loss on the
+  new frames only, Min-SNR-5 weights (x0 prediction);
+- the instruction dropped to the null text 10% of the time (classifier-free guidance);
+- the coordinator learns composed (MotionCutMix) vs real windows at the noise of the last
+  20 steps, from the same batch;
+- AdamW, linear warm-up then linear decay over the run, an EMA of the denoiser's weights,
+  which is what gets exported.
+Runs on CPU (both cores), CUDA when present, and under torchrun (DDP, gloo or nccl).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from ..core.diffusion import DDPMScheduler, SchedulerConfig
+from ..core.engine import save_editor
+from ..core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
+
+
+@dataclass
+class TrainConfig:
+    denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
+    coordinator_layers: int = 2          # the coordinator's backbone depth (width as the denoiser)
+    batch_size: int = 256
+    lr: float = 3e-4
+    weight_decay: float = 0.01
+    warmup_steps: int = 500
+    total_steps: int = 60_000            # the schedule's length; a run may stop earlier (minutes)
+    text_dropout: float = 0.1
+    min_snr_gamma: float = 5.0
+    ema_decay: float = 0.999
+    coordinator_steps: int = 20          # noise levels the coordinator sees: the last 20 steps
+    mcm_ratio: float = 0.2
+    seed: int = 0
+    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        d = dict(d)
+        d["denoiser"] = DenoiserConfig(**d["denoiser"])
+        d["scheduler"] = SchedulerConfig(**d["scheduler"])
+        return cls(**d)
+
+
+def _distributed() -> tuple[int, int]:
+    if "RANK" in os.environ and not torch.distributed.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        torch.distributed.init_process_group(backend)
+    if torch.distributed.is_initialized():
+        return torch.distributed.get_rank(), torch.distributed.get_world_size()
+    return 0, 1
+
+
+class Trainer:
+    """Holds the models, optimizers and state; `run(minutes)` trains and checkpoints."""
+
+    def __init__(self, config: TrainConfig, sampler, text_embeddings: torch.Tensor, state_dir: Path,
+                 *, context: int = 2, device: str | None = None, log=print):
+        self.rank, self.world = _distributed()
+        self.config = config
+        self.sampler = sampler
+        self.context = context
+        if device is None:
+            device = f"cuda:{self.rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu"
+        self.device = torch.device(device)
+        self.text = text_embeddings.to(self.device)
+        self.state_dir = Path(state_dir)
+        self.log = log if self.rank == 0 else (lambda *a, **k: None)
+        torch.manual_seed(config.seed)
+        self.denoiser = MotionDenoiser(config.denoiser).to(self.device)
+        coord_cfg = DenoiserConfig(**{**asdict(config.denoiser), "n_layers": config.coordinator_layers})
+        self.coordinator = BodyPartCoordinator(coord_cfg).to(self.device)
+        self.ema = MotionDenoiser(config.denoiser).to(self.device)
+        self.ema.load_state_dict(self.denoiser.state_dict())
+        self.ema.requires_grad_(False)
+        self.scheduler = DDPMScheduler(**asdict(config.scheduler))
+        self.alphas_cumprod = self.scheduler.alphas_cumprod.float().to(self.device)
+        params = list(self.denoiser.parameters()) + list(self.coordinator.parameters())
+        self.optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
+        self.step = 0
+        self.generator = torch.Generator(device="cpu").manual_seed(config.seed * 1000 + self.rank)
+        self._train_denoiser, self._train_coordinator = self.denoiser, self.coordinator
+        if self.world > 1:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self._train_denoiser = DDP(self.denoiser, device_ids=ids)
+            self._train_coordinator = DDP(self.coordinator, device_ids=ids)
+
+    # -- state ----------------------------------------------------------------------------------
+
+    @property
+    def state_path(self) -> Path:
+        return self.state_dir / "train_state.pt"
+
+    def save_state(self) -> None:
+        if self.rank != 0:
+            return
+        self.state_dir.mkdir(parents=True, exist_ok=True)
+        tmp = self.state_path.with_suffix(".tmp")
+        torch.save({"config": _config_dict(self.config), "step": self.step,
+                    "denoiser": self.denoiser.state_dict(), "coordinator": self.coordinator.state_dict(),
+                    "ema": self.ema.state_dict(), "optimizer": self.optimizer.state_dict(),
+                    "generator": self.generator.get_state(),
+                    "sampler": self.sampler.state() if hasattr(self.sampler, "state") else None}, tmp)
+        os.replace(tmp, self.state_path)
+
+    def load_state(self) -> bool:
+        """Resume from state_dir if a state is there (and was made with the same model config)."""
+        if not self.state_path.exists():
+            return False
+        state = torch.load(self.state_path, map_location=self.device, weights_only=False)
+        if state["config"]["denoiser"] != asdict(self.config.denoiser):
+            raise ValueError(f"{self.state_path} holds a different model config; use another --state dir")
+        self.denoiser.load_state_dict(state["denoiser"])
+        self.coordinator.load_state_dict(state["coordinator"])
+        self.ema.load_state_dict(state["ema"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        if state.get("sampler") is not None and hasattr(self.sampler, "load_state"):
+            self.sampler.load_state(state["sampler"])
+        self.step = state["step"]
+        return True
+
+    def export(self, path: Path, stats, *, window: int, context: int, extra: dict | None = None) -> None:
+        if self.rank == 0:
+            save_editor(path, self.ema, self.coordinator, stats, self.config.scheduler, window=window,
+                        context=context, fp16=True, extra={"train_steps": self.step, **(extra or {})})
+
+    # -- training -------------------------------------------------------------------------------
+
+    def learning_rate(self) -> float:
+        c = self.config
+        if self.step < c.warmup_steps:
+            return c.lr * (self.step + 1) / c.warmup_steps
+        return c.lr * max(0.02, 1 - (self.step - c.warmup_steps) / max(c.total_steps - c.warmup_steps, 1))
+
+    def train_step(self, batch: dict) -> dict[str, float]:
+        c, dev, g = self.config, self.device, self.generator
+        source = batch["source"].to(dev)                      # (B, W, 84) normalized canonical
+        target = batch["target"].to(dev)
+        context = self.context
+        b = source.shape[0]
+        residual = target - source
+        t = torch.randint(0, c.scheduler.num_train_timesteps, (b,), generator=g).to(dev)
+        noise = torch.randn(residual.shape, generator=g).to(dev)
+        x_t = self.scheduler.add_noise(residual, noise, t)
+        x_t[:, :context] = residual[:, :context]              # clean context, as at inference
+        text = self.text[batch["text_index"].to(dev)]
+        drop = torch.rand(b, generator=g).to(dev) < c.text_dropout
+        text = torch.where(drop[:, None], torch.zeros_like(text), text)
+        pred = self._train_denoiser(x_t, source, t, batch["progress"].to(dev).float(), text)
+        alpha_bar = self.alphas_cumprod[t]
+        weight = torch.clamp(alpha_bar / (1 - alpha_bar), max=c.min_snr_gamma)  # Min-SNR for x0
+        per = (pred - residual)[:, context:].square().mean((1, 2))
+        denoise_loss = (weight * per).mean()
+
+        t_c = torch.randint(0, c.coordinator_steps, (b,), generator=g).to(dev)
+        x_c = self.scheduler.add_noise(target, torch.randn(target.shape, generator=g).to(dev), t_c)
+        logits = self._train_coordinator(x_c, t_c)
+        composed = batch["composed"].to(dev).float()
+        coord_loss = F.binary_cross_entropy_with_logits(logits, composed)
+
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate()
+        self.optimizer.zero_grad(set_to_none=True)
+        (denoise_loss + coord_loss).backward()
+        torch.nn.utils.clip_grad_norm_(self.denoiser.parameters(), 1.0)
+        self.optimizer.step()
+        with torch.no_grad():
+            d = c.ema_decay if self.step > c.warmup_steps else 0.0
+            for pe, p in zip(self.ema.parameters(), self.denoiser.parameters()):
+                pe.mul_(d).add_(p.detach(), alpha=1 - d)
+        self.step += 1
+        acc = ((logits > 0).float() == composed).float().mean()
+        return {"loss": float(denoise_loss), "mse": float(per.mean()), "coord_bce": float(coord_loss),
+                "coord_acc": float(acc)}
+
+    def run(self, minutes: float, *, log_every: int = 50, save_every_minutes: float = 5.0) -> dict:
+        """Train until the time budget or total_steps; checkpoint on the way and at the end."""
+        self.denoiser.train()
+        self.coordinator.train()
+        start = last_save = time.monotonic()
+        deadline = start + minutes * 60
+        sums: dict[str, float] = {}
+        n = 0
+        history = self.state_dir / "train_log.jsonl"
+        while time.monotonic() < deadline and self.step < self.config.total_steps:
+            stats = self.train_step(self.sampler.sample(self.config.batch_size))
+            for k, v in stats.items():
+                sums[k] = sums.get(k, 0.0) + v
+            n += 1
+            if self.step % log_every == 0:
+                row = {"step": self.step, "lr": self.learning_rate(),
+                       "windows_per_s": n * self.config.batch_size * self.world / (time.monotonic() - start),
+                       **{k: v / n for k, v in sums.items()}}
+                self.log(json.dumps({k: round(v, 5) if isinstance(v, float) else v for k, v in row.items()}),
+                         flush=True)
+                if self.rank == 0:
+                    self.state_dir.mkdir(parents=True, exist_ok=True)
+                    with history.open("a") as f:
+                        f.write(json.dumps(row) + "\n")
+                sums, n, start = {}, 0, time.monotonic()
+            if time.monotonic() - last_save > save_every_minutes * 60:
+                self.save_state()
+                last_save = time.monotonic()
+        self.save_state()
+        return {"step": self.step}
+
+
+def _config_dict(config: TrainConfig) -> dict:
+    d = asdict(config)
+    return json.loads(json.dumps(d))

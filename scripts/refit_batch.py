@@ -1,0 +1,214 @@
+"""Edit armature animation from the command line, in Blender or on the bpy module.
+
+Inside Blender (the .blend is opened by Blender itself):
+
+    blender -b scene.blend --python scripts/refit_batch.py -- --object Armature \\
+        --edit "20:60:raise the right hand higher" --edit "61:140:walk like an old man" --save out.blend
+
+On the bpy module (``pip install bpy``):
+
+    python scripts/refit_batch.py scene.blend --object Armature --edit "20:60:wave" --save out.blend
+    python scripts/refit_batch.py --bvh in.bvh --edit "1:40:bow" --bvh-out out.bvh
+    python scripts/refit_batch.py --jobs jobs.json
+
+With no ``--edit`` the motion is re-fitted unchanged (a check of the rig map and the fit).
+BVH files go through Blender's own importer and exporter. A jobs file is a JSON list of
+objects with the same keys as the options (``blend``, ``object``, ``edits`` as
+``[[first, last, text], ...]``, ``save``, ``bvh``, ``bvh_out``, ``seed``, ...); each job
+starts from an empty scene (or its own .blend).
+
+Prints one line per finished job; on any failure prints a one-line reason to stderr and
+exits non-zero (1: a job failed, 2: bad arguments).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class JobError(Exception):
+    """A job cannot run or failed: the message is the one line the user sees."""
+
+
+@dataclass
+class Job:
+    blend: str | None = None
+    object: str | None = None
+    edits: list[tuple[int, int, str]] = field(default_factory=list)
+    save: str | None = None
+    bvh: str | None = None
+    bvh_out: str | None = None
+    bvh_scale: float = 0.01
+    frame_range: tuple[int, int] | None = None
+    seed: int = 0
+    sampler: str | None = None
+    guidance: float | None = None
+
+
+def parse_edit(text: str) -> tuple[int, int, str]:
+    """'20:60:raise the right hand' -> (20, 60, 'raise the right hand'); an empty text is kept (and refused later)."""
+    parts = text.split(":", 2)
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"--edit {text!r}: expected FIRST:LAST:INSTRUCTION")
+    try:
+        return int(parts[0]), int(parts[1]), parts[2]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--edit {text!r}: FIRST and LAST must be frame numbers") from None
+
+
+def parse_range(text: str) -> tuple[int, int]:
+    try:
+        first, last = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--frame-range {text!r}: expected FIRST:LAST") from None
+    return first, last
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="refit_batch", description="Edit armature animation from text instructions.")
+    p.add_argument("blend", nargs="?", help=".blend file to open (inside Blender: the file Blender opened)")
+    p.add_argument("--object", help="armature object name (default: the only armature, or the active one)")
+    p.add_argument("--edit", dest="edits", action="append", type=parse_edit, default=[],
+                   metavar="FIRST:LAST:TEXT", help="an instruction over scene frames FIRST..LAST (repeatable)")
+    p.add_argument("--save", help="write the result to this .blend")
+    p.add_argument("--bvh", help="import this BVH (Blender's importer) instead of using a .blend")
+    p.add_argument("--bvh-out", help="export the result with Blender's BVH exporter")
+    p.add_argument("--bvh-scale", type=float, default=0.01,
+                   help="BVH units to metres on import, and back on export (default 0.01: centimetres)")
+    p.add_argument("--frame-range", type=parse_range, metavar="FIRST:LAST", help="frames to work on")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sampler", choices=("ddpm", "ddim"), help="ddpm: quality (default), ddim: fast")
+    p.add_argument("--guidance", type=float, help="classifier-free guidance scale (engine default 3)")
+    p.add_argument("--jobs", help="JSON list of jobs, each with the keys of these options")
+    p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
+    return p
+
+
+def jobs_from(args) -> list[Job]:
+    if args.jobs:
+        try:
+            items = json.loads(Path(args.jobs).read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise JobError(f"cannot read jobs file {args.jobs}: {err}") from err
+        if not isinstance(items, list):
+            raise JobError(f"jobs file {args.jobs} must hold a JSON list of jobs")
+        base = Path(args.jobs).resolve().parent
+        jobs = []
+        for i, item in enumerate(items):
+            unknown = set(item) - set(Job.__dataclass_fields__)
+            if unknown:
+                raise JobError(f"job {i + 1} in {args.jobs}: unknown keys {', '.join(sorted(unknown))}")
+            job = Job(**item)
+            job.edits = [tuple(e) for e in job.edits]
+            for key in ("blend", "save", "bvh", "bvh_out"):
+                value = getattr(job, key)
+                if value and not Path(value).is_absolute():
+                    setattr(job, key, str(base / value))
+            jobs.append(job)
+        return jobs
+    return [Job(blend=args.blend, object=args.object, edits=args.edits, save=args.save, bvh=args.bvh,
+                bvh_out=args.bvh_out, bvh_scale=args.bvh_scale, frame_range=args.frame_range, seed=args.seed,
+                sampler=args.sampler, guidance=args.guidance)]
+
+
+def _pick_armature(bpy, name: str | None):
+    if name:
+        obj = bpy.data.objects.get(name)
+        if obj is None:
+            raise JobError(f"there is no object named {name!r}")
+        return obj
+    armatures = [o for o in bpy.context.scene.objects if o.type == 'ARMATURE']
+    if len(armatures) == 1:
+        return armatures[0]
+    active = bpy.context.view_layer.objects.active
+    if active is not None and active.type == 'ARMATURE':
+        return active
+    raise JobError(f"{len(armatures)} armatures in the scene: name one with --object")
+
+
+def run_job(job: Job, *, opened_by_blender: bool) -> str:
+    import bpy
+
+    from refit_addon import api
+    from refit_addon.blender.deps import MissingDependencyError
+
+    if job.blend and not opened_by_blender:
+        if not Path(job.blend).is_file():
+            raise JobError(f"no such .blend file: {job.blend}")
+        bpy.ops.wm.open_mainfile(filepath=job.blend)
+    elif not opened_by_blender:
+        bpy.ops.wm.read_homefile(use_empty=True)
+    if job.bvh:
+        if not Path(job.bvh).is_file():
+            raise JobError(f"no such BVH file: {job.bvh}")
+        bpy.ops.import_anim.bvh(filepath=job.bvh, global_scale=job.bvh_scale, update_scene_fps=True,
+                                update_scene_duration=True)
+        obj = bpy.context.view_layer.objects.active if not job.object else _pick_armature(bpy, job.object)
+    else:
+        obj = _pick_armature(bpy, job.object)
+    try:
+        result = api.edit_action(obj, job.edits, seed=job.seed, sampler=job.sampler, guidance=job.guidance,
+                                 frame_range=job.frame_range)
+    except (ValueError, MissingDependencyError) as err:
+        raise JobError(str(err)) from err
+    outputs = []
+    if job.bvh_out:
+        first, last = api.action_frame_range(result.action)
+        bpy.ops.object.select_all(action='DESELECT')
+        obj.select_set(True)
+        bpy.context.view_layer.objects.active = obj
+        bpy.ops.export_anim.bvh(filepath=job.bvh_out, global_scale=1.0 / job.bvh_scale, frame_start=first,
+                                frame_end=last, rotate_mode='NATIVE', root_transform_only=False)
+        outputs.append(job.bvh_out)
+    if job.save:
+        bpy.ops.wm.save_as_mainfile(filepath=str(Path(job.save).resolve()))
+        outputs.append(job.save)
+    what = "; ".join(f"{e.first}-{e.last}: {e.text}" for e in result.edits) or "re-fit"
+    return (f"{obj.name}: {result.action.name} ({what}), fit error {result.fit_error_cm:.2f} cm"
+            + (f" -> {', '.join(outputs)}" if outputs else ""))
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def main(argv: list[str] | None = None) -> int:
+    opened_by_blender = argv is None and "--" in sys.argv
+    if argv is None:
+        argv = sys.argv[sys.argv.index("--") + 1:] if opened_by_blender else sys.argv[1:]
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if opened_by_blender and args.blend:
+        parser.error("inside Blender, open the .blend with Blender itself: blender -b scene.blend --python ...")
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    try:
+        jobs = jobs_from(args)
+    except JobError as err:
+        print(f"refit_batch: error: {err}", file=sys.stderr)
+        return 2
+    failed = 0
+    for i, job in enumerate(jobs):
+        label = f"job {i + 1}: " if len(jobs) > 1 else ""
+        try:
+            print(f"refit_batch: {label}{run_job(job, opened_by_blender=opened_by_blender and not args.jobs)}")
+        except (JobError, RuntimeError, OSError) as err:  # RuntimeError: a Blender operator's report
+            failed += 1
+            print(f"refit_batch: error: {label}{_one_line(err)}", file=sys.stderr)
+        except Exception as err:  # a bug: still one line (and the traceback on request), never silent
+            failed += 1
+            print(f"refit_batch: error: {label}unexpected {type(err).__name__}: {_one_line(err)}", file=sys.stderr)
+            if args.traceback:
+                traceback.print_exc()
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

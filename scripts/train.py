@@ -1,0 +1,83 @@
+"""Train the ReFit editing model (denoiser + body-part coordinator) and export shipped weights.
+
+Resumable: the training state lives in --state and the next run continues it. Each run
+stops after --minutes, so one fits a CPU session or a 10-minute GPU lease, and exports the
+EMA weights (fp16 safetensors with config, normalization and text-encoder id) to --out.
+
+    python scripts/prepare_data.py --data ../shared/data --out cache/refit_data
+    python scripts/train.py --cache cache/refit_data --minutes 60
+    torchrun --nproc_per_node 2 scripts/train.py --cache cache/refit_data --minutes 60   # DDP
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from refit_addon.core.engine import EDITOR_PATH  # noqa: E402
+from refit_addon.core.model import DenoiserConfig  # noqa: E402
+from refit_addon.core.text import TextEncoder  # noqa: E402
+from refit_addon.training.motion_cache import MotionCache  # noqa: E402
+from refit_addon.training.sampler import CONTEXT, WindowSampler  # noqa: E402
+from refit_addon.training.trainer import TrainConfig, Trainer  # noqa: E402
+
+MODEL_SIZES = {"cpu": DenoiserConfig(), "paper": DenoiserConfig.paper()}
+
+
+def text_embeddings(cache: MotionCache, cache_dir: Path) -> torch.Tensor:
+    """Every instruction string of the cache, encoded once (and kept on disk)."""
+    encoder = TextEncoder(cache_path=cache_dir / "text_embeddings.npz")
+    emb = encoder.encode(list(cache.instructions))
+    encoder.save_cache()
+    return torch.from_numpy(emb).float()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", type=Path, default=ROOT / "cache" / "refit_data", help="prepare_data.py output")
+    ap.add_argument("--state", type=Path, default=None, help="training state folder (default: <cache>/train)")
+    ap.add_argument("--out", type=Path, default=EDITOR_PATH, help="exported weights")
+    ap.add_argument("--minutes", type=float, default=30.0, help="time budget of this run")
+    ap.add_argument("--size", choices=sorted(MODEL_SIZES), default="cpu")
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--total-steps", type=int, default=60_000, help="length of the learning-rate schedule")
+    ap.add_argument("--mcm-ratio", type=float, default=0.2, help="share of MotionCutMix samples")
+    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-export", action="store_true", help="train and checkpoint only")
+    args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    state_dir = args.state or args.cache / "train"
+
+    cache = MotionCache.load(args.cache)
+    config = TrainConfig(denoiser=MODEL_SIZES[args.size], batch_size=args.batch, lr=args.lr,
+                         total_steps=args.total_steps, mcm_ratio=args.mcm_ratio, seed=args.seed)
+    rank = int(__import__("os").environ.get("RANK", 0))
+    sampler = WindowSampler(cache, "train", window=config.denoiser.max_frames, mcm_ratio=config.mcm_ratio,
+                            seed=config.seed * 7919 + rank)
+    trainer = Trainer(config, sampler, text_embeddings(cache, args.cache), state_dir, context=CONTEXT)
+    resumed = trainer.load_state()
+    trainer.log(f"{'resumed at step ' + str(trainer.step) if resumed else 'new run'}; "
+                f"{sum(p.numel() for p in trainer.denoiser.parameters()) / 1e6:.2f}M denoiser parameters; "
+                f"device {trainer.device}, world size {trainer.world}; config {json.dumps(asdict(config.denoiser))}")
+    trainer.run(args.minutes)
+    if not args.no_export:
+        trainer.export(args.out, cache.stats, window=config.denoiser.max_frames, context=CONTEXT,
+                       extra={"train_data": "Bandai Namco Research Motion Dataset (CC BY-NC 4.0) + CMU mocap subset",
+                              "mcm_ratio": config.mcm_ratio})
+        trainer.log(f"exported {args.out} at step {trainer.step}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
