@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import atexit
-import math
 import os
 import shutil
 import sys
@@ -87,38 +86,15 @@ def refit(extension_zip) -> types.SimpleNamespace:
 ROTATION_MODES = {"L_Elbow": 'XYZ', "R_Knee": 'ZXY', "Spine2": 'AXIS_ANGLE', "R_Shoulder": 'YXZ'}
 
 
-def build_refit_armature(refit, name: str = "Armature"):
-    """The ReFit body (core.skeleton.refit_body) as a Blender armature, bones pointing at a child."""
-    import bpy
+def _character(refit):
+    from importlib import import_module
 
-    skel = refit.skeleton.refit_body()
-    _, pos = skel.rest_pose()
-    arm = bpy.data.armatures.new(name)
-    obj = bpy.data.objects.new(name, arm)
-    bpy.context.scene.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
-    bpy.ops.object.mode_set(mode='EDIT')
-    children = {j: [c for c, p in enumerate(skel.parents) if p == j] for j in range(len(skel))}
-    edit_bones = []
-    for j, bone_name in enumerate(skel.names):
-        eb = arm.edit_bones.new(bone_name)
-        eb.head = pos[j]
-        if bone_name == "Pelvis":
-            eb.tail = pos[skel.index("Spine1")]
-        elif bone_name == "Spine3":
-            eb.tail = pos[skel.index("Neck")]
-        elif children[j]:
-            eb.tail = pos[children[j][0]]
-        elif "Wrist" in bone_name:
-            eb.tail = pos[j] + np.array([0.08 * np.sign(pos[j][0]), 0.0, 0.0])
-        elif "Foot" in bone_name:
-            eb.tail = pos[j] + np.array([0.0, -0.06, 0.0])
-        else:
-            eb.tail = pos[j] + np.array([0.0, 0.0, 0.12])
-        if skel.parents[j] >= 0:
-            eb.parent = edit_bones[skel.parents[j]]
-        edit_bones.append(eb)
-    bpy.ops.object.mode_set(mode='OBJECT')
+    return import_module(refit.package.__name__ + ".blender.character")
+
+
+def build_refit_armature(refit, name: str = "Armature"):
+    """The ReFit body (the demo character's armature, no mesh) with a few bones in other rotation modes."""
+    obj = _character(refit).build_refit_character(name, with_mesh=False)
     for pb in obj.pose.bones:
         pb.rotation_mode = ROTATION_MODES.get(pb.name, 'QUATERNION')
     return obj
@@ -134,34 +110,18 @@ _SWINGS = {  # bone: (amplitude rad, axis index, rest offset rad)
 
 def animate_walk(refit, obj, frames: int = 48, start: int = 1, name: str = "walk"):
     """A procedural walk cycle keyed on every frame, in each bone's own rotation mode."""
-    import mathutils
+    from importlib import import_module
 
-    action = refit.compat.new_object_action(obj, name)
-    slot = refit.compat.slot_identifier(obj)
+    rotations = import_module(refit.package.__name__ + ".core.rotations")
     t = np.arange(frames) / 30.0
-    axes = [(1, 0, 0), (0, 1, 0), (0, 0, 1)]
+    bases = {}
     for pb in obj.pose.bones:
         amp, axis, offset = _SWINGS.get(pb.name, (0.05, 1, 0.0))
-        angles = offset + amp * np.sin(2 * math.pi * t + 0.4 * axis)
-        mats = [mathutils.Matrix.Rotation(float(a), 3, axes[axis]) for a in angles]
-        if pb.rotation_mode == 'QUATERNION':
-            curves = [("rotation_quaternion", np.array([list(m.to_quaternion()) for m in mats]))]
-        elif pb.rotation_mode == 'AXIS_ANGLE':
-            curves = [("rotation_axis_angle",
-                       np.array([[q.angle, *q.axis] for q in (m.to_quaternion() for m in mats)]))]
-        else:
-            curves = [("rotation_euler", np.array([list(m.to_euler(pb.rotation_mode)) for m in mats]))]
-        if pb.name == "Pelvis":
-            curves.append(("location", np.stack(
-                [0.03 * np.sin(2 * math.pi * t), -0.8 * t, 0.03 * np.sin(4 * math.pi * t)], -1)))
-        for prop, values in curves:
-            for i in range(values.shape[1]):
-                fc = refit.compat.new_fcurve(action, slot, pb.path_from_id(prop), i, pb.name)
-                fc.keyframe_points.add(frames)
-                co = np.stack([start + np.arange(frames), values[:, i]], -1)
-                fc.keyframe_points.foreach_set("co", co.astype(np.float32).ravel())
-                fc.update()
-    return action
+        axis_angle = np.zeros((frames, 3))
+        axis_angle[:, axis] = offset + amp * np.sin(2 * np.pi * t + 0.4 * axis)
+        bases[pb.name] = rotations.axis_angle_to_matrix(axis_angle)
+    pelvis = np.stack([0.03 * np.sin(2 * np.pi * t), -0.8 * t, 0.03 * np.sin(4 * np.pi * t)], -1)
+    return _character(refit).key_pose(obj, bases, {"Pelvis": pelvis}, start_frame=start, name=name)
 
 
 @pytest.fixture

@@ -158,23 +158,35 @@ def test_cutmix_hard_mask_replaces_exactly_the_part(part):
     joints, base_joints = fk(*mixed)[0], fk(*base)[0]
     assert np.allclose(bone_lengths(joints), REST_BONES, atol=1e-5)
     outside = kp.part_mask(part) == 0
-    if part == "lower_body":  # the donor's root path: the rest keeps its pose relative to the pelvis
-        rel = lambda j: j[:, outside] - j[:, :1]  # noqa: E731
-        rel_base = np.einsum("tij,tki->tkj", base[0][0, :, 0].numpy(), rel(base_joints))
-        rel_mixed = np.einsum("tij,tki->tkj", mixed[0][0, :, 0].numpy(), rel(joints))
-        assert np.allclose(rel_base, rel_mixed, atol=1e-5)
+    if part == "lower_body":  # the donor's legs and root path; the base's torso, lean and arms
+        leg = [J[f"{s}_{n}"] for s in ("left", "right") for n in ("hip", "knee", "ankle", "foot")]
+        legs = lambda d, j: np.einsum("tji,tkj->tki", d[0, :, 0].numpy(), j[:, leg] - j[:, :1])  # noqa: E731
+        assert np.allclose(legs(mixed[0], joints), legs(donor[0], fk(*donor)[0]), atol=1e-5)
+        chest = lambda d, j: np.einsum("tji,tkj->tki", d[0, :, 9].numpy(), j[:, 12:] - j[:, 9:10])  # noqa: E731
+        assert np.allclose(chest(mixed[0], joints), chest(base[0], base_joints), atol=1e-5)
+        lean = lambda j: adjustments.series("lean", torch.from_numpy(j)).numpy()  # noqa: E731
+        assert np.abs(lean(joints) - lean(base_joints)).max() < 2.0
     else:
         assert np.allclose(joints[:, outside], base_joints[:, outside], atol=1e-5)
-    # Inside, the donor's pose relative to where the part hangs from.
-    donor_joints = fk(*donor)[0]
-    wrist = J["right_wrist"]
+    # Inside, the donor's pose relative to where the part hangs from: the arm from the chest.
     if part in ("right_arm", "both_arms", "upper_body"):
-        anchor = J["right_collar"] if part != "upper_body" else J["spine1"]
-        attach = kp.BODY_PARENTS[anchor]
-        r_mixed, r_donor = mixed[0][0, :, attach].numpy(), donor[0][0, :, attach].numpy()
-        local = lambda r, j: np.einsum("tji,tj->ti", r, j[:, wrist] - j[:, anchor])  # noqa: E731
-        assert np.allclose(local(r_mixed, joints), local(r_donor, donor_joints), atol=1e-5)
+        donor_joints = fk(*donor)[0]
+        chest, collar, wrist = J["spine3"], J["right_collar"], J["right_wrist"]
+        local = lambda d, j: np.einsum("tji,tj->ti", d[0, :, chest].numpy(), j[:, wrist] - j[:, collar])  # noqa: E731
+        assert np.allclose(local(mixed[0], joints), local(donor[0], donor_joints), atol=1e-5)
         assert not np.allclose(joints[:, wrist], base_joints[:, wrist], atol=0.05)
+
+
+def test_cutmix_upper_body_keeps_the_donors_lean_in_the_world():
+    """A bow is mostly hip flexion: the transplanted torso keeps its world lean on the base's legs."""
+    base, donor = _base_and_donor()
+    bow = torch.from_numpy(_rot("X", np.full(20, np.radians(35))))       # the whole donor pitched forward
+    donor = (bow[None, :, None] @ donor[0], donor[1])
+    mixed = cutmix.cut_mix(base, donor, torch.from_numpy(cutmix.part_weights("upper_body", 0.0))[None])
+    lean = lambda motion: adjustments.series("lean", torch.from_numpy(fk(*motion)[0])).numpy()  # noqa: E731
+    assert lean(donor).mean() > 30 and np.abs(lean(mixed) - lean(donor)).max() < 2.0
+    lower = kp.part_mask("lower_body") == 1
+    assert np.allclose(fk(*mixed)[0][:, lower], fk(*base)[0][:, lower], atol=1e-5)
 
 
 def test_cutmix_soft_mask_feathers_the_boundary_joint():
@@ -282,8 +294,10 @@ def test_feasibility_excludes_amounts_that_would_clamp():
 
 
 def test_kick_peaks_and_donor_segments_find_the_action():
-    peaks = adjustments.kick_peaks(fk(*kicking(40)))
+    deltas, root = kicking(40)
+    peaks = adjustments.kick_peaks(fk(deltas, root))
     assert [side for _, side in peaks] == ["left"] and abs(peaks[0][0] - 20) <= 1
+    assert adjustments.kick_peaks(fk(deltas, root + [0.0, 0.0, 1.0])) == []   # hanging, not kicking
     segments = cutmix.donor_segments("wave-right-hand", fk(*waving(40)))
     assert segments == [(0, 40, "wave", "right")]
     assert cutmix.donor_segments("walk", fk(*walking(40)))[0][2] == "walk"

@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     cache = build_cache(args.data, args.datasets)
     cache.stats = fit_normalization(cache, args.stats_windows)
     cache.save(args.out)
-    size = sum(f.stat().st_size for f in args.out.iterdir()) / 2 ** 20
+    size = sum((args.out / name).stat().st_size for name in ("motion.npz", "index.json")) / 2 ** 20
     print(f"cache written to {args.out} ({size:.1f} MiB) in {time.monotonic() - start:.0f} s")
     if args.report:
         report(cache, args.out)

@@ -29,7 +29,9 @@ from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import CONTEXT, WindowSampler  # noqa: E402
 from refit_addon.training.trainer import TrainConfig, Trainer  # noqa: E402
 
-MODEL_SIZES = {"cpu": DenoiserConfig(), "paper": DenoiserConfig.paper()}
+#: "cpu" is sized for 2 CPU cores: 0.94M parameters, 528 training windows/s on one busy core
+#: against 310 for d=256 (batch 256, W=16; scripts/bench_denoiser_sizes.py measures others).
+MODEL_SIZES = {"cpu": DenoiserConfig(d_model=128, n_layers=4, n_heads=4, ffn=512), "paper": DenoiserConfig.paper()}
 
 
 def text_embeddings(cache: MotionCache, cache_dir: Path) -> torch.Tensor:
@@ -54,6 +56,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-export", action="store_true", help="train and checkpoint only")
+    ap.add_argument("--export-only", action="store_true", help="export the saved state's weights, no training")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -65,14 +68,18 @@ def main(argv=None) -> int:
     rank = int(__import__("os").environ.get("RANK", 0))
     sampler = WindowSampler(cache, "train", window=config.denoiser.max_frames, mcm_ratio=config.mcm_ratio,
                             seed=config.seed * 7919 + rank)
-    trainer = Trainer(config, sampler, text_embeddings(cache, args.cache), state_dir, context=CONTEXT)
+    trainer = Trainer(config, sampler, text_embeddings(cache, args.cache), state_dir, stats=cache.stats,
+                      context=CONTEXT)
     resumed = trainer.load_state()
     trainer.log(f"{'resumed at step ' + str(trainer.step) if resumed else 'new run'}; "
                 f"{sum(p.numel() for p in trainer.denoiser.parameters()) / 1e6:.2f}M denoiser parameters; "
                 f"device {trainer.device}, world size {trainer.world}; config {json.dumps(asdict(config.denoiser))}")
-    trainer.run(args.minutes)
+    if args.export_only and not resumed:
+        raise SystemExit(f"no training state in {state_dir} to export")
+    if not args.export_only:
+        trainer.run(args.minutes)
     if not args.no_export:
-        trainer.export(args.out, cache.stats, window=config.denoiser.max_frames, context=CONTEXT,
+        trainer.export(args.out, window=config.denoiser.max_frames,
                        extra={"train_data": "Bandai Namco Research Motion Dataset (CC BY-NC 4.0) + CMU mocap subset",
                               "mcm_ratio": config.mcm_ratio})
         trainer.log(f"exported {args.out} at step {trainer.step}")

@@ -340,16 +340,18 @@ def warp_times(amount: np.ndarray, profile: np.ndarray) -> np.ndarray:
     return np.concatenate([np.zeros((len(rate), 1)), np.cumsum(rate[:, 1:], axis=1)], axis=1)
 
 
-def kick_peaks(joints: np.ndarray, min_angle: float = 45.0) -> list[tuple[int, str]]:
+def kick_peaks(joints: np.ndarray, min_angle: float = 45.0, support_height: float = 0.2) -> list[tuple[int, str]]:
     """(frame, side) of every kick in (T, 28, 3) keypoints: a leg's forward angle peaking above
-    ``min_angle`` degrees (at most one peak per leg within 5 frames)."""
+    ``min_angle`` degrees while the other foot stands on the ground (not hanging, sitting or
+    jumping), at most one peak per leg within 5 frames."""
     j = torch.as_tensor(joints, dtype=torch.float64)
     peaks = []
-    for side in ("left", "right"):
+    for side, other in (("left", "right"), ("right", "left")):
         angle = _leg_sagittal(j, side).numpy()
+        standing = joints[:, J[f"{other}_ankle"], 2] < support_height
         for t in np.argsort(-angle):
             if angle[t] < min_angle:
                 break
-            if all(abs(t - f) >= 5 for f, s in peaks if s == side):
+            if standing[t] and all(abs(t - f) >= 5 for f, s in peaks if s == side):
                 peaks.append((int(t), side))
     return sorted(peaks)

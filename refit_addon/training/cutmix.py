@@ -4,7 +4,8 @@ A donor clip's body part is blended into a base clip: source = the base, target 
 with the donor's part, instruction = what the donor's part does (from its labels). Blending
 happens on parent-relative rotations, L_j = D_parent^T D_j, so a replaced arm keeps the
 donor's motion *relative to the base's chest* and stays attached:
-D_new_arm = D_base_spine3 @ D_donor_spine3^T @ D_donor_arm. Forward kinematics afterwards
+D_new_arm = D_base_spine3 @ D_donor_spine3^T @ D_donor_arm (the torso hangs from the
+pelvis' heading instead, see ``_parent_relative``). Forward kinematics afterwards
 keeps every bone's length. The part's mask is soft: at each boundary of the part the child
 joint's weight is feathered (1 - softness inside the part, softness outside), all other
 joints are 0 or 1. When the part holds the pelvis (lower body), the donor brings its root
@@ -49,19 +50,37 @@ def part_weights(part: str, softness) -> np.ndarray:
     return inside - s * edge_in + s * edge_out
 
 
+_SPINE1 = kp.KEYPOINT_INDEX["spine1"]
+
+
+def _pelvis_heading(deltas: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) the turn about Z of the pelvis (its forward, -Y at rest, made horizontal)."""
+    forward = -deltas[..., 0, :, 1]
+    yaw = torch.atan2(forward[..., 0], -forward[..., 1])
+    return body.axis_rotation(body.UP.to(deltas.dtype).expand(yaw.shape + (3,)), yaw)
+
+
 def _parent_relative(deltas: torch.Tensor) -> torch.Tensor:
+    """Each joint's world delta relative to its parent's; the root's is its own.
+
+    The torso (spine1) is taken relative to the pelvis' heading, not its tilt: a bow is
+    mostly hip flexion, so a transplanted upper body must keep its lean in the world, not
+    relative to a pelvis it no longer has (and a base's torso keeps its lean on a donor's legs).
+    """
     parents = np.array(kp.BODY_PARENTS)
-    parent = deltas[..., parents.clip(min=0), :, :]
+    parent = deltas[..., parents.clip(min=0), :, :].clone()
+    parent[..., _SPINE1, :, :] = _pelvis_heading(deltas)
     local = parent.transpose(-1, -2) @ deltas
     local[..., 0, :, :] = deltas[..., 0, :, :]
     return local
 
 
 def _compose(local: torch.Tensor) -> torch.Tensor:
-    """World deltas from parent-relative ones, root first."""
+    """World deltas from ``_parent_relative`` ones, root first."""
     out = [local[..., 0, :, :]]
     for j in range(1, kp.NUM_BODY_JOINTS):
-        out.append(out[kp.BODY_PARENTS[j]] @ local[..., j, :, :])
+        parent = _pelvis_heading(out[0][..., None, :, :]) if j == _SPINE1 else out[kp.BODY_PARENTS[j]]
+        out.append(parent @ local[..., j, :, :])
     return torch.stack(out, -3)
 
 

@@ -19,6 +19,9 @@ from .motion_cache import MotionCache
 from .sampler import CONTEXT, WindowSampler
 
 
+_TRIES = 20
+
+
 @dataclass(frozen=True)
 class AdjustmentSpec:
     """What a fine-grained triplet asks for and where to measure it."""
@@ -90,24 +93,26 @@ def evaluation_triplets(cache: MotionCache, split: str = "test", n: int = 20, se
 
 def _fine_triplets(sampler: WindowSampler, kind: str, n: int, max_frames: int, names) -> list[Triplet]:
     rng, lengths, spec = sampler.rng, sampler.lengths, adjustments.KINDS[kind]
+    # Speed is measured as mean keypoint speed: only steady motion (locomotion) keeps it
+    # comparable between the frames a source and a faster or slower target show.
+    steady = np.intersect1d(sampler.speed_ids, sampler.locomotion_ids)
+    ids = {"arm_swing": sampler.locomotion_ids, "speed": steady if len(steady) else sampler.speed_ids}.get(
+        kind, sampler.clip_ids)
     out = []
     for i in range(n):
-        side = str(rng.choice(spec.sides))
-        if kind == "kick_height":
-            clip, peak, side = sampler.kicks[int(rng.integers(len(sampler.kicks)))]
-            length = int(min(lengths[clip], 48))
-            start = int(np.clip(peak - length // 2, 0, lengths[clip] - length))
-        else:
-            # Speed is measured as mean keypoint speed: only steady motion (locomotion) keeps it
-            # comparable between the frames a source and a faster or slower target show.
-            steady = np.intersect1d(sampler.speed_ids, sampler.locomotion_ids)
-            ids = {"arm_swing": sampler.locomotion_ids,
-                   "speed": steady if len(steady) else sampler.speed_ids}.get(kind, sampler.clip_ids)
-            clip = int(rng.choice(ids))
-            start = 0
-            length = int(min(lengths[clip], max_frames))
-            if kind == "speed":  # a faster target needs more source frames than it has
-                length = int(min(length, (lengths[clip] - 1) / max(spec.amounts) + 1))
+        for _ in range(_TRIES):  # a clip and side where some amount is exact (no clamped arm)
+            if kind == "kick_height":
+                clip, peak, side = sampler.kicks[int(rng.integers(len(sampler.kicks)))]
+                length = int(min(lengths[clip], 48))
+                start = int(np.clip(peak - length // 2, 0, lengths[clip] - length))
+            else:
+                clip, start, side = int(rng.choice(ids)), 0, str(rng.choice(spec.sides))
+                length = int(min(lengths[clip], max_frames))
+                if kind == "speed":  # a faster target needs more source frames than it has
+                    length = int(min(length, (lengths[clip] - 1) / max(spec.amounts) + 1))
+            joints = body.keypoints(*sampler.frames(np.array([clip]), np.arange(start, start + length)[None]))
+            if adjustments.feasible(kind, joints, np.array([side], dtype=object)).any():
+                break
         if kind in ("kick_height", "speed") or i % 2 == 0:
             profile, frames = np.ones(length), (0, length)
         else:  # a sub-range with ramps, as an edited frame range inside a clip

@@ -4,7 +4,7 @@ Each sample is one auto-regressive window (REFERENCE §2: 16 frames at 10 fps, t
 context) of a cached clip on the ReFit body, and a target made from it by one task:
 
 - style: the time-aligned window of a take of the same content in another style
-  (pairs balanced over target styles, so dataset-1's rare styles are seen as often);
+  (pairs balanced over target style and direction, ``_balanced``);
 - body_part: MotionCutMix of a donor's gesture / kick / bow / locomotion into the window
   (``cutmix``); its share of all samples is ``mcm_ratio`` (REFERENCE §4), coordinator label 1;
 - fine: a fine-grained adjustment with an exact target (``adjustments``), over the whole
@@ -123,11 +123,13 @@ class WindowSampler:
 
     @staticmethod
     def _balanced(keys: list) -> np.ndarray:
-        """Sampling weights giving every key the same total."""
+        """Sampling weights giving each key a total share proportional to the square root of
+        its count: rare styles and gestures (a dozen dataset-1 takes) are seen far more often
+        than their share of the data, without the few takes dominating the task."""
         if not keys:
             return np.zeros(0)
         _, inverse, counts = np.unique(np.array([str(k) for k in keys]), return_inverse=True, return_counts=True)
-        w = 1.0 / counts[inverse]
+        w = 1.0 / np.sqrt(counts[inverse])
         return w / w.sum()
 
     def _windows(self, ids: np.ndarray, n: int, min_free: np.ndarray | int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +162,7 @@ class WindowSampler:
             profile[i] = adjustments.ramp_profile(self.window, CONTEXT, None, int(self.rng.integers(2, 6)))
         return profile
 
-    def _frames(self, clip: np.ndarray, offsets) -> tuple[torch.Tensor, torch.Tensor]:
+    def frames(self, clip: np.ndarray, offsets) -> tuple[torch.Tensor, torch.Tensor]:
         """Motion at clip-relative (fractional) frames ``offsets`` (n, T)."""
         return self.table(self.starts[clip][:, None] + np.asarray(offsets, np.float64))
 
@@ -172,9 +174,9 @@ class WindowSampler:
     def style_group(self, pair: np.ndarray, start: np.ndarray, length: int) -> Group:
         """Source windows of the pairs' source clips and the aligned target takes, registered."""
         source_clip, target_clip, offset = self.cache.pairs[pair].T
-        source = self._frames(source_clip, self._span(start, length))
+        source = self.frames(source_clip, self._span(start, length))
         target_at = self.cache.paths[offset[:, None] + self._span(start, length)]
-        target_d, target_root = self._frames(target_clip, target_at)
+        target_d, target_root = self.frames(target_clip, target_at)
         turn, target_root = cutmix.registration(target_d[:, 0], target_root, source[0][:, 0], source[1][:, 0])
         target = (turn[:, None, None] @ target_d, target_root)
         clips = self.cache.clips
@@ -184,7 +186,7 @@ class WindowSampler:
                      _progress(start, self.lengths[source_clip]), "style")
 
     def keep_group(self, clip: np.ndarray, start: np.ndarray, length: int) -> Group:
-        motion = self._frames(clip, self._span(start, length))
+        motion = self.frames(clip, self._span(start, length))
         everything = np.ones((len(clip), kp.NUM_KEYPOINTS), np.float32)
         return Group(motion, motion, self._texts([("keep",)] * len(clip)), everything,
                      _progress(start, self.lengths[clip]), "keep")
@@ -192,9 +194,9 @@ class WindowSampler:
     def body_part_group(self, clip: np.ndarray, start: np.ndarray, segment: list[int], donor_start: np.ndarray,
                         parts: list[str], softness: np.ndarray, length: int) -> Group:
         """Base windows with a donor segment's part blended in (``cutmix.cut_mix``)."""
-        base = self._frames(clip, self._span(start, length))
+        base = self.frames(clip, self._span(start, length))
         donor_clip = np.array([self.segments[s][0] for s in segment])
-        donor = self._frames(donor_clip, self._span(donor_start, length))
+        donor = self.frames(donor_clip, self._span(donor_start, length))
         weights = np.zeros((len(clip), kp.NUM_BODY_JOINTS))
         for part in set(parts):
             rows = np.array([p == part for p in parts])
@@ -212,7 +214,7 @@ class WindowSampler:
         are read and measured together; each kind then edits its own rows."""
         n, length = profile.shape
         share = torch.from_numpy(profile).float()
-        source = self._frames(clip, self._span(start, length))
+        source = self.frames(clip, self._span(start, length))
         joints = body.keypoints(*source)
         target = tuple(x.clone() for x in source)
         drawn = amount is None
@@ -224,7 +226,7 @@ class WindowSampler:
                 if drawn:
                     amount[rows] = self.rng.choice(spec.amounts, len(rows))
                 times = start[rows, None] + adjustments.warp_times(amount[rows], profile[rows])
-                edited = self._frames(clip[rows], times)
+                edited = self.frames(clip[rows], times)
             else:
                 part = (source[0][rows], source[1][rows])
                 if drawn:
@@ -283,11 +285,20 @@ class WindowSampler:
     # -- batches -------------------------------------------------------------------------------
 
     def sample(self, batch_size: int) -> dict:
-        """One batch (see ``finish`` for its keys), tasks drawn by ``task_probs``."""
-        tasks = self.rng.choice(len(TASKS), batch_size, p=self.task_probs)
-        groups = [g for t in range(len(TASKS)) if (tasks == t).any()
-                  for g in self._draw(TASKS[t], int((tasks == t).sum()))]
-        return self.finish(groups)
+        """One batch (see ``finish`` for its keys), tasks drawn by ``task_probs``.
+
+        Runs on one torch thread whatever the process uses: the sampler's tensors are small,
+        and on a busy 2-core machine a second thread only adds waiting (measured 30x slower).
+        """
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            tasks = self.rng.choice(len(TASKS), batch_size, p=self.task_probs)
+            groups = [g for t in range(len(TASKS)) if (tasks == t).any()
+                      for g in self._draw(TASKS[t], int((tasks == t).sum()))]
+            return self.finish(groups)
+        finally:
+            torch.set_num_threads(threads)
 
     def finish(self, groups: list[Group], proportions: bool = True, mirror: bool = True, shuffle: bool = True) -> dict:
         """Groups -> batch: proportions, FK, mirroring, canonical model space, normalization.

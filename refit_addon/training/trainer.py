@@ -67,10 +67,11 @@ class Trainer:
     """Holds the models, optimizers and state; `run(minutes)` trains and checkpoints."""
 
     def __init__(self, config: TrainConfig, sampler, text_embeddings: torch.Tensor, state_dir: Path,
-                 *, context: int = 2, device: str | None = None, log=print):
+                 *, stats, context: int = 2, device: str | None = None, log=print):
         self.rank, self.world = _distributed()
         self.config = config
         self.sampler = sampler
+        self.stats = stats            # the normalization the sampler applies; exported with the weights
         self.context = context
         if device is None:
             device = f"cuda:{self.rank % torch.cuda.device_count()}" if torch.cuda.is_available() else "cpu"
@@ -113,7 +114,7 @@ class Trainer:
         torch.save({"config": _config_dict(self.config), "step": self.step,
                     "denoiser": self.denoiser.state_dict(), "coordinator": self.coordinator.state_dict(),
                     "ema": self.ema.state_dict(), "optimizer": self.optimizer.state_dict(),
-                    "generator": self.generator.get_state(),
+                    "generator": self.generator.get_state(), "normalization": self.stats.to_dict(),
                     "sampler": self.sampler.state() if hasattr(self.sampler, "state") else None}, tmp)
         os.replace(tmp, self.state_path)
 
@@ -124,6 +125,10 @@ class Trainer:
         state = torch.load(self.state_path, map_location=self.device, weights_only=False)
         if state["config"]["denoiser"] != asdict(self.config.denoiser):
             raise ValueError(f"{self.state_path} holds a different model config; use another --state dir")
+        saved = state.get("normalization")
+        if saved is not None and saved != self.stats.to_dict():
+            raise ValueError(f"{self.state_path} was trained with other normalization stats than this cache's "
+                             "(the cache was rebuilt); use another --state dir")
         self.denoiser.load_state_dict(state["denoiser"])
         self.coordinator.load_state_dict(state["coordinator"])
         self.ema.load_state_dict(state["ema"])
@@ -134,10 +139,10 @@ class Trainer:
         self.step = state["step"]
         return True
 
-    def export(self, path: Path, stats, *, window: int, context: int, extra: dict | None = None) -> None:
+    def export(self, path: Path, *, window: int, extra: dict | None = None) -> None:
         if self.rank == 0:
-            save_editor(path, self.ema, self.coordinator, stats, self.config.scheduler, window=window,
-                        context=context, fp16=True, extra={"train_steps": self.step, **(extra or {})})
+            save_editor(path, self.ema, self.coordinator, self.stats, self.config.scheduler, window=window,
+                        context=self.context, fp16=True, extra={"train_steps": self.step, **(extra or {})})
 
     # -- training -------------------------------------------------------------------------------
 
@@ -185,8 +190,8 @@ class Trainer:
                 pe.mul_(d).add_(p.detach(), alpha=1 - d)
         self.step += 1
         acc = ((logits > 0).float() == composed).float().mean()
-        return {"loss": float(denoise_loss), "mse": float(per.mean()), "coord_bce": float(coord_loss),
-                "coord_acc": float(acc)}
+        return {"loss": denoise_loss.item(), "mse": per.mean().item(), "coord_bce": coord_loss.item(),
+                "coord_acc": acc.item()}
 
     def run(self, minutes: float, *, log_every: int = 50, save_every_minutes: float = 5.0) -> dict:
         """Train until the time budget or total_steps; checkpoint on the way and at the end."""

@@ -1,0 +1,133 @@
+"""Editing speed, load time and memory on this machine, beside the paper's real-time claim.
+
+    python scripts/benchmark.py --weights refit_addon/weights/refit_editor.safetensors [--out bench.md]
+
+The clip: a 300-frame procedural walk at 30 fps (``procedural.walk_keypoints``) with one edit
+over all of it, i.e. 100 edited frames at the model's 10 fps. Every measurement runs in a
+fresh subprocess, for each sampler (ddpm: 100 steps per window, the default; ddim: 10) at
+1 and 2 torch threads:
+
+- load: ``Editor(weights)`` plus the text encoder's model;
+- edit: the second of two identical edits (the first warms torch up); frames/s = 100 / s;
+- peak memory: ``ru_maxrss`` after the first edit minus before it in the same process
+  (torch allocates outside Python's heap, so tracemalloc would not see it), and the
+  process's peak, load included;
+- pose fit: the edited 300 frames fitted on the ReFit body (initializer + 120 Adam steps),
+  as the add-on does after every edit.
+
+The paper's figure (appendix Table A4, one RTX 3090, 16-frame windows): 0.474 s sampling
++ 0.046 s coordinator + 0.126 s SMPL-X fit per window = 24.76 frames/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from refit_addon.core.engine import EDITOR_PATH, SAMPLERS  # noqa: E402
+
+FRAMES, FPS = 300, 30.0
+INSTRUCTION = "walk like an old man"
+PAPER_FPS = 24.76
+GOALS = {"ddpm": 25.0, "ddim": 100.0}   # edited frames/s; the default sampler and the fast one
+PEAK_GOAL_MIB, LOAD_GOAL_S = 2048, 10.0
+
+
+def _rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # Linux: KiB
+
+
+def measure(weights: Path, sampler: str, threads: int) -> dict:
+    """One measurement (see the module docstring); run in a fresh process."""
+    import torch
+
+    from refit_addon.core.canonical import resample
+    from refit_addon.core.engine import MODEL_FPS, Editor
+    from refit_addon.core.posefit import fit_pose, load_initializer
+    from refit_addon.core.procedural import walk_keypoints
+    from refit_addon.core.rigmaps import refit_keypoint_rig
+
+    torch.set_num_threads(threads)
+    joints = walk_keypoints(FRAMES, FPS)
+    edits = [(0, FRAMES - 1, INSTRUCTION)]
+    start = time.perf_counter()
+    editor = Editor(weights)
+    editor.text.load()
+    load_s = time.perf_counter() - start
+    before = _rss_mib()
+    start = time.perf_counter()
+    editor.edit(joints, FPS, edits, sampler=sampler)
+    first_s = time.perf_counter() - start
+    peak = _rss_mib()
+    start = time.perf_counter()
+    edited = editor.edit(joints, FPS, edits, sampler=sampler)
+    edit_s = time.perf_counter() - start
+    rig, initializer = refit_keypoint_rig(), load_initializer()
+    start = time.perf_counter()
+    fit_pose(rig, edited, initializer=initializer)
+    fit_s = time.perf_counter() - start
+    return {"sampler": sampler, "threads": threads, "frames10": len(resample(joints, FPS, MODEL_FPS)), "load_s": load_s, "first_edit_s": first_s, "edit_s": edit_s,
+            "fit_s": fit_s, "edit_peak_mib": peak - before, "process_peak_mib": _rss_mib()}
+
+
+def table(rows: list[dict], frames10: int) -> str:
+    lines = ["| Sampler | Threads | Load s | First edit s | Edit s | Frames/s | Frames/s with pose fit | "
+             "Pose fit s | Edit peak MiB | Process peak MiB |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['sampler']} ({SAMPLERS[r['sampler']]} steps) | {r['threads']} | {r['load_s']:.1f} | "
+                     f"{r['first_edit_s']:.2f} | {r['edit_s']:.2f} | {frames10 / r['edit_s']:.1f} | "
+                     f"{frames10 / (r['edit_s'] + r['fit_s']):.1f} | {r['fit_s']:.2f} | "
+                     f"{r['edit_peak_mib']:.0f} | {r['process_peak_mib']:.0f} |")
+    lines.append(f"| paper: RTX 3090, 16-frame windows (Table A4) | — | — | — | 0.646 / window | — | "
+                 f"{PAPER_FPS} | 0.126 / window | — | — |")
+    verdicts = []
+    for sampler, goal in GOALS.items():
+        mine = [frames10 / r["edit_s"] for r in rows if r["sampler"] == sampler]
+        if mine:
+            verdicts.append(f"{sampler}: {max(mine):.1f} frames/s (goal >= {goal:g}) "
+                            f"{'met' if max(mine) >= goal else 'NOT met'}")
+    peak, load = max(r["process_peak_mib"] for r in rows), min(r["load_s"] for r in rows)
+    verdicts.append(f"peak {peak:.0f} MiB (goal <= {PEAK_GOAL_MIB}) {'met' if peak <= PEAK_GOAL_MIB else 'NOT met'}")
+    verdicts.append(f"load {load:.1f} s (goal <= {LOAD_GOAL_S:g}) {'met' if load <= LOAD_GOAL_S else 'NOT met'}")
+    return "\n".join(lines) + "\n\nGoals: " + "; ".join(verdicts) + ".\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--weights", type=Path, default=EDITOR_PATH, help="editing checkpoint")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--sampler", nargs="+", default=list(SAMPLERS), choices=list(SAMPLERS))
+    ap.add_argument("--out", type=Path, default=None, help="also write the table here (markdown)")
+    ap.add_argument("--child", nargs=2, metavar=("SAMPLER", "THREADS"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(measure(args.weights, args.child[0], int(args.child[1]))))
+        return 0
+
+    rows = []
+    for threads in args.threads:
+        for sampler in args.sampler:
+            proc = subprocess.run([sys.executable, __file__, "--weights", str(args.weights), "--child", sampler,
+                                   str(threads)], capture_output=True, text=True, check=True)
+            rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+            print(f"  {sampler}, {threads} thread(s): {rows[-1]['edit_s']:.2f} s", flush=True)
+    frames10 = rows[0]["frames10"]
+    text = (f"Checkpoint {args.weights}; {FRAMES}-frame walk at {FPS:g} fps, one edit over the whole clip "
+            f"= {frames10} edited frames at 10 fps.\n\n" + table(rows, frames10))
+    print("\n" + text)
+    if args.out:
+        args.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

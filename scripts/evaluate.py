@@ -1,0 +1,169 @@
+"""Evaluate an editing checkpoint on held-out triplets: the appendix's Table A1, per task.
+
+    python scripts/evaluate.py --cache cache/refit_data --weights refit_addon/weights/refit_editor.safetensors \\
+        --split test --n 20 --out eval/
+
+Triplets: ``evaluation.evaluation_triplets`` (style, body part, fine-grained per adjustment
+kind, and "keep" = an instruction to change nothing), n of each, seeded. Each is edited
+over the frames its target changes (``metrics.edit_range``) with its instruction. Rows:
+the ground truth ("Target", the table's "Real Data"), the source unchanged, the inpainting
+baseline of appendix C.2 on the same network (``inpainting``), and ReFit with each sampler.
+Metrics are ``metrics.score``'s (see refit_addon/training/metrics.py); the embedding for
+retrieval and FID is the retrieval encoder (scripts/train_retrieval.py). Writes eval.md
+(tables) and eval.json (numbers, per-kind success, run times) to --out and prints the tables.
+
+Run time on 2 busy CPU cores, one torch thread, cpu-size model (0.94M), n=20 (240
+triplets, ~11k frames at 10 fps): ReFit ddpm ~9 min, ReFit ddim and inpainting ddim ~1 min
+each, scoring ~10 s; see the module docstring of the final report for measured numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from refit_addon.core.engine import EDITOR_PATH, MODEL_FPS, SAMPLERS, Editor  # noqa: E402
+from refit_addon.training.evaluation import evaluation_triplets  # noqa: E402
+from refit_addon.training.inpainting import inpaint  # noqa: E402
+from refit_addon.training.metrics import edit_range, score  # noqa: E402
+from refit_addon.training.motion_cache import MotionCache  # noqa: E402
+from refit_addon.training.retrieval import ENCODER_PATH, MotionEmbedder  # noqa: E402
+
+TASKS = {"style": "Style transfer", "body_part": "Body part replacement", "fine": "Fine-grained adjustment",
+         "keep": "Keep (identity instruction)"}
+COLUMNS = [  # (header, key path into metrics.score's dict, format, scale)
+    ("FID↓", ("fid",), "{:.3f}", 1), ("Div→", ("diversity",), "{:.3f}", 1),
+    ("Edit cm↓", ("edit_cm",), "{:.2f}", 1), ("Keep cm↓", ("keep_cm",), "{:.2f}", 1),
+    ("Success %↑", ("success",), "{:.1f}", 1), ("Skate %↓", ("skate",), "{:.1f}", 100),
+    ("Jitter→1", ("jitter",), "{:.2f}", 1),
+    *[(f"{d} {k}", (d, k), "{:.2f}" if k == "AvgR" else "{:.1f}", 1)
+      for d in ("E2S", "E2T") for k in ("R@1", "R@2", "R@3", "AvgR")],
+]
+
+
+def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, guidance: float) -> dict:
+    """Method name -> fn(triplet, edits, seed) -> edited (T, 28, 3) at 10 fps."""
+    rows = {"Target (real data)": lambda t, edits, seed: t.target,
+            "Source unchanged": lambda t, edits, seed: t.source}
+    if inpaint_sampler:
+        rows[f"Inpainting ({inpaint_sampler})"] = lambda t, edits, seed: inpaint(
+            editor, t.source, MODEL_FPS, edits, t.mask, seed=seed, sampler=inpaint_sampler, guidance=guidance)
+    for s in samplers:
+        rows[f"ReFit ({s})"] = lambda t, edits, seed, s=s: editor.edit(t.source, MODEL_FPS, edits, seed=seed,
+                                                                       sampler=s, guidance=guidance)
+    return rows
+
+
+def run(fn, triplets, name: str) -> tuple[list[np.ndarray], float]:
+    start = time.perf_counter()
+    out = []
+    for i, t in enumerate(triplets):
+        first, last = edit_range(t)
+        out.append(np.asarray(fn(t, [(first, last, t.text)], i), np.float64))
+        if (i + 1) % 40 == 0:
+            print(f"  {name}: {i + 1}/{len(triplets)} in {time.perf_counter() - start:.0f} s", flush=True)
+    return out, time.perf_counter() - start
+
+
+def _cell(result: dict, path: tuple, fmt: str, scale: float) -> str:
+    for key in path:
+        result = result[key]
+    return fmt.format(result * scale) if np.isfinite(result) else "—"
+
+
+def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str:
+    lines = []
+    for task, title in TASKS.items():
+        if task not in triplet_counts:
+            continue
+        n = triplet_counts[task]
+        lines += [f"### {title} ({n} triplets; retrieval in batches of {min(batch, n)})", "",
+                  "| Method | " + " | ".join(c[0] for c in COLUMNS) + " |",
+                  "|---|" + "---:|" * len(COLUMNS)]
+        for method, per_task in results.items():
+            lines.append(f"| {method} | " + " | ".join(_cell(per_task[task], *c[1:]) for c in COLUMNS) + " |")
+        lines.append("")
+    kinds = sorted({k for per_task in results.values() for k in per_task.get("fine", {}).get("success_by_kind", {})})
+    if kinds:
+        lines += ["### Fine-grained success rate by adjustment kind (%)", "",
+                  "| Method | " + " | ".join(kinds) + " |", "|---|" + "---:|" * len(kinds)]
+        for method, per_task in results.items():
+            by_kind = per_task["fine"]["success_by_kind"]
+            lines.append(f"| {method} | " + " | ".join(f"{by_kind[k]:.0f}" for k in kinds) + " |")
+        lines.append("")
+    lines += ["### Run time", "", "| Method | seconds | s / triplet |", "|---|---:|---:|"]
+    total = sum(triplet_counts.values())
+    lines += [f"| {m} | {s:.1f} | {s / total:.3f} |" for m, s in timing.items()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", type=Path, default=ROOT / "cache" / "refit_data", help="prepare_data.py output")
+    ap.add_argument("--weights", type=Path, default=EDITOR_PATH, help="editing checkpoint")
+    ap.add_argument("--retrieval", type=Path, default=ENCODER_PATH, help="retrieval encoder")
+    ap.add_argument("--split", default="test", choices=("test", "val"))
+    ap.add_argument("--n", type=int, default=20, help="triplets per task (per adjustment kind for fine)")
+    ap.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
+    ap.add_argument("--sampler", nargs="+", default=list(SAMPLERS), choices=list(SAMPLERS),
+                    help="ReFit rows (ddpm: 100 steps per window, the slow one)")
+    ap.add_argument("--inpaint-sampler", default="ddim", choices=[*SAMPLERS, "none"],
+                    help="sampler of the inpainting baseline ('none' leaves it out)")
+    ap.add_argument("--guidance", type=float, default=3.0)
+    ap.add_argument("--batch", type=int, default=32, help="retrieval batch size")
+    ap.add_argument("--seed", type=int, default=0, help="triplets and retrieval shuffle")
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument("--out", type=Path, required=True, help="folder for eval.md and eval.json")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+
+    cache = MotionCache.load(args.cache)
+    triplets = [t for t in evaluation_triplets(cache, args.split, args.n, args.seed) if t.task in args.tasks]
+    by_task = {task: [i for i, t in enumerate(triplets) if t.task == task] for task in TASKS if task in args.tasks}
+    counts = {task: len(ids) for task, ids in by_task.items()}
+    print(f"{len(triplets)} {args.split} triplets: {counts}", flush=True)
+
+    editor = Editor(args.weights)
+    steps = editor.metadata.get("train_steps", "?")
+    embedder = MotionEmbedder.load(args.retrieval)
+    fixed = {k: embedder.embed([getattr(t, k) for t in triplets]) for k in ("source", "target")}
+
+    results, timing = {}, {}
+    rows = methods(editor, args.sampler, None if args.inpaint_sampler == "none" else args.inpaint_sampler,
+                   args.guidance)
+    for name, fn in rows.items():
+        edited, timing[name] = run(fn, triplets, name)
+        emb = embedder.embed(edited)
+        results[name] = {task: score([triplets[i] for i in ids], [edited[i] for i in ids],
+                                     {"edited": emb[ids], "source": fixed["source"][ids],
+                                      "target": fixed["target"][ids]}, args.batch, args.seed)
+                         for task, ids in by_task.items()}
+        print(f"{name}: {timing[name]:.1f} s", flush=True)
+
+    header = (f"Checkpoint {args.weights} (step {steps}), {args.split} split, n={args.n}, seed {args.seed}, "
+              f"guidance {args.guidance}, {args.threads} torch thread(s). Edit/Keep cm: MPJPE to the target on "
+              "the edited joints / to the source on the others, edited frames; Success: fine-grained change "
+              ">= half the asked amount, asked way; Skate: foot-skating frames at 20 fps; Jitter: mean "
+              "acceleration over the source's.\n\n")
+    text = header + tables(results, timing, counts, args.batch)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "eval.md").write_text(text)
+    (args.out / "eval.json").write_text(json.dumps(
+        {"weights": str(args.weights), "train_steps": steps, "split": args.split, "n": args.n, "seed": args.seed,
+         "guidance": args.guidance, "threads": args.threads, "counts": counts, "seconds": timing,
+         "results": results}, indent=1, default=float))
+    print("\n" + text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
