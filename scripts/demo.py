@@ -61,9 +61,11 @@ def _use_editor(engine, path: Path):
     The API takes its model from ``engine.default_editor()`` and has no parameter for another
     file, so the demo swaps that function (as the tests do).
     """
-    editor = engine.Editor(path)
+    try:
+        editor = engine.Editor(path)
+    except (RuntimeError, ValueError) as err:
+        raise RuntimeError(f"cannot load the editing model {path}: {err}") from err
     engine.default_editor = lambda: editor
-    return editor
 
 
 # ---------------------------------------------------------------------------------------------
@@ -155,7 +157,7 @@ def plot_before_after(path: Path, frames: np.ndarray, source: np.ndarray, edited
     fig = plt.figure(figsize=(width, height), facecolor="white")
     below = lambda inches: 1 - inches / height  # noqa: E731  (figure fraction, from the top)
     grid = fig.add_gridspec(4, len(shots), height_ratios=[panel, panel, 1.6, 1.6], hspace=0.3, wspace=0.08,
-                            top=below(1.35), bottom=0.5 / height)
+                            top=below(1.45), bottom=0.5 / height)
     # Side view from the character's right (forward to the right), front view facing it.
     views = (("side view", ((1, -1.0), 2), "left"), ("front view", ((0, 1.0), 2), None))
     for row, (label, axes, far) in enumerate(views):
@@ -250,15 +252,15 @@ def main(argv=None) -> int:
     t = time.perf_counter()
     source = character.apply_walk(obj, args.frames, fps=FPS)
     stage("walk", t)
-    if edits:
-        t = time.perf_counter()
-        _use_editor(engine, weights)
-        stage("load model", t)
     try:
+        if edits:
+            t = time.perf_counter()
+            _use_editor(engine, weights)
+            stage("load model", t)
         result = api.edit_action(obj, edits, seed=args.seed, sampler=args.sampler)
-    except ValueError as err:
+    except (ValueError, RuntimeError) as err:  # a bad request, a model that does not load, missing packages
         print(f"demo: error: {err}", file=sys.stderr)
-        return 2
+        return 1
     timings.update({k.removesuffix("_s"): v for k, v in result.timings.items()})
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -266,10 +268,11 @@ def main(argv=None) -> int:
     frames = np.arange(result.frame_range[0], result.frame_range[1] + 1)
     before = character.read_keypoints(obj, source, frames)
     after = character.read_keypoints(obj, result.action, frames)
+    fit = f"fit error {result.fit_error_cm:.2f} cm"
     if result.edits:
-        subtitle = f"{len(result.edits)} instructions, edited by ReFit; fit error {result.fit_error_cm:.2f} cm"
+        subtitle = f"{len(result.edits)} instructions, edited by ReFit; {fit}"
     else:
-        subtitle = f"re-fit without edits: the editing model is not trained yet; fit error {result.fit_error_cm:.2f} cm"
+        subtitle = f"re-fit without edits: the editing model is not trained yet; {fit}"
     t = time.perf_counter()
     plot_before_after(png, frames, before, after, result.edits,
                       f"ReFit demo: a {args.frames}-frame walk at {FPS} fps", subtitle)
@@ -287,7 +290,8 @@ def main(argv=None) -> int:
     for e in result.edits:
         inside = (frames >= e.first) & (frames <= e.last)
         dw, dp = (float((after[inside, j, 2] - before[inside, j, 2]).mean()) for j in (wrist, pelvis))
-        print(f"  edit       {e.first}-{e.last} {e.text!r}: right wrist {dw:+.3f} m, pelvis {dp:+.3f} m (mean height change)")
+        print(f"  edit       {e.first}-{e.last} {e.text!r}: mean height change right wrist {dw:+.3f} m, "
+              f"pelvis {dp:+.3f} m")
     if not result.edits:
         print("  edits      none applied (re-fit)")
     print(f"  result     action {result.action.name!r}, fit error {result.fit_error_cm:.2f} cm mean, "

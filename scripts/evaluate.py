@@ -64,13 +64,14 @@ def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, gu
 
 
 def run(fn, triplets, name: str) -> tuple[list[np.ndarray], float]:
-    start = time.perf_counter()
+    start = last_report = time.perf_counter()
     out = []
     for i, t in enumerate(triplets):
         first, last = edit_range(t)
         out.append(np.asarray(fn(t, [(first, last, t.text)], i), np.float64))
-        if (i + 1) % 40 == 0:
-            print(f"  {name}: {i + 1}/{len(triplets)} in {time.perf_counter() - start:.0f} s", flush=True)
+        if time.perf_counter() - last_report > 60:
+            last_report = time.perf_counter()
+            print(f"  {name}: {i + 1}/{len(triplets)} in {last_report - start:.0f} s", flush=True)
     return out, time.perf_counter() - start
 
 
@@ -134,6 +135,7 @@ def main(argv=None) -> int:
 
     editor = Editor(args.weights)
     steps = editor.metadata.get("train_steps", "?")
+    editor.text.encode(sorted({t.text for t in triplets}))   # outside the timings: the first encode loads the model
     embedder = MotionEmbedder.load(args.retrieval)
     fixed = {k: embedder.embed([getattr(t, k) for t in triplets]) for k in ("source", "target")}
 

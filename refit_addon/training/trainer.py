@@ -114,8 +114,8 @@ class Trainer:
         torch.save({"config": _config_dict(self.config), "step": self.step,
                     "denoiser": self.denoiser.state_dict(), "coordinator": self.coordinator.state_dict(),
                     "ema": self.ema.state_dict(), "optimizer": self.optimizer.state_dict(),
-                    "generator": self.generator.get_state(), "normalization": self.stats.to_dict(),
-                    "sampler": self.sampler.state() if hasattr(self.sampler, "state") else None}, tmp)
+                    "generator": self.generator.get_state(), "torch_rng": torch.get_rng_state(),
+                    "normalization": self.stats.to_dict(), "sampler_rng": self.sampler.rng.bit_generator.state}, tmp)
         os.replace(tmp, self.state_path)
 
     def load_state(self) -> bool:
@@ -134,8 +134,9 @@ class Trainer:
         self.ema.load_state_dict(state["ema"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
-        if state.get("sampler") is not None and hasattr(self.sampler, "load_state"):
-            self.sampler.load_state(state["sampler"])
+        if "torch_rng" in state:                               # states of runs before it was saved lack it
+            torch.set_rng_state(state["torch_rng"])           # dropout masks
+            self.sampler.rng.bit_generator.state = state["sampler_rng"]
         self.step = state["step"]
         return True
 

@@ -1,0 +1,93 @@
+"""The training loop: resumable state, export the engine loads, DDP on two gloo processes."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+import numpy as np
+import pytest
+import torch
+import torch.multiprocessing as mp
+
+from refit_addon.core.engine import Editor
+from refit_addon.core.model import DenoiserConfig
+from refit_addon.core.procedural import walk_keypoints
+from refit_addon.training.sampler import CONTEXT, WindowSampler
+from refit_addon.training.trainer import TrainConfig, Trainer
+from test_training_data import synthetic_cache  # noqa: F401  (a pytest fixture)
+
+TINY = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+
+
+def _trainer(cache, state_dir, seed=0, **kw):
+    config = TrainConfig(denoiser=TINY, coordinator_layers=1, batch_size=16, warmup_steps=2, seed=seed)
+    sampler = WindowSampler(cache, "train", seed=seed)
+    text = torch.randn(len(cache.instructions), 384, generator=torch.Generator().manual_seed(1))
+    return Trainer(config, sampler, text, state_dir, stats=cache.stats, context=CONTEXT, log=lambda *a, **k: None, **kw)
+
+
+def _weights(module):
+    return torch.cat([p.detach().flatten() for p in module.parameters()])
+
+
+def test_state_resumes_exactly(synthetic_cache, tmp_path):  # noqa: F811
+    a = _trainer(synthetic_cache, tmp_path / "a")
+    for _ in range(3):
+        a.train_step(a.sampler.sample(16))
+    a.save_state()
+    b = _trainer(synthetic_cache, tmp_path / "a", seed=5)   # different seed: everything must come from the state
+    assert b.load_state() and b.step == 3
+    torch.testing.assert_close(_weights(b.denoiser), _weights(a.denoiser))
+    torch.testing.assert_close(_weights(b.ema), _weights(a.ema))
+    torch.set_rng_state(torch.load(tmp_path / "a" / "train_state.pt", weights_only=False)["torch_rng"])
+    la = a.train_step(a.sampler.sample(16))
+    b.load_state()
+    lb = b.train_step(b.sampler.sample(16))
+    assert la["loss"] == pytest.approx(lb["loss"], rel=1e-5)
+    torch.testing.assert_close(_weights(b.denoiser), _weights(a.denoiser))
+
+
+def test_loss_falls_and_export_loads_in_the_engine(synthetic_cache, tmp_path):  # noqa: F811
+    t = _trainer(synthetic_cache, tmp_path / "s")
+    t.config.lr = 3e-3
+    losses = [t.train_step(t.sampler.sample(16))["mse"] for _ in range(60)]
+    assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:5])
+    path = tmp_path / "editor.safetensors"
+    t.export(path, window=16)
+    editor = Editor(path)
+    assert editor.metadata["train_steps"] == 60 and editor.context == CONTEXT
+    walk = walk_keypoints(45).astype(np.float32)
+    out = editor.edit(walk, 30.0, [(10, 40, "raise the right hand")], sampler="ddim")
+    np.testing.assert_array_equal(out[:10], walk[:10])
+
+
+def test_resume_refuses_another_model(synthetic_cache, tmp_path):  # noqa: F811
+    a = _trainer(synthetic_cache, tmp_path)
+    a.save_state()
+    config = TrainConfig(denoiser=DenoiserConfig(d_model=48, n_layers=1, n_heads=2, ffn=64))
+    b = Trainer(config, a.sampler, a.text, tmp_path, stats=a.stats, log=lambda *a, **k: None)
+    with pytest.raises(ValueError, match="different model config"):
+        b.load_state()
+
+
+def _ddp_worker(rank, world, port, cache, out):
+    os.environ.update(RANK=str(rank), WORLD_SIZE=str(world), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    torch.set_num_threads(1)
+    t = _trainer(cache, out, seed=rank)    # each rank its own batches, as scripts/train.py seeds them
+    assert t.world == world
+    for _ in range(2):
+        t.train_step(t.sampler.sample(8))
+    torch.save(_weights(t.denoiser), out / f"rank{rank}.pt")
+    torch.distributed.destroy_process_group()
+
+
+def test_ddp_on_two_gloo_processes_keeps_replicas_equal(synthetic_cache, tmp_path):  # noqa: F811
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    mp.spawn(_ddp_worker, args=(2, port, synthetic_cache, tmp_path), nprocs=2, join=True)
+    w0, w1 = torch.load(tmp_path / "rank0.pt"), torch.load(tmp_path / "rank1.pt")
+    torch.testing.assert_close(w0, w1)          # gradients were averaged across ranks
+    single = _trainer(synthetic_cache, tmp_path / "single")
+    assert not torch.allclose(w0, _weights(single.denoiser))  # and training moved them
