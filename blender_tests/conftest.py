@@ -179,7 +179,7 @@ class StandInEngine:
         self.angle = angle
         self.calls = []
 
-    def default_editor(self):
+    def default_editor(self, path=None):
         return self
 
     def edit(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, progress=None):

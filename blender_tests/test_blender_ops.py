@@ -216,7 +216,7 @@ def test_edit_motion_end_to_end_with_the_real_engine(refit, walking_rig, tmp_pat
     engine.save_editor(path, model.MotionDenoiser(cfg), model.BodyPartCoordinator(cfg), stats,
                        diffusion.SchedulerConfig(), window=16, context=2, fp16=False)
     editor = engine.Editor(path)
-    monkeypatch.setattr(engine, "default_editor", lambda: editor)
+    monkeypatch.setattr(engine, "default_editor", lambda path=None: editor)
 
     obj = walking_rig
     source = obj.animation_data.action

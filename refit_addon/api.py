@@ -173,10 +173,10 @@ def _engine():
     return engine
 
 
-def _editor(engine):
-    """The engine's loaded model (loaded once per process; slow the first time)."""
+def _editor(engine, weights=None):
+    """The engine's loaded model (loaded once per process and file; slow the first time)."""
     try:
-        return engine.default_editor()
+        return engine.default_editor(weights) if weights else engine.default_editor()
     except FileNotFoundError as err:
         raise MissingDependencyError(f"the editing engine is not installed/trained: {err}") from err
 
@@ -185,7 +185,7 @@ class EditJob:
     """An edit read from Blender: arrays in, arrays out. ``solve`` never touches bpy."""
 
     def __init__(self, *, obj, action, motion: ArmatureMotion, rig, keypoints: np.ndarray,
-                 edits: tuple[Edit, ...], fps: float, unit_scale: float, engine_options: dict,
+                 edits: tuple[Edit, ...], fps: float, unit_scale: float, engine_options: dict, weights,
                  slot_id: str | None, timings: dict):
         self.object_name = obj.name
         self.action_name = action.name
@@ -196,6 +196,7 @@ class EditJob:
         self.fps = fps
         self.unit_scale = unit_scale          # metres per scene unit
         self.engine_options = engine_options
+        self.weights = weights                # editing model file; None = the shipped one
         self.slot_id = slot_id
         self.timings = timings
         self.progress = (0.0, "Ready")
@@ -234,7 +235,7 @@ class EditJob:
         written = self.edit_mask() if self.edits else np.ones(len(self.frames), dtype=bool)
         if self.edits:
             self._step(0.02, "Loading the editing model")
-            editor = _editor(_engine())
+            editor = _editor(_engine(), self.weights)
             self._step(0.1, "Editing the motion")
             start = time.perf_counter()
             f0 = int(self.frames[0])
@@ -304,7 +305,7 @@ class EditJob:
 
 def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
                  sampler: str | None = None, guidance: float | None = None,
-                 frame_range: tuple[int, int] | None = None, action=None, scene=None) -> EditJob:
+                 frame_range: tuple[int, int] | None = None, action=None, scene=None, weights=None) -> EditJob:
     """Validate an edit request and read the armature (main thread). See ``edit_action``."""
     action = _source_action(obj, action)
     span = action_frame_range(action)
@@ -350,13 +351,13 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
     if compat.SLOTTED and slot_id is None:
         slot_id = next((s.identifier for s in action.slots if s.target_id_type == 'OBJECT'), None)
     return EditJob(obj=obj, action=action, motion=motion, rig=rig, keypoints=keypoints, edits=edits, fps=fps,
-                   unit_scale=unit_scale, engine_options=options, slot_id=slot_id,
+                   unit_scale=unit_scale, engine_options=options, weights=weights, slot_id=slot_id,
                    timings={"read_s": read_s})
 
 
 def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
                 sampler: str | None = None, guidance: float | None = None,
-                frame_range: tuple[int, int] | None = None, action=None) -> EditResult:
+                frame_range: tuple[int, int] | None = None, action=None, weights=None) -> EditResult:
     """Edit ``obj``'s action (or ``action``) and assign the result, a new action ``<source>.refit``.
 
     edits: (first_frame, last_frame, text) in scene frames, inclusive, not overlapping; an
@@ -365,11 +366,12 @@ def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[s
         (None: the engine's defaults).
     bone_map: keypoint name -> bone name, replacing the auto-detected rig map.
     frame_range: (first, last) scene frames to work on (default: the action's range).
+    weights: an editing model file (scripts/train.py's output) instead of the shipped one.
 
     Raises ValueError (bad request; the message says what to fix) or MissingDependencyError;
     either way the scene is left as it was.
     """
     job = prepare_edit(obj, edits, seed=seed, bone_map=bone_map, sampler=sampler, guidance=guidance,
-                       frame_range=frame_range, action=action)
+                       frame_range=frame_range, action=action, weights=weights)
     job.solve()
     return job.finish()

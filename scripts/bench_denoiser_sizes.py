@@ -31,7 +31,8 @@ from refit_addon.core.model import (  # noqa: E402
 )
 
 CONFIGS = {
-    "default (d256 L4 H4 ffn512)": DenoiserConfig(),
+    "default (d128 L4 H4 ffn512)": DenoiserConfig(),
+    "d256 L4 H4 ffn512": DenoiserConfig(d_model=256),
     "narrow-deep (d192 L8 H4 ffn384)": DenoiserConfig(d_model=192, n_layers=8, n_heads=4, ffn=384),
     "wide-shallow (d384 L2 H6 ffn768)": DenoiserConfig(d_model=384, n_layers=2, n_heads=6, ffn=768),
 }

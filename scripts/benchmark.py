@@ -36,7 +36,8 @@ from refit_addon.core.engine import EDITOR_PATH, SAMPLERS  # noqa: E402
 
 FRAMES, FPS = 300, 30.0
 INSTRUCTION = "walk like an old man"
-PAPER_FPS = 24.76
+PAPER_WINDOW_S = {"sampling": 0.474, "coordinator": 0.046, "fit": 0.126}   # per 16-frame window
+PAPER_FPS = 24.76                                                          # 16 / their sum
 GOALS = {"ddpm": 25.0, "ddim": 100.0}   # edited frames/s; the default sampler and the fast one
 PEAK_GOAL_MIB, LOAD_GOAL_S = 2048, 10.0
 
@@ -60,6 +61,7 @@ def measure(weights: Path, sampler: str, threads: int) -> dict:
     edits = [(0, FRAMES - 1, INSTRUCTION)]
     start = time.perf_counter()
     editor = Editor(weights)
+    model_s = time.perf_counter() - start
     editor.text.load()
     load_s = time.perf_counter() - start
     before = _rss_mib()
@@ -74,21 +76,24 @@ def measure(weights: Path, sampler: str, threads: int) -> dict:
     start = time.perf_counter()
     fit_pose(rig, edited, initializer=initializer)
     fit_s = time.perf_counter() - start
-    return {"sampler": sampler, "threads": threads, "frames10": len(resample(joints, FPS, MODEL_FPS)), "load_s": load_s, "first_edit_s": first_s, "edit_s": edit_s,
-            "fit_s": fit_s, "edit_peak_mib": peak - before, "process_peak_mib": _rss_mib()}
+    return {"sampler": sampler, "threads": threads, "frames10": len(resample(joints, FPS, MODEL_FPS)),
+            "load_s": load_s, "model_load_s": model_s, "first_edit_s": first_s, "edit_s": edit_s, "fit_s": fit_s,
+            "edit_peak_mib": peak - before, "process_peak_mib": _rss_mib()}
 
 
 def table(rows: list[dict], frames10: int) -> str:
-    lines = ["| Sampler | Threads | Load s | First edit s | Edit s | Frames/s | Frames/s with pose fit | "
+    lines = ["| Sampler | Threads | Load s (model + text) | First edit s | Edit s | Frames/s | Frames/s with pose fit | "
              "Pose fit s | Edit peak MiB | Process peak MiB |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['sampler']} ({SAMPLERS[r['sampler']]} steps) | {r['threads']} | {r['load_s']:.1f} | "
+        lines.append(f"| {r['sampler']} ({SAMPLERS[r['sampler']]} steps) | {r['threads']} | {r['load_s']:.1f} "
+                     f"({r['model_load_s']:.1f} + {r['load_s'] - r['model_load_s']:.1f}) | "
                      f"{r['first_edit_s']:.2f} | {r['edit_s']:.2f} | {frames10 / r['edit_s']:.1f} | "
                      f"{frames10 / (r['edit_s'] + r['fit_s']):.1f} | {r['fit_s']:.2f} | "
                      f"{r['edit_peak_mib']:.0f} | {r['process_peak_mib']:.0f} |")
-    lines.append(f"| paper: RTX 3090, 16-frame windows (Table A4) | — | — | — | 0.646 / window | — | "
-                 f"{PAPER_FPS} | 0.126 / window | — | — |")
+    sample_s = PAPER_WINDOW_S["sampling"] + PAPER_WINDOW_S["coordinator"]
+    lines.append(f"| paper: RTX 3090 (Table A4) | — | — | — | {sample_s:.3f} / 16 frames | {16 / sample_s:.1f} | "
+                 f"{PAPER_FPS} | {PAPER_WINDOW_S['fit']} / 16 frames | — | — |")
     verdicts = []
     for sampler, goal in GOALS.items():
         mine = [frames10 / r["edit_s"] for r in rows if r["sampler"] == sampler]

@@ -55,19 +55,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _use_editor(engine, path: Path):
-    """Load the editing model at ``path`` and make it the one the API edits with.
-
-    The API takes its model from ``engine.default_editor()`` and has no parameter for another
-    file, so the demo swaps that function (as the tests do).
-    """
-    try:
-        editor = engine.Editor(path)
-    except (RuntimeError, ValueError) as err:
-        raise RuntimeError(f"cannot load the editing model {path}: {err}") from err
-    engine.default_editor = lambda: editor
-
-
 # ---------------------------------------------------------------------------------------------
 # The picture
 
@@ -255,9 +242,9 @@ def main(argv=None) -> int:
     try:
         if edits:
             t = time.perf_counter()
-            _use_editor(engine, weights)
+            engine.default_editor(weights)
             stage("load model", t)
-        result = api.edit_action(obj, edits, seed=args.seed, sampler=args.sampler)
+        result = api.edit_action(obj, edits, seed=args.seed, sampler=args.sampler, weights=weights)
     except (ValueError, RuntimeError) as err:  # a bad request, a model that does not load, missing packages
         print(f"demo: error: {err}", file=sys.stderr)
         return 1

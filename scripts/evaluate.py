@@ -152,8 +152,8 @@ def main(argv=None) -> int:
         print(f"{name}: {timing[name]:.1f} s", flush=True)
 
     header = (f"Checkpoint {args.weights} (step {steps}), {args.split} split, n={args.n}, seed {args.seed}, "
-              f"guidance {args.guidance}, {args.threads} torch thread(s). Edit/Keep cm: MPJPE to the target on "
-              "the edited joints / to the source on the others, edited frames; Success: fine-grained change "
+              f"guidance {args.guidance}, {args.threads} torch thread(s). Edit / Keep cm: MPJPE to the target on "
+              "the edited joints / on the others, edited frames; Success: fine-grained change "
               ">= half the asked amount, asked way; Skate: foot-skating frames at 20 fps; Jitter: mean "
               "acceleration over the source's.\n\n")
     text = header + tables(results, timing, counts, args.batch)

@@ -29,9 +29,7 @@ from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import CONTEXT, WindowSampler  # noqa: E402
 from refit_addon.training.trainer import TrainConfig, Trainer  # noqa: E402
 
-#: "cpu" is sized for 2 CPU cores: 0.94M parameters, 528 training windows/s on one busy core
-#: against 310 for d=256 (batch 256, W=16; scripts/bench_denoiser_sizes.py measures others).
-MODEL_SIZES = {"cpu": DenoiserConfig(d_model=128, n_layers=4, n_heads=4, ffn=512), "paper": DenoiserConfig.paper()}
+MODEL_SIZES = {"cpu": DenoiserConfig.cpu(), "paper": DenoiserConfig.paper()}
 
 
 def text_embeddings(cache: MotionCache, cache_dir: Path) -> torch.Tensor:

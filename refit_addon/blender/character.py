@@ -6,7 +6,7 @@ Bone axes are predictable: Y runs along the bone (head to tail); Z points forwar
 spine, neck, head and legs, and up (+Z) on the collars, arms, hands and feet.
 
 The body is made with trimesh from tapered capsules and ellipsoids, one part per bone,
-concatenated (no boolean union needed), about five thousand vertices. Each vertex is skinned
+concatenated (no boolean union needed), about 4,400 vertices. Each vertex is skinned
 to the bone of its part and that bone's neighbours, by distance to their segments.
 """
 
@@ -244,7 +244,6 @@ def _add_body(obj, skeleton, heads: np.ndarray, tails: np.ndarray):
             group.add([int(v)], float(weights[v, j]), 'REPLACE')
     modifier = body.modifiers.new("Armature", 'ARMATURE')
     modifier.object = obj
-    return body
 
 
 # ---------------------------------------------------------------------------------------------

@@ -127,6 +127,7 @@ def save_editor(path: str | Path, denoiser: MotionDenoiser, coordinator: BodyPar
     if coordinator is not None:
         modules["coordinator"] = coordinator
     config = {"denoiser": asdict(denoiser.config), "scheduler": asdict(scheduler_config),
+              "coordinator": asdict(coordinator.config) if coordinator is not None else None,
               "window": window, "context": context, "target": "residual over the source, canonical, normalized"}
     save_checkpoint(path, modules, config, {"normalization": stats.to_dict(),
                                             "text_encoder": TextEncoder.ENCODER_ID, **(extra or {})}, fp16=fp16)
@@ -151,7 +152,7 @@ class Editor:
         self.denoiser.eval()
         self.coordinator = None
         if "coordinator" in states:
-            self.coordinator = BodyPartCoordinator(self.config)
+            self.coordinator = BodyPartCoordinator(DenoiserConfig(**cfg["coordinator"]))
             self.coordinator.load_state_dict(states["coordinator"])
             self.coordinator.eval().requires_grad_(False)
         self.denoiser.requires_grad_(False)
@@ -276,17 +277,17 @@ def _padded(x: np.ndarray, start: int, length: int) -> np.ndarray:
     return x[idx]
 
 
-_DEFAULT: Editor | None = None
-_DEFAULT_LOCK = threading.Lock()
+_LOADED: dict[Path, Editor] = {}
+_LOADED_LOCK = threading.Lock()
 
 
-def default_editor() -> Editor:
-    """The shipped model, loaded once per process."""
-    global _DEFAULT
-    with _DEFAULT_LOCK:
-        if _DEFAULT is None:
-            _DEFAULT = Editor()
-        return _DEFAULT
+def default_editor(path: str | Path = EDITOR_PATH) -> Editor:
+    """The model in ``path`` (the shipped one by default), loaded once per process."""
+    path = Path(path).resolve()
+    with _LOADED_LOCK:
+        if path not in _LOADED:
+            _LOADED[path] = Editor(path)
+        return _LOADED[path]
 
 
 def edit_keypoints(joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0) -> np.ndarray:

@@ -36,9 +36,9 @@ from torch import Tensor, nn
 @dataclass
 class DenoiserConfig:
     n_joints: int = 28  # keypoints per frame, xyz each: 84 numbers
-    d_model: int = 256  # sized for 2 CPU cores, to be re-measured (paper: 512)
+    d_model: int = 128  # sized for 2 CPU cores (paper: 512); see cpu()
     n_layers: int = 4  # paper: 6 (released config: 8)
-    n_heads: int = 4  # head width 64 (paper: 16 heads of 32)
+    n_heads: int = 4  # head width 32, as the paper's 16 heads of 32
     ffn: int = 512  # feed-forward width (paper/release: 2048)
     dropout: float = 0.1
     text_dim: int = 384  # all-MiniLM-L6-v2 (the paper's CLIP ViT-B/32: 512)
@@ -59,7 +59,13 @@ class DenoiserConfig:
 
     @classmethod
     def cpu(cls) -> "DenoiserConfig":
-        """The default: sized for 2 CPU cores (~2.5M parameters), to be re-measured."""
+        """The default, sized for 2 CPU cores: d=128, 4 layers, FFN 512, 0.94M parameters.
+
+        Measured on the shared 2-core machine (batch 256, W=16, forward + backward, 1 thread,
+        other jobs running): 528 windows/s, against 310 for d=256 (2.5M parameters) and 328 for
+        d=192; scripts/bench_denoiser_sizes.py measures more. The shipped model's training
+        budget is a few CPU hours, so steps matter more than width here.
+        """
         return cls()
 
 

@@ -7,7 +7,7 @@ Two stages, all frames in one batch:
    heading first (the net sees every frame facing -Y) and scale by rig size, so it learns
    poses, not directions or body sizes. Other rigs reuse it through rest-pose alignment:
    ``D_rig = D_refit @ A`` with A turning the rig's rest bones onto the ReFit body's.
-2. Adam refinement (120 steps, lr 0.01) of an axis-angle correction per joint and the root
+2. Adam refinement (120 steps, lr 0.01) of each joint's rotation (6D) and the root
    position, minimising keypoint error plus a temporal term on the *second difference of
    the error*: it damps frame-to-frame fit jitter without pulling real accelerations.
 
@@ -27,7 +27,7 @@ from torch import nn
 
 from . import keypoints as kp
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
-from .rotations import (axis_angle_to_matrix, make_sign_continuous, matrix_to_quaternion,
+from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d,
                         rotation_6d_to_matrix, rotation_between)
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
@@ -192,14 +192,17 @@ def initial_deltas(rig: KeypointRig, targets: torch.Tensor, initializer: PoseIni
 
 def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: torch.Tensor,
             steps: int, lr: float, smoothness: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Adam on a per-joint axis-angle correction of ``base`` and on the root; -> deltas, root, error."""
-    correction = torch.zeros(base.shape[:2] + (3,), requires_grad=True)
+    """Adam on each joint's world delta (6D, Zhou et al. 2019) and on the root; -> deltas, root, error.
+
+    The 6D parametrization is continuous and its Gram-Schmidt is elementwise, which on a CPU
+    costs far less than composing a correction rotation with batched 3x3 products.
+    """
+    param = matrix_to_rotation_6d(base).clone().requires_grad_(True)
     root = root.clone().requires_grad_(True)
-    optimizer = torch.optim.Adam([correction, root], lr=lr)
+    optimizer = torch.optim.Adam([param, root], lr=lr)
     for _ in range(steps):
         optimizer.zero_grad(set_to_none=True)
-        deltas = axis_angle_to_matrix(correction) @ base
-        residual = rig.keypoints_from_deltas(deltas, root) - target      # (T, 28, 3)
+        residual = rig.keypoints_from_deltas(rotation_6d_to_matrix(param), root) - target   # (T, 28, 3)
         loss = residual.square().sum(-1).mean()
         if smoothness and target.shape[0] > 2:
             jerk = residual[2:] - 2 * residual[1:-1] + residual[:-2]
@@ -207,7 +210,7 @@ def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: to
         loss.backward()
         optimizer.step()
     with torch.no_grad():
-        deltas = axis_angle_to_matrix(correction) @ base
+        deltas = rotation_6d_to_matrix(param)
         error = (rig.keypoints_from_deltas(deltas, root) - target).norm(dim=-1)
     return deltas, root.detach(), error
 

@@ -16,6 +16,7 @@ synthesized the way the paper's data has them (appendix B.1, hand and face pose 
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 from typing import Iterable, Mapping
@@ -345,17 +346,11 @@ class KeypointRig:
         deltas = rot @ np.swapaxes(self.rest_rotations, -1, -2)
         return self._keypoints(deltas, pos)
 
-    def _keypoints(self, deltas, positions):
-        lib = torch if isinstance(deltas, torch.Tensor) else np
-        w = self.weights if lib is np else torch.as_tensor(self.weights, dtype=deltas.dtype)
-        off = self.offsets if lib is np else torch.as_tensor(self.offsets, dtype=deltas.dtype)
-        out = lib.einsum("kj,...jc->...kc", w, positions)
+    def _keypoints(self, deltas: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        out = np.einsum("kj,...jc->...kc", self.weights, positions)
         rigid = np.flatnonzero(self.carrier >= 0)
-        turned = lib.einsum("...kab,kb->...ka", deltas[..., self.carrier[rigid], :, :], off[rigid])
-        if lib is np:
-            out[..., rigid, :] += turned
-            return out
-        return out.index_add(-2, torch.as_tensor(rigid), turned)
+        out[..., rigid, :] += np.einsum("...kab,kb->...ka", deltas[..., self.carrier[rigid], :, :], self.offsets[rigid])
+        return out
 
     def positions_from_deltas(self, deltas: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
         """Joint positions (..., J, 3) from world deltas (..., J, 3, 3) and the pelvis position (..., 3)."""
@@ -367,9 +362,28 @@ class KeypointRig:
         anc = torch.as_tensor(_ancestors(self.parents), dtype=deltas.dtype)
         return root[..., None, :] + torch.einsum("ja,...ac->...jc", anc, turned)
 
+    @functools.cached_property
+    def _linear_form(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Keypoints = root + M @ (D[source] @ vector): every bone and rigid offset in one product.
+
+        Joint positions are the root plus the turned rest bones on their path (ancestor matrix),
+        keypoints mix joint positions (weights) and add turned rigid offsets: all linear in the
+        turned vectors, so M folds it into one (28, V) matrix. The pose fit's inner loop.
+        """
+        parents = self.parents
+        rigid = np.flatnonzero(self.carrier >= 0)
+        source = np.concatenate([parents[1:], self.carrier[rigid]])
+        vectors = np.concatenate([self.rest_positions[1:] - self.rest_positions[parents[1:]], self.offsets[rigid]])
+        m = np.concatenate([self.weights @ _ancestors(parents)[:, 1:], np.zeros((kp.NUM_KEYPOINTS, len(rigid)))], 1)
+        m[rigid, len(parents) - 1 + np.arange(len(rigid))] = 1.0
+        return source, vectors, m
+
     def keypoints_from_deltas(self, deltas: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
         """Keypoints (..., 28, 3) from world deltas and the pelvis position; differentiable."""
-        return self._keypoints(deltas, self.positions_from_deltas(deltas, root))
+        source, vectors, m = self._linear_form
+        vectors = torch.as_tensor(vectors, dtype=deltas.dtype)
+        turned = (deltas[..., source, :, :] @ vectors[:, :, None])[..., 0]        # (..., V, 3)
+        return root[..., None, :] + torch.einsum("kv,...vc->...kc", torch.as_tensor(m, dtype=deltas.dtype), turned)
 
 
 def _ancestors(parents: np.ndarray) -> np.ndarray:

@@ -4,7 +4,10 @@ Definitions follow the MotionFix / TMR evaluation code the paper uses (REFERENCE
 appendix Table A1), plus the edit-specific measures a keypoint editor can be held to:
 
 - edit accuracy: MPJPE (cm) to the ground-truth target on the edited joints (the mask)
-  over the edited frames; preservation: MPJPE to the source on the joints outside it;
+  over the edited frames; preservation: the same on the joints outside the mask. There the
+  target is the source, except where an edit carries the rest of the body along (a
+  lower-body replacement with a run moves the upper body metres along the new path), so
+  the target, not the source, says what "preserved" means;
 - fine-grained success: the measured quantity moved the asked way by at least half the
   asked amount (factors compared as logarithms, so 2x and 0.5x are equally far from 1);
 - foot skating: feet (joints 10, 11) at 20 fps, Z up; contact = below 5 cm in both adjacent
@@ -144,7 +147,7 @@ def score(triplets: list[Triplet], edited: list[np.ndarray], embeddings: dict[st
         near = slice(max(first - 1, 0), last + 2)
         inside = t.mask > 0
         rows["edit_cm"].append(mpjpe_cm(out[frames], t.target[frames], inside))
-        rows["keep_cm"].append(mpjpe_cm(out[frames], t.source[frames], ~inside))
+        rows["keep_cm"].append(mpjpe_cm(out[frames], t.target[frames], ~inside))
         rows["skate"].append(foot_skating_ratio(out[near]))
         rows["jitter"].append(jitter_ratio(out[near], t.source[near]))
         if t.adjustment is not None:
