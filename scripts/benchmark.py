@@ -122,7 +122,9 @@ def main(argv=None) -> int:
     for threads in args.threads:
         for sampler in args.sampler:
             proc = subprocess.run([sys.executable, __file__, "--weights", str(args.weights), "--child", sampler,
-                                   str(threads)], capture_output=True, text=True, check=True)
+                                   str(threads)], capture_output=True, text=True)
+            if proc.returncode:
+                raise SystemExit(f"the {sampler} / {threads}-thread measurement failed:\n{proc.stderr[-3000:]}")
             rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
             print(f"  {sampler}, {threads} thread(s): {rows[-1]['edit_s']:.2f} s", flush=True)
     frames10 = rows[0]["frames10"]

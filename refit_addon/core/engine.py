@@ -6,7 +6,8 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
 
 1. Blender world -> model space (Y up), resampled to the model's 10 fps.
 2. Edit ranges that touch (one ends where the next begins) form one auto-regressive run,
-   so a time-variant edit switches instruction at the exact frame. Each window is 16
+   so a time-variant edit switches instruction at the exact frame (fading in over the
+   last few frames before it, generated with both instructions). Each window is 16
    frames: 2 clean context frames (the last frames already produced, or the source just
    before the range) + 14 new. The source window is canonicalized by its own first frame,
    the context by its own (first context frame); the network predicts the edited window as
@@ -40,6 +41,7 @@ SAMPLERS = {"ddpm": 100, "ddim": 10}     # sampler -> steps (ddpm: every trainin
 COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appendix B.6, Fig. A1)
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
+SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 
 Edit = tuple[int, int, str]
 Progress = Callable[[float], None]
@@ -190,23 +192,35 @@ class Editor:
         sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))
         sched.set_timesteps(SAMPLERS[sampler])
         new = self.window - self.context
-        total = sum(int(np.ceil((r.last - max(r.first - self.context, 0) - self.context + 1) / new))
-                    for r in runs) or 1
+        total = sum(int(np.ceil((r.last - r.first + 1) / new)) + len(r.texts) - 1 for r in runs)
         done = 0
         for run in runs:
             a = max(run.first - self.context, 0)
-            while a + self.context <= run.last:
-                first_new = a + self.context
-                e_first, e_last, text = next(t for t in run.texts if t[0] <= first_new <= t[1])
-                keep_to = min(a + self.window - 1, e_last)              # stop at the edit's end
-                p = min((first_new - e_first) / max(e_last - e_first + 1, 1), 0.9 - 1e-6)
-                window = self._sample_window(out10, source10, a, embeddings[text], p, sched,
-                                             guidance, generator)
-                out10[first_new:keep_to + 1] = window[self.context:keep_to - a + 1]
-                a = keep_to + 1 - self.context
-                done += 1
-                if progress is not None:
-                    progress(min(done / total, 1.0))
+            blend = (0, 0)                          # frames [lo, hi) crossfade into the next instruction
+            for i, (e_first, e_last, text) in enumerate(run.texts):
+                while True:
+                    first_new = a + self.context
+                    keep_to = min(a + self.window - 1, e_last)          # stop at the edit's end
+                    p = min(max(first_new - e_first, 0) / max(e_last - e_first + 1, 1), 0.9 - 1e-6)
+                    window = self._sample_window(out10, source10, a, embeddings[text], p, sched,
+                                                 guidance, generator)
+                    frames = np.arange(first_new, keep_to + 1)
+                    weight = np.clip((frames - blend[0] + 1) / (blend[1] - blend[0] + 1), 0, 1)[:, None, None]
+                    weight[frames >= blend[1]] = 1.0
+                    out10[frames] = (1 - weight) * out10[frames] + weight * window[frames - a]
+                    done += 1
+                    if progress is not None:
+                        progress(min(done / total, 0.99))
+                    if keep_to == e_last:
+                        break
+                    a = keep_to + 1 - self.context
+                # The next instruction starts a little early and fades in over the overlap, so a
+                # time-variant edit changes course without a pop at the switch.
+                start = max(e_last + 1 - SWITCH_OVERLAP, e_first + 1)
+                blend = (start, e_last + 1)
+                a = start - self.context
+        if progress is not None:
+            progress(1.0)
         return self._compose(joints, fps, model_to_blender(out10), edits)
 
     def _sample_window(self, out10, source10, a, text_emb, progress, sched, guidance, generator):
