@@ -79,6 +79,13 @@ def test_bad_edits_raise_clear_errors(edits, message):
         validate_edits(90, edits)
 
 
+def test_public_api_is_reachable_from_the_core_package():
+    import refit_addon.core
+
+    from refit_addon.core.engine import edit_keypoints
+    assert refit_addon.core.edit_keypoints is edit_keypoints
+
+
 def test_bad_motion_raises(editor, walk):
     with pytest.raises(ValueError, match="shape"):
         editor.edit(walk[:, :22], 30.0, [(0, 10, "bow")])

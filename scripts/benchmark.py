@@ -13,7 +13,10 @@ fresh subprocess, for each sampler (ddpm: 100 steps per window, the default; ddi
   (torch allocates outside Python's heap, so tracemalloc would not see it), and the
   process's peak, load included;
 - pose fit: the edited 300 frames fitted on the ReFit body (initializer + 120 Adam steps),
-  as the add-on does after every edit.
+  as the add-on does after every edit; "frames/s with pose fit" = 100 / (edit + fit).
+
+On cores another job keeps busy, 2 threads can be many times slower than 1 (measured: 55x
+for ddpm beside a training run), so that row takes minutes; that is the finding, not a bug.
 
 The paper's figure (appendix Table A4, one RTX 3090, 16-frame windows): 0.474 s sampling
 + 0.046 s coordinator + 0.126 s SMPL-X fit per window = 24.76 frames/s.

@@ -12,9 +12,10 @@ Metrics are ``metrics.score``'s (see refit_addon/training/metrics.py); the embed
 retrieval and FID is the retrieval encoder (scripts/train_retrieval.py). Writes eval.md
 (tables) and eval.json (numbers, per-kind success, run times) to --out and prints the tables.
 
-Run time on 2 busy CPU cores, one torch thread, cpu-size model (0.94M), n=20 (240
-triplets, ~11k frames at 10 fps): ReFit ddpm ~9 min, ReFit ddim and inpainting ddim ~1 min
-each, scoring ~10 s; see the module docstring of the final report for measured numbers.
+Run time of the default run (n=20: 240 triplets, ~11k frames at 10 fps; the 0.94M-parameter
+cpu model, one torch thread on 2 CPU cores shared with a training job): 4.5-7.5 min in all,
+of which ReFit ddpm 230-380 s (100 steps per window), ReFit ddim and inpainting ddim 20-30 s
+each, embedding and scoring a few seconds. ``--sampler ddim`` skips the slow row.
 """
 
 from __future__ import annotations

@@ -3,8 +3,10 @@
 One step (appendix C.1, REFERENCE §2-3, with the cheap wins of §9):
 - a batch of canonical, normalized windows from the sampler (style / body part / fine-grained
   / identity triplets); the target is learned as a residual over the source;
-- t uniform over the 100 steps, x_t = q(x_t | x0), context frames kept clean, loss on the
-  new frames only, Min-SNR-5 weights (x0 prediction);
+- t uniform over the 100 steps, x_t = q(x_t | x0), context frames kept clean, plain x0 MSE
+  on the new frames only (as MDM). Min-SNR weights were tried first: for x0 prediction they
+  fade the noisiest steps to ~0, and the edit is decided exactly there (a model trained so
+  for 2,400 steps missed "keep the motion the same" by 5.7 cm on validation windows);
 - the instruction dropped to the null text 10% of the time (classifier-free guidance);
 - the coordinator learns composed (MotionCutMix) vs real windows at the noise of the last
   20 steps, from the same batch;
@@ -39,7 +41,6 @@ class TrainConfig:
     warmup_steps: int = 500
     total_steps: int = 60_000            # the schedule's length; a run may stop earlier (minutes)
     text_dropout: float = 0.1
-    min_snr_gamma: float = 5.0
     ema_decay: float = 0.999
     coordinator_steps: int = 20          # noise levels the coordinator sees: the last 20 steps
     mcm_ratio: float = 0.2
@@ -87,7 +88,6 @@ class Trainer:
         self.ema.load_state_dict(self.denoiser.state_dict())
         self.ema.requires_grad_(False)
         self.scheduler = DDPMScheduler(**asdict(config.scheduler))
-        self.alphas_cumprod = self.scheduler.alphas_cumprod.float().to(self.device)
         params = list(self.denoiser.parameters()) + list(self.coordinator.parameters())
         self.optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
         self.step = 0
@@ -168,10 +168,8 @@ class Trainer:
         drop = torch.rand(b, generator=g).to(dev) < c.text_dropout
         text = torch.where(drop[:, None], torch.zeros_like(text), text)
         pred = self._train_denoiser(x_t, source, t, batch["progress"].to(dev).float(), text)
-        alpha_bar = self.alphas_cumprod[t]
-        weight = torch.clamp(alpha_bar / (1 - alpha_bar), max=c.min_snr_gamma)  # Min-SNR for x0
         per = (pred - residual)[:, context:].square().mean((1, 2))
-        denoise_loss = (weight * per).mean()
+        denoise_loss = per.mean()
 
         t_c = torch.randint(0, c.coordinator_steps, (b,), generator=g).to(dev)
         x_c = self.scheduler.add_noise(target, torch.randn(target.shape, generator=g).to(dev), t_c)
