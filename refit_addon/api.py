@@ -20,7 +20,6 @@ An empty edit list re-fits the source unchanged: a check of the rig map and the 
 
 from __future__ import annotations
 
-import contextlib
 import json
 import threading
 import time
@@ -146,20 +145,6 @@ def _load_initializer():
     return load_initializer() if INITIALIZER_PATH.exists() else None
 
 
-@contextlib.contextmanager
-def _single_threaded_torch():
-    """Run torch on one intra-op thread: the fit is many tiny ops, where thread hand-offs cost
-    more than they give (48 frames, 400 steps: 0.4 s on one thread, 8.6 s on two, 2 busy cores)."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
 def _engine():
     """The editing engine module; MissingDependencyError when it or its packages are absent."""
     try:
@@ -260,7 +245,9 @@ class EditJob:
         sel = [index[b] for b in self.rig.bone_names]
         world_rotations = self.motion.world_rotations()[:, sel]
         source_deltas = world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2)
-        with _single_threaded_torch():
+        from .core.threads import single_threaded_torch
+
+        with single_threaded_torch():
             fit = fit_pose(self.rig, targets[fit_frames], initializer=initializer, initial=source_deltas,
                            steps=FIT_STEPS[initializer is not None])
         self.timings["fit_s"] = time.perf_counter() - start

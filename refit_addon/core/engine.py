@@ -32,6 +32,7 @@ import torch
 from . import keypoints as kp
 from .canonical import NormalizationStats, blender_to_model, canonicalize_segment, model_to_blender, resample
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
+from .threads import single_threaded_torch
 from .model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser, guided_epsilon_or_x0, load_checkpoint
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
@@ -179,7 +180,7 @@ class Editor:
             raise ValueError(f"guidance must be a number >= 0, got {guidance}")
         if not edits:
             return joints.astype(np.float32)
-        with self._lock, torch.no_grad():
+        with self._lock, torch.no_grad(), single_threaded_torch():
             return self._edit(joints, float(fps), edits, int(seed), sampler, float(guidance), progress)
 
     def _edit(self, joints, fps, edits, seed, sampler, guidance, progress) -> np.ndarray:
