@@ -25,7 +25,6 @@ import numpy as np
 import torch
 
 from . import keypoints as kp
-from .rotations import rotation_between
 from .skeleton import refit_rest_keypoints, REFIT_BONE_NAMES
 
 BODY_NAMES = kp.KEYPOINT_NAMES[: kp.NUM_BODY_JOINTS]

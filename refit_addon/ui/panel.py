@@ -163,12 +163,6 @@ def _wrap(text: str, width: int) -> list[str]:
     return textwrap.wrap(text, width) or [""]
 
 
-def _wrap(text: str, width: int) -> list[str]:
-    import textwrap
-
-    return textwrap.wrap(text, width) or [""]
-
-
 CLASSES = [REFIT_UL_edits, REFIT_UL_history, REFIT_PT_main, REFIT_PT_results, REFIT_PT_rig_map]
 
 
