@@ -22,8 +22,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from refit_addon.core.datasets import iter_clips  # noqa: E402
-from refit_addon.core.posefit import (INITIALIZER_PATH, PoseInitializer, heading_rotation,  # noqa: E402
-                                      initializer_input, retarget_to_refit)
+from refit_addon.core.posefit import (INITIALIZER_PATH, PoseInitializer, initializer_input,  # noqa: E402
+                                      retarget_to_refit)
 from refit_addon.core.rigmaps import KeypointRig, refit_keypoint_rig  # noqa: E402
 from refit_addon.core.splits import split_of  # noqa: E402
 
@@ -57,15 +57,12 @@ def load_poses(data_dir: Path, cache: Path, fps: float, limit: int | None) -> di
 
 
 def batch(deltas: torch.Tensor, generator: torch.Generator, scale_jitter: float):
-    """Net input from the ReFit body in those poses (randomly resized), target rotations, keypoints."""
+    """Net input from the ReFit body in those poses (randomly resized), target rotations, keypoints,
+    and the heading the input was turned by."""
     kps = REFIT.keypoints_from_deltas(deltas, torch.zeros(deltas.shape[0], 3))
     size = 1 + scale_jitter * (2 * torch.rand(kps.shape[0], 1, 1, generator=generator) - 1)
     x, heading = initializer_input(kps * size, 1.0)
-    return x, heading[:, None] @ deltas, kps
-
-
-def heading_inverse(kps: torch.Tensor) -> torch.Tensor:
-    return heading_rotation(kps).transpose(-1, -2)[:, None]
+    return x, heading[:, None] @ deltas, kps, heading
 
 
 def evaluate(model, deltas: torch.Tensor) -> float:
@@ -104,10 +101,10 @@ def main(argv=None) -> int:
     total_steps_guess = None
     while time.monotonic() < deadline:
         idx = torch.randint(len(train), (args.batch,), generator=gen)
-        x, target, kps = batch(train[idx], gen, args.scale_jitter)
+        x, target, kps, heading = batch(train[idx], gen, args.scale_jitter)
         pred = model(x)
         # Rotations (the net's output) plus the keypoints they produce (what the fit needs).
-        rec = REFIT.keypoints_from_deltas(heading_inverse(kps) @ pred, torch.zeros(len(x), 3))
+        rec = REFIT.keypoints_from_deltas(heading.transpose(-1, -2)[:, None] @ pred, torch.zeros(len(x), 3))
         loss = (pred - target).square().sum((-1, -2)).mean() + 100 * (rec - kps).square().sum(-1).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -377,12 +377,20 @@ class KeypointRig:
         m[rigid, len(parents) - 1 + np.arange(len(rigid))] = 1.0
         return source, vectors, m
 
+    @functools.cached_property
+    def _linear_form_tensors(self) -> dict:
+        """The linear form as torch tensors, per dtype: made once, not on every fit step."""
+        return {}
+
     def keypoints_from_deltas(self, deltas: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
         """Keypoints (..., 28, 3) from world deltas and the pelvis position; differentiable."""
         source, vectors, m = self._linear_form
-        vectors = torch.as_tensor(vectors, dtype=deltas.dtype)
+        cached = self._linear_form_tensors
+        if deltas.dtype not in cached:
+            cached[deltas.dtype] = (torch.as_tensor(vectors, dtype=deltas.dtype), torch.as_tensor(m, dtype=deltas.dtype))
+        vectors, m = cached[deltas.dtype]
         turned = (deltas[..., source, :, :] @ vectors[:, :, None])[..., 0]        # (..., V, 3)
-        return root[..., None, :] + torch.einsum("kv,...vc->...kc", torch.as_tensor(m, dtype=deltas.dtype), turned)
+        return root[..., None, :] + torch.einsum("kv,...vc->...kc", m, turned)
 
 
 def _ancestors(parents: np.ndarray) -> np.ndarray:
