@@ -95,3 +95,23 @@ def test_bad_motion_raises(editor, walk):
         editor.edit(bad, 30.0, [(0, 10, "bow")])
     with pytest.raises(ValueError, match="sampler"):
         editor.edit(walk, 30.0, [(0, 10, "bow")], sampler="euler")
+
+
+def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk):
+    """A denoiser that always predicts the same x0 residual r: the edit is source + r * scale
+    (in the first window, whose context is the source; later ones are placed by what came before)."""
+    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    denoiser = MotionDenoiser(cfg)
+    with torch.no_grad():
+        denoiser.out.weight.zero_()
+        denoiser.out.bias.fill_(0.01)
+    moved = []
+    for scale in (1.0, 3.0):
+        path = tmp_path / f"constant_{scale}.safetensors"
+        save_editor(path, denoiser, None, stats, SchedulerConfig(), window=16, context=2,
+                    residual_scale=(scale, scale, scale), fp16=False)
+        out = Editor(path).edit(walk, 30.0, [(0, 89, "lean forward")], sampler="ddim")
+        moved.append(np.abs(out[10:40] - walk[10:40]).mean())   # 10 fps frames 3-13: window 1
+    assert moved[0] > 1e-4
+    assert moved[1] / moved[0] == pytest.approx(3.0, rel=0.05)

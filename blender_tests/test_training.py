@@ -52,7 +52,8 @@ def test_loss_falls_and_export_loads_in_the_engine(synthetic_cache, tmp_path):  
     t = _trainer(synthetic_cache, tmp_path / "s")
     t.config.lr = 3e-3
     losses = [t.train_step(t.sampler.sample(16))["mse"] for _ in range(60)]
-    assert np.mean(losses[-10:]) < 0.5 * np.mean(losses[:5])
+    # the residual is learned at unit scale (measure_residual_scale): predicting 0 scores ~1
+    assert np.mean(losses[-10:]) < 0.7 * np.mean(losses[:5])
     path = tmp_path / "editor.safetensors"
     t.export(path, window=16)
     editor = Editor(path)
@@ -79,6 +80,10 @@ def _ddp_worker(rank, world, port, cache, out):
     for _ in range(2):
         t.train_step(t.sampler.sample(8))
     torch.save(_weights(t.denoiser), out / f"rank{rank}.pt")
+    t.save_state()                          # rank 0 writes it
+    torch.distributed.barrier()
+    assert t.load_state() and t.step == 2   # each rank resumes, with its own batches
+    torch.save({"scale": t.residual_scale, "batch": t.sampler.sample(8)["target"]}, out / f"resumed{rank}.pt")
     torch.distributed.destroy_process_group()
 
 
@@ -91,3 +96,20 @@ def test_ddp_on_two_gloo_processes_keeps_replicas_equal(synthetic_cache, tmp_pat
     torch.testing.assert_close(w0, w1)          # gradients were averaged across ranks
     single = _trainer(synthetic_cache, tmp_path / "single")
     assert not torch.allclose(w0, _weights(single.denoiser))  # and training moved them
+    r0, r1 = torch.load(tmp_path / "resumed0.pt"), torch.load(tmp_path / "resumed1.pt")
+    torch.testing.assert_close(r0["scale"], r1["scale"])      # one residual scale for all ranks
+    assert not torch.allclose(r0["batch"], r1["batch"])       # resumed ranks draw different windows
+
+
+def test_residual_scale_is_measured_without_moving_the_batches(synthetic_cache, tmp_path):  # noqa: F811
+    t = _trainer(synthetic_cache, tmp_path / "r")
+    untouched = WindowSampler(synthetic_cache, "train", seed=0)
+    scale = t.residual_scale
+    assert scale.shape == (3,) and bool((scale > 1e-3).all())
+    a, b = t.sampler.sample(16), untouched.sample(16)
+    torch.testing.assert_close(a["target"], b["target"])
+    r = (a["target"] - a["source"])[:, CONTEXT:].reshape(-1, 3)
+    assert 0.2 < float(r.square().mean().sqrt() / scale.square().mean().sqrt()) < 5.0
+    path = tmp_path / "editor.safetensors"
+    t.export(path, window=16)
+    torch.testing.assert_close(Editor(path).residual_scale, scale.repeat(28))

@@ -11,7 +11,8 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    frames: 2 clean context frames (the last frames already produced, or the source just
    before the range) + 14 new. The source window is canonicalized by its own first frame,
    the context by its own (first context frame); the network predicts the edited window as
-   a residual over the source in normalized canonical space, so "no change" is exactly 0.
+   a residual over the source in normalized canonical space, divided by a per-axis scale
+   measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3), and in the final 20 steps the body-part coordinator's
    gradient pushes the sample away from "spatially composed" (lambda = 1).
@@ -121,8 +122,11 @@ def _runs(edits: list[Edit], fps: float, n10: int) -> list[_Run]:
 
 def save_editor(path: str | Path, denoiser: MotionDenoiser, coordinator: BodyPartCoordinator | None,
                 stats: NormalizationStats, scheduler_config: SchedulerConfig, *, window: int, context: int,
-                fp16: bool = True, extra: dict | None = None) -> None:
-    """Write what `Editor` loads: weights, configs, normalization and the text encoder's id."""
+                residual_scale: Sequence[float] = (1.0, 1.0, 1.0), fp16: bool = True,
+                extra: dict | None = None) -> None:
+    """Write what `Editor` loads: weights, configs, normalization and the text encoder's id.
+
+    ``residual_scale`` (3,): per axis, what the network's residual is divided by in training."""
     from .model import save_checkpoint
     from .text import TextEncoder
 
@@ -131,7 +135,8 @@ def save_editor(path: str | Path, denoiser: MotionDenoiser, coordinator: BodyPar
         modules["coordinator"] = coordinator
     config = {"denoiser": asdict(denoiser.config), "scheduler": asdict(scheduler_config),
               "coordinator": asdict(coordinator.config) if coordinator is not None else None,
-              "window": window, "context": context, "target": "residual over the source, canonical, normalized"}
+              "window": window, "context": context, "residual_scale": [float(x) for x in residual_scale],
+              "target": "residual over the source, canonical, normalized, divided by residual_scale"}
     save_checkpoint(path, modules, config, {"normalization": stats.to_dict(),
                                             "text_encoder": TextEncoder.ENCODER_ID, **(extra or {})}, fp16=fp16)
 
@@ -149,6 +154,7 @@ class Editor:
         self.scheduler_config = SchedulerConfig(**cfg["scheduler"])
         self.window = int(cfg["window"])
         self.context = int(cfg["context"])
+        self.residual_scale = torch.tensor(cfg.get("residual_scale", [1.0, 1.0, 1.0])).repeat(kp.NUM_KEYPOINTS)
         self.stats = NormalizationStats.from_dict(meta["normalization"])
         self.denoiser = MotionDenoiser(self.config)
         self.denoiser.load_state_dict(states["denoiser"])
@@ -222,7 +228,7 @@ class Editor:
                 a = start - self.context
         if progress is not None:
             progress(1.0)
-        return self._compose(joints, fps, model_to_blender(out10), edits)
+        return self._compose(joints, fps, model_to_blender(out10) - model_to_blender(source10), edits)
 
     def _sample_window(self, out10, source10, a, text_emb, progress, sched, guidance, generator):
         """Generate frames a .. a+W-1 (model space) given clean context out10[a:a+context]."""
@@ -231,7 +237,8 @@ class Editor:
         src_canon, _ = canonicalize_segment(src)
         ctx_canon, ctx_tf = canonicalize_segment(out10[a:a + c])
         src_n = torch.from_numpy(self.stats.normalize(src_canon)).float().reshape(1, w, -1)
-        ctx_res = torch.from_numpy(self.stats.normalize(ctx_canon)).float().reshape(1, c, -1) - src_n[:, :c]
+        scale = self.residual_scale                                                 # (84,)
+        ctx_res = (torch.from_numpy(self.stats.normalize(ctx_canon)).float().reshape(1, c, -1) - src_n[:, :c]) / scale
 
         x = torch.randn(src_n.shape, generator=generator)
         x[:, :c] = ctx_res
@@ -241,9 +248,10 @@ class Editor:
             out = guided_epsilon_or_x0(self.denoiser, x, src_n, t, progress, text, null, guidance)
             x = sched.step(out, t, x, generator=generator)
             if self.coordinator is not None and 0 < int(t) < COORDINATOR_STEPS and isinstance(sched, DDPMScheduler):
-                x = x - COORDINATOR_SCALE * sched.variance(int(t)) * self._composed_gradient(x + src_n, int(t))
+                gradient = self._composed_gradient(x * scale + src_n, int(t)) * scale   # chain rule to x
+                x = x - COORDINATOR_SCALE * sched.variance(int(t)) * gradient
             x[:, :c] = ctx_res
-        motion = self.stats.denormalize((x + src_n).reshape(w, kp.NUM_KEYPOINTS, 3).double().numpy())
+        motion = self.stats.denormalize((x * scale + src_n).reshape(w, kp.NUM_KEYPOINTS, 3).double().numpy())
         return ctx_tf.inverse(motion)
 
     def _composed_gradient(self, motion: torch.Tensor, t: int) -> torch.Tensor:
@@ -255,14 +263,17 @@ class Editor:
         return m.grad
 
     @staticmethod
-    def _compose(joints, fps, edited10, edits) -> np.ndarray:
-        """Back to the input's frames: source outside the ranges, faded edit inside."""
+    def _compose(joints, fps, change10, edits) -> np.ndarray:
+        """Back to the input's frames: source outside the ranges, faded edit inside.
+
+        The edit's change (edited - source at 10 fps) is interpolated and added to the input,
+        so frames between the model's keep the source's own detail at any frame rate."""
         n = len(joints)
         t = np.arange(n) * MODEL_FPS / fps
-        k0 = np.minimum(np.floor(t).astype(int), len(edited10) - 1)
-        k1 = np.minimum(k0 + 1, len(edited10) - 1)
+        k0 = np.minimum(np.floor(t).astype(int), len(change10) - 1)
+        k1 = np.minimum(k0 + 1, len(change10) - 1)
         frac = (t - k0)[:, None, None]
-        edited = (1 - frac) * edited10[k0] + frac * edited10[k1]
+        edited = joints + (1 - frac) * change10[k0] + frac * change10[k1]
         weight = np.zeros(n)
         blend = max(int(round(BLEND_SECONDS * fps)), 1)
         for first, last, _ in _merged(edits):

@@ -46,8 +46,9 @@ class InpaintingEditor(Editor):
         src_canon, _ = canonicalize_segment(src)
         ctx_canon, ctx_tf = canonicalize_segment(out10[a:a + c])
         src_n = self._normalized(src_canon)                          # (1, W, 84)
-        ctx_res = self._normalized(ctx_canon) - src_n[:, :c]
-        known = self._normalized(ctx_tf.apply(src)) - src_n          # the source, where this window goes
+        scale = self.residual_scale                                  # (84,)
+        ctx_res = (self._normalized(ctx_canon) - src_n[:, :c]) / scale
+        known = (self._normalized(ctx_tf.apply(src)) - src_n) / scale   # the source, where this window goes
 
         steps = sched.timesteps.tolist()
         x = torch.randn(src_n.shape, generator=generator)
@@ -62,7 +63,7 @@ class InpaintingEditor(Editor):
                 noise = torch.randn(x.shape, generator=generator)
                 x[..., held] = sched.add_noise(known, noise, prev)[..., held]
             x[:, :c] = ctx_res
-        motion = self.stats.denormalize((x + src_n).reshape(w, kp.NUM_KEYPOINTS, 3).double().numpy())
+        motion = self.stats.denormalize((x * scale + src_n).reshape(w, kp.NUM_KEYPOINTS, 3).double().numpy())
         return ctx_tf.inverse(motion)
 
 

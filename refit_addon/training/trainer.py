@@ -2,7 +2,10 @@
 
 One step (appendix C.1, REFERENCE §2-3, with the cheap wins of §9):
 - a batch of canonical, normalized windows from the sampler (style / body part / fine-grained
-  / identity triplets); the target is learned as a residual over the source;
+  / identity triplets); the target is learned as a residual over the source, divided by its
+  RMS per axis (``measure_residual_scale``): unscaled, edits were ~0.1-0.2 of the unit noise,
+  and a model trained so for 4,500 steps explained almost none of a small edit (head turn,
+  stance, arm swing) at any noise level;
 - t uniform over the 100 steps, x_t = q(x_t | x0), context frames kept clean, plain x0 MSE
   on the new frames only (as MDM). Min-SNR weights were tried first: for x0 prediction they
   fade the noisiest steps to ~0, and the edit is decided exactly there (a model trained so
@@ -23,6 +26,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -44,8 +48,11 @@ class TrainConfig:
     ema_decay: float = 0.999
     coordinator_steps: int = 20          # noise levels the coordinator sees: the last 20 steps
     mcm_ratio: float = 0.2
+    relative_floor: float | None = None  # each window's loss / max(its residual's mean square, floor)
     seed: int = 0
-    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
+    # x0 clamp for the residual divided by measure_residual_scale: 99.9% of its values lie
+    # within +-8.3 (largest 23, MotionCutMix and speed), so +-10 only catches a runaway sample
+    scheduler: SchedulerConfig = field(default_factory=lambda: SchedulerConfig(clip_sample=10.0))
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
@@ -91,6 +98,9 @@ class Trainer:
         params = list(self.denoiser.parameters()) + list(self.coordinator.parameters())
         self.optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
         self.step = 0
+        self.residual_scale = measure_residual_scale(sampler, context, batch_size=config.batch_size).to(self.device)
+        if self.world > 1:   # every rank scales by rank 0's measurement
+            torch.distributed.broadcast(self.residual_scale, 0)
         self.generator = torch.Generator(device="cpu").manual_seed(config.seed * 1000 + self.rank)
         self._train_denoiser, self._train_coordinator = self.denoiser, self.coordinator
         if self.world > 1:
@@ -115,7 +125,8 @@ class Trainer:
                     "denoiser": self.denoiser.state_dict(), "coordinator": self.coordinator.state_dict(),
                     "ema": self.ema.state_dict(), "optimizer": self.optimizer.state_dict(),
                     "generator": self.generator.get_state(), "torch_rng": torch.get_rng_state(),
-                    "normalization": self.stats.to_dict(), "sampler_rng": self.sampler.rng.bit_generator.state}, tmp)
+                    "normalization": self.stats.to_dict(), "residual_scale": self.residual_scale.cpu(),
+                    "sampler_rng": self.sampler.rng.bit_generator.state}, tmp)
         os.replace(tmp, self.state_path)
 
     def load_state(self) -> bool:
@@ -137,13 +148,18 @@ class Trainer:
         if "torch_rng" in state:                               # states of runs before it was saved lack it
             torch.set_rng_state(state["torch_rng"])           # dropout masks
             self.sampler.rng.bit_generator.state = state["sampler_rng"]
+        self.residual_scale = state["residual_scale"].to(self.device)
         self.step = state["step"]
+        if self.rank:   # the state holds rank 0's random streams; the others restart theirs
+            self.generator.manual_seed(self.config.seed * 1000 + self.rank + 7919 * self.step)
+            self.sampler.rng = np.random.default_rng([self.config.seed, self.rank, self.step])
         return True
 
     def export(self, path: Path, *, window: int, extra: dict | None = None) -> None:
         if self.rank == 0:
             save_editor(path, self.ema, self.coordinator, self.stats, self.config.scheduler, window=window,
-                        context=self.context, fp16=True, extra={"train_steps": self.step, **(extra or {})})
+                        context=self.context, residual_scale=self.residual_scale.tolist(), fp16=True,
+                        extra={"train_steps": self.step, **(extra or {})})
 
     # -- training -------------------------------------------------------------------------------
 
@@ -159,7 +175,7 @@ class Trainer:
         target = batch["target"].to(dev)
         context = self.context
         b = source.shape[0]
-        residual = target - source
+        residual = (target - source) / self.residual_scale.repeat(source.shape[-1] // 3)
         t = torch.randint(0, c.scheduler.num_train_timesteps, (b,), generator=g).to(dev)
         noise = torch.randn(residual.shape, generator=g).to(dev)
         x_t = self.scheduler.add_noise(residual, noise, t)
@@ -169,7 +185,11 @@ class Trainer:
         text = torch.where(drop[:, None], torch.zeros_like(text), text)
         pred = self._train_denoiser(x_t, source, t, batch["progress"].to(dev).float(), text)
         per = (pred - residual)[:, context:].square().mean((1, 2))
-        denoise_loss = per.mean()
+        if c.relative_floor is None:
+            denoise_loss = per.mean()
+        else:
+            energy = residual[:, context:].square().mean((1, 2))
+            denoise_loss = (per / energy.clamp_min(c.relative_floor)).mean()
 
         t_c = torch.randint(0, c.coordinator_steps, (b,), generator=g).to(dev)
         x_c = self.scheduler.add_noise(target, torch.randn(target.shape, generator=g).to(dev), t_c)
@@ -222,6 +242,23 @@ class Trainer:
                 last_save = time.monotonic()
         self.save_state()
         return {"step": self.step}
+
+
+def measure_residual_scale(sampler, context: int, batches: int = 8, batch_size: int = 256) -> torch.Tensor:
+    """(3,) RMS per axis of target - source over the new frames of a few batches.
+
+    The residual is learned divided by this: unscaled, its RMS is ~0.23 of the normalized
+    motion's (fine-grained edits ~0.1), so against unit noise the edit would be decided only
+    in the last few steps. The sampler's generator is rewound, so the run's batches stay the
+    same."""
+    state = sampler.rng.bit_generator.state
+    squares = []
+    for _ in range(batches):
+        b = sampler.sample(batch_size)
+        r = (b["target"] - b["source"])[:, context:]
+        squares.append(r.reshape(-1, 3).double().square().mean(0))
+    sampler.rng.bit_generator.state = state
+    return torch.stack(squares).mean(0).sqrt().clamp_min(1e-3).float()
 
 
 def _config_dict(config: TrainConfig) -> dict:
