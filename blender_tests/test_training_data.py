@@ -24,7 +24,7 @@ from refit_addon.core.splits import split_of
 from refit_addon.training import adjustments, alignment, body, cutmix, instructions
 from refit_addon.training.evaluation import evaluation_triplets
 from refit_addon.training.motion_cache import MotionCache, assemble
-from refit_addon.training.sampler import TASKS, WindowSampler, canonicalize_pair, fit_normalization
+from refit_addon.training.sampler import CONTEXT, TASKS, WindowSampler, canonicalize_pair, fit_normalization
 
 J = kp.KEYPOINT_INDEX
 BONE = {n: i for i, n in enumerate(REFIT_BONE_NAMES)}
@@ -488,3 +488,19 @@ def test_real_cache_sampler_produces_normalized_windows(real_cache):
     x = torch.cat([batch["source"], batch["target"]]).reshape(-1, 3)
     inside = ((x >= -1) & (x <= 1)).float().mean(0)
     assert (inside > 0.85).all()
+
+
+def test_onset_windows_start_from_the_source(synthetic_cache):
+    """Style and body-part windows drawn as onsets keep the source in their context frames and
+    ramp into the target after them; drawn otherwise, their context already shows the edit."""
+    starting = (TASKS.index("style"), TASKS.index("body_part"))
+    for share in (1.0, 0.0):
+        b = WindowSampler(synthetic_cache, seed=3, mcm_ratio=0.5, onset_share=share).sample(64)
+        rows = torch.isin(b["task"], torch.tensor(starting))
+        src, tgt = b["source"][rows], b["target"][rows]
+        context_moved = (tgt[:, :CONTEXT] - src[:, :CONTEXT]).abs().amax((1, 2))
+        assert int(rows.sum()) >= 10 and bool(((tgt[:, -1] - src[:, -1]).abs().amax(-1) > 1e-3).all())
+        if share:
+            assert float(context_moved.max()) < 1e-5
+        else:
+            assert float(context_moved.min()) > 1e-3

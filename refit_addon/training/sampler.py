@@ -11,6 +11,14 @@ context) of a cached clip on the ReFit body, and a target made from it by one ta
   window or ramping in after the context frames, as happens where an edited range begins;
 - keep: target = source with a "no change" instruction, so the model learns to preserve.
 
+Half the edited windows start unedited: their context frames are the source's and the edit
+ramps in after them (fine-grained: ``ramp_share``; style and body part: ``onset_share``, a
+linear blend from the source). At inference the first window of every edit starts from the
+source; when most training windows showed the edit already in their context, the model
+learned to continue an edit far better than to begin one (measured: with a whole-window
+share of 70%, R^2 of the x0 prediction at the noisiest step fell from 0.86 to 0.40 for
+"crouch" and from 0.44 to -0.14 for "lean" once the context was the source).
+
 Then, per sample: random limb proportions (each bone x U(0.9, 1.1), left = right) through
 forward kinematics, a left/right mirror half of the time (keypoints, instruction words and
 mask together), model space (Y up), canonicalization of source and target by the same
@@ -68,14 +76,15 @@ class WindowSampler:
 
     def __init__(self, cache: MotionCache, split: str = "train", window: int = 16, mcm_ratio: float = 0.3,
                  task_weights: dict[str, float] | None = None, seed: int = 0, mirror_share: float = 0.5,
-                 proportion_spread: float = 0.1, ramp_share: float = 0.3, hard_mask_share: float = 0.3,
-                 max_softness: float = 0.5, normalize: bool = True):
+                 proportion_spread: float = 0.1, ramp_share: float = 0.5, onset_share: float = 0.5,
+                 hard_mask_share: float = 0.3, max_softness: float = 0.5, normalize: bool = True):
         if normalize and cache.stats is None:
             raise ValueError("the cache has no normalization stats; run scripts/prepare_data.py")
         self.cache, self.split, self.window = cache, split, window
         self.rng = np.random.default_rng(seed)
         self.mirror_share, self.proportion_spread = mirror_share, proportion_spread
-        self.ramp_share, self.hard_mask_share, self.max_softness = ramp_share, hard_mask_share, max_softness
+        self.ramp_share, self.onset_share = ramp_share, onset_share
+        self.hard_mask_share, self.max_softness = hard_mask_share, max_softness
         self.stats: NormalizationStats | None = cache.stats if normalize else None
         self.bank = InstructionBank(cache.instructions)
         self.mirror_text = np.array(self.bank.mirror)
@@ -155,11 +164,13 @@ class WindowSampler:
         """n uniform picks among ``options`` (strings stay Python objects)."""
         return np.array(options, dtype=object)[self.rng.integers(0, len(options), n)]
 
-    def _profiles(self, n: int) -> np.ndarray:
-        """(n, window) edit shares: whole window, or ramping in after the context frames."""
-        profile = np.ones((n, self.window))
-        for i in np.flatnonzero(self.rng.random(n) < self.ramp_share):
-            profile[i] = adjustments.ramp_profile(self.window, CONTEXT, None, int(self.rng.integers(2, 6)))
+    def _profiles(self, n: int, share: float, length: int | None = None) -> np.ndarray:
+        """(n, length) edit shares: the whole window, or (a ``share`` of them) ramping in after
+        the context frames over 2-5 frames."""
+        length = length or self.window
+        profile = np.ones((n, length))
+        for i in np.flatnonzero(self.rng.random(n) < share):
+            profile[i] = adjustments.ramp_profile(length, CONTEXT, None, int(self.rng.integers(2, 6)))
         return profile
 
     def frames(self, clip: np.ndarray, offsets) -> tuple[torch.Tensor, torch.Tensor]:
@@ -270,7 +281,7 @@ class WindowSampler:
         side = np.empty(n, dtype=object)
         for name in np.unique(kind):
             side[kind == name] = self._pick(adjustments.KINDS[name].sides, int((kind == name).sum()))
-        profile = self._profiles(n)
+        profile = self._profiles(n, self.ramp_share)
         for name, ids, free in (("speed", self.speed_ids, w), ("arm_swing", self.locomotion_ids, 0)):
             rows = np.flatnonzero(kind == name)
             clip[rows], start[rows] = self._windows(ids, len(rows), min_free=free)
@@ -300,8 +311,9 @@ class WindowSampler:
         finally:
             torch.set_num_threads(threads)
 
-    def finish(self, groups: list[Group], proportions: bool = True, mirror: bool = True, shuffle: bool = True) -> dict:
-        """Groups -> batch: proportions, FK, mirroring, canonical model space, normalization.
+    def finish(self, groups: list[Group], proportions: bool = True, mirror: bool = True, shuffle: bool = True,
+               onsets: bool = True) -> dict:
+        """Groups -> batch: proportions, FK, onsets, mirroring, canonical model space, normalization.
 
         Keys: source, target (B, T, 84) float32; progress (B,); text (list of B strings);
         text_index (B,) into the cache's instruction list; mask (B, 28); task (B,) index into
@@ -321,6 +333,10 @@ class WindowSampler:
         joints = body.keypoints(cat([src_d, tgt_d]), cat([src_root, tgt_root]),
                                 None if scale is None else cat([scale, scale])).numpy()
         source, target = joints[:n], joints[n:]
+        if onsets:
+            starting = np.concatenate([np.full(len(g.text), g.task in ("style", "body_part")) for g in groups])
+            onset = self._profiles(n, self.onset_share, source.shape[1])[starting, :, None, None]
+            target[starting] = source[starting] + onset * (target[starting] - source[starting])
         text = np.concatenate([g.text for g in groups])
         mask = np.concatenate([g.mask for g in groups])
         if mirror:
