@@ -460,3 +460,16 @@ def test_core_modules_never_import_blender(module):
             imported.add(node.module.split(".")[0])
     assert "torch" in imported or "numpy" in imported  # the walk did find the imports
     assert not imported & {"bpy", "mathutils", "bmesh"}
+
+
+def test_text_is_standardized_and_the_null_text_stays_null():
+    model = MotionDenoiser(TINY)
+    bank = torch.nn.functional.normalize(torch.randn(50, 384) * 0.1 + torch.randn(384), dim=-1)
+    model.set_text_statistics(bank)
+    z = model.standardize_text(bank)
+    assert float(z.mean(0).abs().max()) < 1e-4 and float(z.std(0).max()) <= 1.0 + 1e-4
+    assert float(z.std(0).median()) == pytest.approx(1.0, abs=1e-3)
+    assert torch.equal(model.standardize_text(torch.zeros(3, 384)), torch.zeros(3, 384))
+    restored = MotionDenoiser(TINY)
+    restored.load_state_dict(model.state_dict())     # the statistics travel with the weights
+    torch.testing.assert_close(restored.standardize_text(bank), z)

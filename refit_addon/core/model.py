@@ -12,6 +12,12 @@ What the network outputs (x0 or epsilon) is the scheduler's business (diffusion.
 model is the same either way. Two departures from the release, both deliberate:
 - The text encoder is all-MiniLM-L6-v2 (384-d, text.py) instead of CLIP, so its embedding is
   projected by a Linear instead of being added with a fixed 1/10 scale.
+- The sentence embedding is standardized per dimension over the training instructions
+  before the Linear (buffers text_mean / text_std; the null text, zeros, stays zero): the
+  instructions' unit-norm embeddings share most of their direction (cosine 0.85 between
+  "raise the left hand by 30 degrees" and "lower the left hand by 15 degrees"), so raw,
+  the difference that matters reached the condition token at ~0.04 RMS against the step
+  embedding's ~0.5, and the text path learned ~20x slower than the rest under Adam.
 - Noisy and source frames are combined by a plain learned sum, not the release's
   (a + b) * sqrt(d) / 2: the two Linear layers learn any scale a constant would give, and
   in a pre-norm Transformer a large constant on the residual stream only shrinks every
@@ -147,6 +153,8 @@ class MotionDenoiser(nn.Module):
         self.motion_in = nn.Linear(f, d)  # the noisy motion x_t
         self.source_in = nn.Linear(f, d)  # the original motion being edited
         self.text_in = nn.Linear(config.text_dim, d)
+        self.register_buffer("text_mean", torch.zeros(config.text_dim))
+        self.register_buffer("text_std", torch.ones(config.text_dim))
         self.progress_emb = ScalarEmbedding(d, scale=1000.0)
         self.step_emb = ScalarEmbedding(d)
         self.backbone = Backbone(config)
@@ -157,9 +165,22 @@ class MotionDenoiser(nn.Module):
     ) -> Tensor:
         # x_t, source: (B, W, 84); t: (B,) long; progress: (B,) in [0, 1); text_emb: (B, 384)
         frames = self.motion_in(x_t) + self.source_in(source)  # (B, W, d), learned sum
-        cond = self.text_in(text_emb) + self.progress_emb(progress) + self.step_emb(t)  # (B, d)
+        cond = self.text_in(self.standardize_text(text_emb)) + self.progress_emb(progress) + self.step_emb(t)
         h = self.backbone(cond, frames)  # (B, 1+W, d)
         return self.out(h[:, 1:])  # (B, W, 84), condition token dropped
+
+    def standardize_text(self, text_emb: Tensor) -> Tensor:
+        """(B, 384) -> per-dimension standard scores; the null text (all zeros) stays zeros."""
+        null = (text_emb == 0).all(dim=-1, keepdim=True)  # (B, 1)
+        return torch.where(null, torch.zeros_like(text_emb), (text_emb - self.text_mean) / self.text_std)
+
+    @torch.no_grad()
+    def set_text_statistics(self, embeddings: Tensor) -> None:
+        """Standardize by these (N, 384) instruction embeddings (the training bank); a floor
+        of half the median spread keeps rare dimensions from blowing up unseen text."""
+        std = embeddings.std(dim=0)
+        self.text_mean.copy_(embeddings.mean(dim=0))
+        self.text_std.copy_(std.clamp_min(0.5 * float(std.median())))
 
 
 class BodyPartCoordinator(nn.Module):

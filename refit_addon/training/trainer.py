@@ -89,6 +89,7 @@ class Trainer:
         self.log = log if self.rank == 0 else (lambda *a, **k: None)
         torch.manual_seed(config.seed)
         self.denoiser = MotionDenoiser(config.denoiser).to(self.device)
+        self.denoiser.set_text_statistics(self.text)
         coord_cfg = DenoiserConfig(**{**asdict(config.denoiser), "n_layers": config.coordinator_layers})
         self.coordinator = BodyPartCoordinator(coord_cfg).to(self.device)
         self.ema = MotionDenoiser(config.denoiser).to(self.device)
