@@ -113,3 +113,18 @@ def test_residual_scale_is_measured_without_moving_the_batches(synthetic_cache, 
     path = tmp_path / "editor.safetensors"
     t.export(path, window=16)
     torch.testing.assert_close(Editor(path).residual_scale, scale.repeat(28))
+
+
+def test_high_noise_share_and_relative_loss(synthetic_cache, tmp_path):  # noqa: F811
+    t = _trainer(synthetic_cache, tmp_path / "h")
+    assert int(t.sample_steps(2000).min()) == 0
+    t.config.high_noise_share = 1.0
+    assert int(t.sample_steps(500).min()) >= 70
+    t.config.high_noise_share = 0.5
+    share = float((t.sample_steps(4000) >= 70).float().mean())
+    assert share == pytest.approx(0.5 + 0.5 * 0.3, abs=0.04)
+    batch = t.sampler.sample(16)
+    plain = t.train_step(batch)
+    t.config.relative_floor = 0.1     # small edits weigh as much as large ones: the loss grows
+    relative = t.train_step(batch)
+    assert relative["loss"] > 1.2 * relative["mse"] and plain["loss"] == plain["mse"]

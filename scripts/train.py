@@ -53,6 +53,8 @@ def main(argv=None) -> int:
     ap.add_argument("--mcm-ratio", type=float, default=0.2, help="share of MotionCutMix samples")
     ap.add_argument("--relative-floor", type=float, default=None,
                     help="weigh each window's loss by 1 / max(its edit's mean square, this)")
+    ap.add_argument("--high-noise-share", type=float, default=0.0,
+                    help="share of windows trained at the noisiest 30%% of steps")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-export", action="store_true", help="train and checkpoint only")
@@ -65,7 +67,7 @@ def main(argv=None) -> int:
     cache = MotionCache.load(args.cache)
     config = TrainConfig(denoiser=MODEL_SIZES[args.size], batch_size=args.batch, lr=args.lr,
                          total_steps=args.total_steps, mcm_ratio=args.mcm_ratio, seed=args.seed,
-                         relative_floor=args.relative_floor)
+                         relative_floor=args.relative_floor, high_noise_share=args.high_noise_share)
     rank = int(__import__("os").environ.get("RANK", 0))
     sampler = WindowSampler(cache, "train", window=config.denoiser.max_frames, mcm_ratio=config.mcm_ratio,
                             seed=config.seed * 7919 + rank)

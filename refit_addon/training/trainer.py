@@ -49,6 +49,7 @@ class TrainConfig:
     coordinator_steps: int = 20          # noise levels the coordinator sees: the last 20 steps
     mcm_ratio: float = 0.2
     relative_floor: float | None = None  # each window's loss / max(its residual's mean square, floor)
+    high_noise_share: float = 0.0        # share of windows whose step is drawn from the noisiest 30%
     seed: int = 0
     # x0 clamp for the residual divided by measure_residual_scale: 99.9% of its values lie
     # within +-8.3 (largest 23, MotionCutMix and speed), so +-10 only catches a runaway sample
@@ -170,6 +171,17 @@ class Trainer:
             return c.lr * (self.step + 1) / c.warmup_steps
         return c.lr * max(0.02, 1 - (self.step - c.warmup_steps) / max(c.total_steps - c.warmup_steps, 1))
 
+    def sample_steps(self, b: int) -> torch.Tensor:
+        """(b,) diffusion steps: uniform, and a ``high_noise_share`` from the noisiest 30%, where
+        x_t shows almost nothing of the edit and the model must take it from the text."""
+        c, g = self.config, self.generator
+        T = c.scheduler.num_train_timesteps
+        t = torch.randint(0, T, (b,), generator=g)
+        if c.high_noise_share:
+            high = torch.rand(b, generator=g) < c.high_noise_share
+            t = torch.where(high, torch.randint(int(0.7 * T), T, (b,), generator=g), t)
+        return t
+
     def train_step(self, batch: dict) -> dict[str, float]:
         c, dev, g = self.config, self.device, self.generator
         source = batch["source"].to(dev)                      # (B, W, 84) normalized canonical
@@ -177,7 +189,7 @@ class Trainer:
         context = self.context
         b = source.shape[0]
         residual = (target - source) / self.residual_scale.repeat(source.shape[-1] // 3)
-        t = torch.randint(0, c.scheduler.num_train_timesteps, (b,), generator=g).to(dev)
+        t = self.sample_steps(b).to(dev)
         noise = torch.randn(residual.shape, generator=g).to(dev)
         x_t = self.scheduler.add_noise(residual, noise, t)
         x_t[:, :context] = residual[:, :context]              # clean context, as at inference
