@@ -51,6 +51,7 @@ def test_state_resumes_exactly(synthetic_cache, tmp_path):  # noqa: F811
 def test_loss_falls_and_export_loads_in_the_engine(synthetic_cache, tmp_path):  # noqa: F811
     t = _trainer(synthetic_cache, tmp_path / "s")
     t.config.lr = 3e-3
+    t.config.high_noise_share, t.config.relative_floor = 0.0, None   # the plain loss, comparable step to step
     losses = [t.train_step(t.sampler.sample(16))["mse"] for _ in range(60)]
     # the residual is learned at unit scale (measure_residual_scale): predicting 0 scores ~1
     assert np.mean(losses[-10:]) < 0.7 * np.mean(losses[:5])
@@ -117,6 +118,7 @@ def test_residual_scale_is_measured_without_moving_the_batches(synthetic_cache, 
 
 def test_high_noise_share_and_relative_loss(synthetic_cache, tmp_path):  # noqa: F811
     t = _trainer(synthetic_cache, tmp_path / "h")
+    t.config.high_noise_share, t.config.relative_floor = 0.0, None
     assert int(t.sample_steps(2000).min()) == 0
     t.config.high_noise_share = 1.0
     assert int(t.sample_steps(500).min()) >= 70

@@ -48,12 +48,12 @@ def main(argv=None) -> int:
     ap.add_argument("--minutes", type=float, default=30.0, help="time budget of this run")
     ap.add_argument("--size", choices=sorted(MODEL_SIZES), default="cpu")
     ap.add_argument("--batch", type=int, default=256)
-    ap.add_argument("--lr", type=float, default=3e-4)
+    ap.add_argument("--lr", type=float, default=5e-4)
     ap.add_argument("--total-steps", type=int, default=60_000, help="length of the learning-rate schedule")
     ap.add_argument("--mcm-ratio", type=float, default=0.2, help="share of MotionCutMix samples")
-    ap.add_argument("--relative-floor", type=float, default=None,
-                    help="weigh each window's loss by 1 / max(its edit's mean square, this)")
-    ap.add_argument("--high-noise-share", type=float, default=0.0,
+    ap.add_argument("--relative-floor", type=float, default=0.1,
+                    help="weigh each window's loss by 1 / max(its edit's mean square, this); 0: unweighted")
+    ap.add_argument("--high-noise-share", type=float, default=0.5,
                     help="share of windows trained at the noisiest 30%% of steps")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     ap.add_argument("--seed", type=int, default=0)
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
     cache = MotionCache.load(args.cache)
     config = TrainConfig(denoiser=MODEL_SIZES[args.size], batch_size=args.batch, lr=args.lr,
                          total_steps=args.total_steps, mcm_ratio=args.mcm_ratio, seed=args.seed,
-                         relative_floor=args.relative_floor, high_noise_share=args.high_noise_share)
+                         relative_floor=args.relative_floor or None, high_noise_share=args.high_noise_share)
     rank = int(__import__("os").environ.get("RANK", 0))
     sampler = WindowSampler(cache, "train", window=config.denoiser.max_frames, mcm_ratio=config.mcm_ratio,
                             seed=config.seed * 7919 + rank)

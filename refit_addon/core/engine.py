@@ -157,7 +157,11 @@ class Editor:
         self.residual_scale = torch.tensor(cfg.get("residual_scale", [1.0, 1.0, 1.0])).repeat(kp.NUM_KEYPOINTS)
         self.stats = NormalizationStats.from_dict(meta["normalization"])
         self.denoiser = MotionDenoiser(self.config)
-        self.denoiser.load_state_dict(states["denoiser"])
+        denoiser_state = states["denoiser"]
+        if "text_mean" not in denoiser_state:   # written before text standardization: identity
+            denoiser_state = {**denoiser_state, "text_mean": self.denoiser.text_mean,
+                              "text_std": self.denoiser.text_std}
+        self.denoiser.load_state_dict(denoiser_state)
         self.denoiser.eval()
         self.coordinator = None
         if "coordinator" in states:

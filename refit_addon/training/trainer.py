@@ -6,10 +6,15 @@ One step (appendix C.1, REFERENCE §2-3, with the cheap wins of §9):
   RMS per axis (``measure_residual_scale``): unscaled, edits were ~0.1-0.2 of the unit noise,
   and a model trained so for 4,500 steps explained almost none of a small edit (head turn,
   stance, arm swing) at any noise level;
-- t uniform over the 100 steps, x_t = q(x_t | x0), context frames kept clean, plain x0 MSE
-  on the new frames only (as MDM). Min-SNR weights were tried first: for x0 prediction they
-  fade the noisiest steps to ~0, and the edit is decided exactly there (a model trained so
-  for 2,400 steps missed "keep the motion the same" by 5.7 cm on validation windows);
+- t uniform over the 100 steps, and half the windows (``high_noise_share``) from the noisiest
+  30%, where x_t shows almost nothing of the edit and it must come from the instruction;
+  x_t = q(x_t | x0), context frames kept clean, x0 MSE on the new frames only (as MDM),
+  each window's divided by max(its residual's mean square, ``relative_floor``). Unweighted,
+  a 30-degree arm raise costs ~20x less than a MotionCutMix window, and a model trained so
+  for 4,800 steps ignored every fine-grained instruction ("raise the left hand by 30
+  degrees": +1 degree) while following body-part ones ("raise your left arm high": +60);
+  750 steps with both weightings took the first to +11..17 degrees. Min-SNR weights were
+  tried first: for x0 prediction they fade the noisiest steps to ~0, where the edit is decided;
 - the instruction dropped to the null text 10% of the time (classifier-free guidance);
 - the coordinator learns composed (MotionCutMix) vs real windows at the noise of the last
   20 steps, from the same batch;
@@ -40,7 +45,7 @@ class TrainConfig:
     denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
     coordinator_layers: int = 2          # the coordinator's backbone depth (width as the denoiser)
     batch_size: int = 256
-    lr: float = 3e-4
+    lr: float = 5e-4
     weight_decay: float = 0.01
     warmup_steps: int = 500
     total_steps: int = 60_000            # the schedule's length; a run may stop earlier (minutes)
@@ -48,8 +53,8 @@ class TrainConfig:
     ema_decay: float = 0.999
     coordinator_steps: int = 20          # noise levels the coordinator sees: the last 20 steps
     mcm_ratio: float = 0.2
-    relative_floor: float | None = None  # each window's loss / max(its residual's mean square, floor)
-    high_noise_share: float = 0.0        # share of windows whose step is drawn from the noisiest 30%
+    relative_floor: float | None = 0.1   # each window's loss / max(its residual's mean square, floor)
+    high_noise_share: float = 0.5        # share of windows whose step is drawn from the noisiest 30%
     seed: int = 0
     # x0 clamp for the residual divided by measure_residual_scale: 99.9% of its values lie
     # within +-8.3 (largest 23, MotionCutMix and speed), so +-10 only catches a runaway sample
