@@ -130,3 +130,19 @@ def test_high_noise_share_and_relative_loss(synthetic_cache, tmp_path):  # noqa:
     t.config.relative_floor = 0.1     # small edits weigh as much as large ones: the loss grows
     relative = t.train_step(batch)
     assert relative["loss"] > 1.2 * relative["mse"] and plain["loss"] == plain["mse"]
+
+
+def test_a_run_can_start_from_exported_weights(synthetic_cache, tmp_path):  # noqa: F811
+    a = _trainer(synthetic_cache, tmp_path / "a")
+    for _ in range(3):
+        a.train_step(a.sampler.sample(16))
+    path = tmp_path / "editor.safetensors"
+    a.export(path, window=16)
+    b = _trainer(synthetic_cache, tmp_path / "b", seed=4)
+    b.init_from(path)
+    assert b.step == 3
+    torch.testing.assert_close(_weights(b.denoiser), _weights(a.ema), atol=2e-3, rtol=1e-3)   # fp16 file
+    torch.testing.assert_close(_weights(b.coordinator), _weights(a.coordinator), atol=2e-3, rtol=1e-3)
+    torch.testing.assert_close(b.residual_scale, a.residual_scale)
+    b.train_step(b.sampler.sample(16))
+    assert b.step == 4

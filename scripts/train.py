@@ -57,6 +57,8 @@ def main(argv=None) -> int:
                     help="share of windows trained at the noisiest 30%% of steps")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--init-from", type=Path, default=None,
+                    help="with no saved state: start from these exported weights (e.g. the shipped model)")
     ap.add_argument("--no-export", action="store_true", help="train and checkpoint only")
     ap.add_argument("--export-only", action="store_true", help="export the saved state's weights, no training")
     args = ap.parse_args(argv)
@@ -74,7 +76,11 @@ def main(argv=None) -> int:
     trainer = Trainer(config, sampler, text_embeddings(cache, args.cache), state_dir, stats=cache.stats,
                       context=CONTEXT)
     resumed = trainer.load_state()
-    trainer.log(f"{'resumed at step ' + str(trainer.step) if resumed else 'new run'}; "
+    if not resumed and args.init_from:
+        trainer.init_from(args.init_from)
+    start = (f"resumed at step {trainer.step}" if resumed else
+             f"new run from {args.init_from} (step {trainer.step})" if args.init_from else "new run")
+    trainer.log(f"{start}; "
                 f"{sum(p.numel() for p in trainer.denoiser.parameters()) / 1e6:.2f}M denoiser parameters; "
                 f"device {trainer.device}, world size {trainer.world}; config {json.dumps(asdict(config.denoiser))}")
     if args.export_only and not resumed:

@@ -162,6 +162,21 @@ class Trainer:
             self.sampler.rng = np.random.default_rng([self.config.seed, self.rank, self.step])
         return True
 
+    def init_from(self, path: Path) -> None:
+        """Start from exported weights (``export``'s file, e.g. the shipped model) instead of
+        scratch: denoiser, EMA, coordinator, residual scale and the step, so the learning-rate
+        schedule goes on; the optimizer's moments start afresh. For a machine without the state."""
+        from ..core.model import load_checkpoint
+
+        states, meta = load_checkpoint(path)
+        if meta["config"]["denoiser"] != asdict(self.config.denoiser):
+            raise ValueError(f"{path} holds a different model config than this run's")
+        self.denoiser.load_state_dict(states["denoiser"])
+        self.ema.load_state_dict(states["denoiser"])
+        self.coordinator.load_state_dict(states["coordinator"])
+        self.residual_scale = torch.tensor(meta["config"]["residual_scale"], device=self.device)
+        self.step = int(meta.get("train_steps", 0))
+
     def export(self, path: Path, *, window: int, extra: dict | None = None) -> None:
         if self.rank == 0:
             save_editor(path, self.ema, self.coordinator, self.stats, self.config.scheduler, window=window,
