@@ -234,16 +234,31 @@ class Editor:
             progress(1.0)
         return self._compose(joints, fps, model_to_blender(out10) - model_to_blender(source10), edits)
 
-    def _sample_window(self, out10, source10, a, text_emb, progress, sched, guidance, generator):
-        """Generate frames a .. a+W-1 (model space) given clean context out10[a:a+context]."""
+    def _window_inputs(self, out10, source10, a):
+        """The window at frame a: the source (model space, W frames), its normalized canonical
+        form (1, W, 84), the context's residual in the network's units (1, C, 84), and the
+        context's canonical transform, which places the generated window."""
         w, c = self.window, self.context
         src = _padded(source10, a, w)
         src_canon, _ = canonicalize_segment(src)
         ctx_canon, ctx_tf = canonicalize_segment(out10[a:a + c])
-        src_n = torch.from_numpy(self.stats.normalize(src_canon)).float().reshape(1, w, -1)
-        scale = self.residual_scale                                                 # (84,)
-        ctx_res = (torch.from_numpy(self.stats.normalize(ctx_canon)).float().reshape(1, c, -1) - src_n[:, :c]) / scale
+        src_n = self._normalized(src_canon)
+        ctx_res = (self._normalized(ctx_canon) - src_n[:, :c]) / self.residual_scale
+        return src, src_n, ctx_res, ctx_tf
 
+    def _normalized(self, joints: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(self.stats.normalize(joints)).float().reshape(1, len(joints), -1)
+
+    def _window_motion(self, x, src_n, ctx_tf) -> np.ndarray:
+        """The network's residual x (1, W, 84) back to model-space keypoints (W, 28, 3)."""
+        motion = self.stats.denormalize((x * self.residual_scale + src_n).reshape(-1, kp.NUM_KEYPOINTS, 3)
+                                        .double().numpy())
+        return ctx_tf.inverse(motion)
+
+    def _sample_window(self, out10, source10, a, text_emb, progress, sched, guidance, generator):
+        """Generate frames a .. a+W-1 (model space) given clean context out10[a:a+context]."""
+        c, scale = self.context, self.residual_scale
+        _, src_n, ctx_res, ctx_tf = self._window_inputs(out10, source10, a)
         x = torch.randn(src_n.shape, generator=generator)
         x[:, :c] = ctx_res
         text = text_emb[None]
@@ -255,8 +270,7 @@ class Editor:
                 gradient = self._composed_gradient(x * scale + src_n, int(t)) * scale   # chain rule to x
                 x = x - COORDINATOR_SCALE * sched.variance(int(t)) * gradient
             x[:, :c] = ctx_res
-        motion = self.stats.denormalize((x * scale + src_n).reshape(w, kp.NUM_KEYPOINTS, 3).double().numpy())
-        return ctx_tf.inverse(motion)
+        return self._window_motion(x, src_n, ctx_tf)
 
     def _composed_gradient(self, motion: torch.Tensor, t: int) -> torch.Tensor:
         """d log P(composed | motion) / d motion: the direction the coordinator pushes against."""

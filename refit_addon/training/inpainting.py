@@ -20,9 +20,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..core import keypoints as kp
-from ..core.canonical import canonicalize_segment
-from ..core.engine import Editor, _padded
+from ..core.engine import Editor
 from ..core.model import guided_epsilon_or_x0
 
 RELEASE_STEPS = 20   # appendix C.2: the constraint is released in the final 20 diffusion steps
@@ -36,19 +34,11 @@ class InpaintingEditor(Editor):
         self.held = torch.from_numpy(np.repeat(np.asarray(mask) <= 0, 3))   # (84,) features held
         self.release_steps = int(release_steps)
 
-    def _normalized(self, joints: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(self.stats.normalize(joints)).float().reshape(1, len(joints), -1)
-
     def _sample_window(self, out10, source10, a, text_emb, progress, sched, guidance, generator):
         """Editor._sample_window with the mask held (no coordinator)."""
-        w, c, held = self.window, self.context, self.held
-        src = _padded(source10, a, w)
-        src_canon, _ = canonicalize_segment(src)
-        ctx_canon, ctx_tf = canonicalize_segment(out10[a:a + c])
-        src_n = self._normalized(src_canon)                          # (1, W, 84)
-        scale = self.residual_scale                                  # (84,)
-        ctx_res = (self._normalized(ctx_canon) - src_n[:, :c]) / scale
-        known = (self._normalized(ctx_tf.apply(src)) - src_n) / scale   # the source, where this window goes
+        c, held = self.context, self.held
+        src, src_n, ctx_res, ctx_tf = self._window_inputs(out10, source10, a)
+        known = (self._normalized(ctx_tf.apply(src)) - src_n) / self.residual_scale   # the source, where this window goes
 
         steps = sched.timesteps.tolist()
         x = torch.randn(src_n.shape, generator=generator)
@@ -63,8 +53,7 @@ class InpaintingEditor(Editor):
                 noise = torch.randn(x.shape, generator=generator)
                 x[..., held] = sched.add_noise(known, noise, prev)[..., held]
             x[:, :c] = ctx_res
-        motion = self.stats.denormalize((x * scale + src_n).reshape(w, kp.NUM_KEYPOINTS, 3).double().numpy())
-        return ctx_tf.inverse(motion)
+        return self._window_motion(x, src_n, ctx_tf)
 
 
 def inpaint(editor: Editor, joints, fps: float, edits, mask: np.ndarray, *, seed: int = 0,

@@ -311,8 +311,7 @@ class WindowSampler:
         finally:
             torch.set_num_threads(threads)
 
-    def finish(self, groups: list[Group], proportions: bool = True, mirror: bool = True, shuffle: bool = True,
-               onsets: bool = True) -> dict:
+    def finish(self, groups: list[Group], proportions: bool = True, mirror: bool = True, shuffle: bool = True) -> dict:
         """Groups -> batch: proportions, FK, onsets, mirroring, canonical model space, normalization.
 
         Keys: source, target (B, T, 84) float32; progress (B,); text (list of B strings);
@@ -333,10 +332,9 @@ class WindowSampler:
         joints = body.keypoints(cat([src_d, tgt_d]), cat([src_root, tgt_root]),
                                 None if scale is None else cat([scale, scale])).numpy()
         source, target = joints[:n], joints[n:]
-        if onsets:
-            starting = np.concatenate([np.full(len(g.text), g.task in ("style", "body_part")) for g in groups])
-            onset = self._profiles(n, self.onset_share, source.shape[1])[starting, :, None, None]
-            target[starting] = source[starting] + onset * (target[starting] - source[starting])
+        starting = np.concatenate([np.full(len(g.text), g.task in ("style", "body_part")) for g in groups])
+        onset = self._profiles(n, self.onset_share, source.shape[1])[starting, :, None, None]
+        target[starting] = source[starting] + onset * (target[starting] - source[starting])
         text = np.concatenate([g.text for g in groups])
         mask = np.concatenate([g.mask for g in groups])
         if mirror:
