@@ -11,7 +11,7 @@ import torch
 
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
-from refit_addon.core.engine import Editor, save_editor, validate_edits
+from refit_addon.core.engine import CHANGE_SMOOTHING, Editor, save_editor, smooth_in_time, validate_edits
 from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
 
@@ -115,3 +115,16 @@ def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk)
         moved.append(np.abs(out[10:40] - walk[10:40]).mean())   # 10 fps frames 3-13: window 1
     assert moved[0] > 1e-4
     assert moved[1] / moved[0] == pytest.approx(3.0, rel=0.05)
+
+
+def test_the_change_filter_keeps_slow_motion_and_removes_frame_noise():
+    """The edit's change is smoothed before it is applied: a quadratic trend (a raised arm
+    easing in) passes exactly, frame-to-frame alternation (sampling noise) is cut by 4x+."""
+    t = np.arange(40, dtype=np.float64)
+    trend = (0.002 * (t - 20) ** 2)[:, None, None] * np.ones((1, 28, 3))       # (T, 28, 3)
+    smoothed = smooth_in_time(trend, CHANGE_SMOOTHING)
+    np.testing.assert_allclose(smoothed[3:-3], trend[3:-3], atol=1e-12)       # interior: exact
+    noise = ((-1.0) ** t)[:, None, None] * np.full((1, 28, 3), 0.01)
+    assert np.abs(smooth_in_time(noise, CHANGE_SMOOTHING)[3:-3]).max() < 0.25 * 0.01
+    np.testing.assert_array_equal(smooth_in_time(np.zeros((5, 28, 3)), CHANGE_SMOOTHING), 0.0)
+    assert CHANGE_SMOOTHING.sum() == pytest.approx(1.0)

@@ -16,8 +16,9 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3), and in the final 20 steps the body-part coordinator's
    gradient pushes the sample away from "spatially composed" (lambda = 1).
-4. Back to the input's frame rate; frames outside every range are the source, exactly;
-   inside, the edit fades in and out over a few frames at each range boundary.
+4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
+   quadratic), then back to the input's frame rate; frames outside every range are the
+   source, exactly; inside, the edit fades in and out over a few frames at each boundary.
 """
 
 from __future__ import annotations
@@ -44,6 +45,13 @@ COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appen
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
+# Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps. Sampled windows carry
+# frame-to-frame noise and a step where each window meets the next (measured, DDIM, test split:
+# the change's acceleration at the first and last new frame of a window is 3x that inside);
+# the filter keeps quadratic trends and passes what real 10 fps mocap moves at. On
+# `scripts/evaluate.py --n 10` it took jitter from 3.6-4.0 to 1.7-2.0 (style), 14.7-17.4 to
+# 8.4-11.1 (body part), 1.9-2.0 to 1.3-1.4 (fine-grained), and no MPJPE got worse.
+CHANGE_SMOOTHING = np.array([-2.0, 3.0, 6.0, 7.0, 6.0, 3.0, -2.0]) / 21.0
 
 Edit = tuple[int, int, str]
 Progress = Callable[[float], None]
@@ -232,7 +240,8 @@ class Editor:
                 a = start - self.context
         if progress is not None:
             progress(1.0)
-        return self._compose(joints, fps, model_to_blender(out10) - model_to_blender(source10), edits)
+        change10 = smooth_in_time(model_to_blender(out10) - model_to_blender(source10), CHANGE_SMOOTHING)
+        return self._compose(joints, fps, change10, edits)
 
     def _window_inputs(self, out10, source10, a):
         """The window at frame a: the source (model space, W frames), its normalized canonical
@@ -302,6 +311,13 @@ class Editor:
         inside = weight > 0
         out[inside] = (1 - weight[inside, None, None]) * joints[inside] + weight[inside, None, None] * edited[inside]
         return out.astype(np.float32)
+
+
+def smooth_in_time(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(T, ...) filtered along time with an odd-length kernel, the end frames repeated."""
+    r = len(weights) // 2
+    padded = np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)])
+    return sum(w * padded[i:i + len(x)] for i, w in enumerate(weights))
 
 
 def _merged(edits: list[Edit]) -> list[Edit]:
