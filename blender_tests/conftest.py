@@ -182,14 +182,15 @@ class StandInEngine:
     def default_editor(self, path=None):
         return self
 
-    def edit(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, progress=None):
+    def edit(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True, progress=None):
         if progress is not None:
             progress(0.5)
-        return self.edit_keypoints(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance)
+        return self.edit_keypoints(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
+                                   foot_lock=foot_lock)
 
-    def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0):
+    def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True):
         self.calls.append(dict(shape=joints.shape, dtype=joints.dtype, fps=fps, edits=list(edits),
-                               seed=seed, sampler=sampler, guidance=guidance))
+                               seed=seed, sampler=sampler, guidance=guidance, foot_lock=foot_lock))
         out = joints.copy()
         c, s = np.cos(self.angle), np.sin(self.angle)
         turn = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)  # the right arm (-X) goes up

@@ -60,11 +60,11 @@ def test_edits_change_only_their_frames(refit, walking_rig, stand_in_engine):
     source = obj.animation_data.action
     slot = refit.compat.slot_identifier(obj)
     edits = [(30, 44, "raise the right arm"), (8, 20, "raise the right arm more")]
-    result = refit.api.edit_action(obj, edits, seed=7, sampler="ddim", guidance=2.5)
+    result = refit.api.edit_action(obj, edits, seed=7, sampler="ddim", guidance=2.5, foot_lock=False)
     (call,) = stand_in_engine.calls
     assert call["shape"] == (48, 28, 3) and call["dtype"] == np.float32
     assert call["edits"] == [(7, 19, "raise the right arm more"), (29, 43, "raise the right arm")]
-    assert (call["seed"], call["sampler"], call["guidance"]) == (7, "ddim", 2.5)
+    assert (call["seed"], call["sampler"], call["guidance"], call["foot_lock"]) == (7, "ddim", 2.5, False)
     assert [(e.first, e.last) for e in result.edits] == [(8, 20), (30, 44)]
 
     inside = lambda f: (8 <= f) & (f <= 20) | (30 <= f) & (f <= 44)  # noqa: E731

@@ -11,6 +11,7 @@ import torch
 
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
+from refit_addon.core.feet import FEET, ground_height, lock_feet
 from refit_addon.core.engine import CHANGE_SMOOTHING, Editor, save_editor, smooth_in_time, validate_edits
 from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
@@ -111,7 +112,7 @@ def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk)
         path = tmp_path / f"constant_{scale}.safetensors"
         save_editor(path, denoiser, None, stats, SchedulerConfig(), window=16, context=2,
                     residual_scale=(scale, scale, scale), fp16=False)
-        out = Editor(path).edit(walk, 30.0, [(0, 89, "lean forward")], sampler="ddim")
+        out = Editor(path).edit(walk, 30.0, [(0, 89, "lean forward")], sampler="ddim", foot_lock=False)
         moved.append(np.abs(out[10:40] - walk[10:40]).mean())   # 10 fps frames 3-13: window 1
     assert moved[0] > 1e-4
     assert moved[1] / moved[0] == pytest.approx(3.0, rel=0.05)
@@ -128,3 +129,43 @@ def test_the_change_filter_keeps_slow_motion_and_removes_frame_noise():
     assert np.abs(smooth_in_time(noise, CHANGE_SMOOTHING)[3:-3]).max() < 0.25 * 0.01
     np.testing.assert_array_equal(smooth_in_time(np.zeros((5, 28, 3)), CHANGE_SMOOTHING), 0.0)
     assert CHANGE_SMOOTHING.sum() == pytest.approx(1.0)
+
+
+def _sliding_foot(n=40):
+    """A still body whose left foot is down and sliding 1 cm a frame over frames 10-29, up elsewhere."""
+    joints = np.tile(walk_keypoints(1, fps=30.0)[:1], (n, 1, 1)).astype(np.float64)
+    ball, ankle = FEET[0]
+    ground = ground_height(joints)
+    up = np.full(n, 0.2)
+    up[10:30] = 0.0
+    joints[:, ball, 2] = ground + up
+    joints[:, ankle, 2] = ground + 0.08 + up
+    joints[:, [ball, ankle], 0] += (0.01 * np.arange(n))[:, None]
+    return joints, ground, ball, ankle
+
+
+def test_a_planted_foot_is_held_and_nothing_else_moves():
+    joints, ground, ball, ankle = _sliding_foot()
+    out = lock_feet(joints, ground, 30.0, np.ones(len(joints)))
+    assert np.ptp(out[10:30, ball, :2], axis=0).max() < 1e-9                      # held still
+    np.testing.assert_allclose(out[:, ankle] - joints[:, ankle], out[:, ball] - joints[:, ball], atol=1e-12)  # rigid
+    np.testing.assert_array_equal(out[..., 2], joints[..., 2])                      # heights kept
+    others = [i for i in range(28) if i not in (ball, ankle)]   # the right foot stands still: stays
+    np.testing.assert_allclose(out[:, others], joints[:, others], atol=1e-12)
+    np.testing.assert_allclose(out[:5], joints[:5], atol=1e-12)                     # far from the contact
+    np.testing.assert_allclose(out[35:], joints[35:], atol=1e-12)
+    assert np.abs(np.diff(out[:, ball, 0])).max() < 0.04                           # faded in, no pop
+    # where the edit does not reach (weight 0) the lock does not either
+    np.testing.assert_array_equal(lock_feet(joints, ground, 30.0, np.zeros(len(joints))), joints)
+
+
+def test_foot_lock_only_moves_the_feet_inside_the_edit(editor, walk):
+    edits = [(20, 70, "walk like an old man")]
+    free = editor.edit(walk, 30.0, edits, sampler="ddim", foot_lock=False)
+    held = editor.edit(walk, 30.0, edits, sampler="ddim")
+    feet = [i for foot in FEET for i in foot]
+    others = [i for i in range(28) if i not in feet]
+    np.testing.assert_array_equal(held[:, others], free[:, others])
+    np.testing.assert_array_equal(held[:20], walk[:20])
+    np.testing.assert_array_equal(held[71:], walk[71:])
+    np.testing.assert_array_equal(held[..., 2], free[..., 2])

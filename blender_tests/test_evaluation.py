@@ -143,7 +143,7 @@ def test_inpainting_holds_the_joints_outside_the_mask_until_released(editor, wal
     mask = kp.part_mask("right_arm")            # includes the right shoulder, so later windows are placed
     held = mask == 0                            # by a context whose facing the edit changed
     edits = [(0, len(walk10) - 1, "raise the right arm")]   # 60 frames: five windows
-    strict = inpaint(editor, walk10, 10.0, edits, mask, sampler="ddim", release_steps=0)
+    strict = inpaint(editor, walk10, 10.0, edits, mask, sampler="ddim", release_steps=0, foot_lock=False)
     np.testing.assert_allclose(strict[:, held], walk10[:, held], atol=1e-5)
     assert np.abs(strict[10:50, ~held] - walk10[10:50, ~held]).max() > 1e-3    # the arm was generated
     released = inpaint(editor, walk10, 10.0, edits, mask, sampler="ddim", release_steps=100)

@@ -291,7 +291,7 @@ class EditJob:
 
 
 def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
-                 sampler: str | None = None, guidance: float | None = None,
+                 sampler: str | None = None, guidance: float | None = None, foot_lock: bool = True,
                  frame_range: tuple[int, int] | None = None, action=None, scene=None, weights=None) -> EditJob:
     """Validate an edit request and read the armature (main thread). See ``edit_action``."""
     action = _source_action(obj, action)
@@ -332,6 +332,7 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
         options["sampler"] = sampler
     if guidance is not None:
         options["guidance"] = float(guidance)
+    options["foot_lock"] = bool(foot_lock)
     fps = scene.render.fps / scene.render.fps_base
     anim = obj.animation_data
     slot_id = compat.slot_identifier(obj) if anim is not None and anim.action == action else None
@@ -343,7 +344,7 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
 
 
 def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
-                sampler: str | None = None, guidance: float | None = None,
+                sampler: str | None = None, guidance: float | None = None, foot_lock: bool = True,
                 frame_range: tuple[int, int] | None = None, action=None, weights=None) -> EditResult:
     """Edit ``obj``'s action (or ``action``) and assign the result, a new action ``<source>.refit``.
 
@@ -351,6 +352,7 @@ def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[s
         empty list re-fits the source unchanged.
     seed, sampler ("ddpm" quality / "ddim" fast), guidance: passed to the editing engine
         (None: the engine's defaults).
+    foot_lock: hold planted feet still where the edit would slide them (core/feet.py).
     bone_map: keypoint name -> bone name, replacing the auto-detected rig map.
     frame_range: (first, last) scene frames to work on (default: the action's range).
     weights: an editing model file (scripts/train.py's output) instead of the shipped one.
@@ -359,6 +361,6 @@ def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[s
     either way the scene is left as it was.
     """
     job = prepare_edit(obj, edits, seed=seed, bone_map=bone_map, sampler=sampler, guidance=guidance,
-                       frame_range=frame_range, action=action, weights=weights)
+                       foot_lock=foot_lock, frame_range=frame_range, action=action, weights=weights)
     job.solve()
     return job.finish()

@@ -50,6 +50,7 @@ class Job:
     seed: int = 0
     sampler: str | None = None
     guidance: float | None = None
+    foot_lock: bool = True
 
 
 def parse_edit(text: str) -> tuple[int, int, str]:
@@ -86,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sampler", choices=("ddpm", "ddim"), help="ddpm: quality (default), ddim: fast")
     p.add_argument("--guidance", type=float, help="classifier-free guidance scale (engine default 3)")
+    p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false",
+                   help="let the edit move planted feet (by default they are held still)")
     p.add_argument("--jobs", help="JSON list of jobs, each with the keys of these options")
     p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
     return p
@@ -115,7 +118,7 @@ def jobs_from(args) -> list[Job]:
         return jobs
     return [Job(blend=args.blend, object=args.object, edits=args.edits, save=args.save, bvh=args.bvh,
                 bvh_out=args.bvh_out, bvh_scale=args.bvh_scale, frame_range=args.frame_range, seed=args.seed,
-                sampler=args.sampler, guidance=args.guidance)]
+                sampler=args.sampler, guidance=args.guidance, foot_lock=args.foot_lock)]
 
 
 def _pick_armature(bpy, name: str | None):
@@ -155,7 +158,7 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
         obj = _pick_armature(bpy, job.object)
     try:
         result = api.edit_action(obj, job.edits, seed=job.seed, sampler=job.sampler, guidance=job.guidance,
-                                 frame_range=job.frame_range)
+                                 foot_lock=job.foot_lock, frame_range=job.frame_range)
     except (ValueError, MissingDependencyError) as err:
         raise JobError(str(err)) from err
     outputs = []

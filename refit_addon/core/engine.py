@@ -19,6 +19,7 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic), then back to the input's frame rate; frames outside every range are the
    source, exactly; inside, the edit fades in and out over a few frames at each boundary.
+5. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import torch
 
 from . import keypoints as kp
 from .canonical import NormalizationStats, blender_to_model, canonicalize_segment, model_to_blender, resample
+from .feet import ground_height, lock_feet
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser, guided_epsilon_or_x0, load_checkpoint
@@ -188,7 +190,7 @@ class Editor:
     # -- the API --------------------------------------------------------------------------------
 
     def edit(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
-             guidance: float = 3.0, progress: Progress | None = None) -> np.ndarray:
+             guidance: float = 3.0, foot_lock: bool = True, progress: Progress | None = None) -> np.ndarray:
         """See `edit_keypoints`. ``progress(fraction)`` may raise EditCancelled to stop."""
         joints = validate_joints(joints, fps)
         edits = validate_edits(len(joints), edits)
@@ -199,9 +201,10 @@ class Editor:
         if not edits:
             return joints.astype(np.float32)
         with self._lock, torch.no_grad(), single_threaded_torch():
-            return self._edit(joints, float(fps), edits, int(seed), sampler, float(guidance), progress)
+            return self._edit(joints, float(fps), edits, int(seed), sampler, float(guidance), bool(foot_lock),
+                              progress)
 
-    def _edit(self, joints, fps, edits, seed, sampler, guidance, progress) -> np.ndarray:
+    def _edit(self, joints, fps, edits, seed, sampler, guidance, foot_lock, progress) -> np.ndarray:
         source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
         out10 = source10.copy()
         runs = _runs(edits, fps, len(source10))
@@ -241,7 +244,11 @@ class Editor:
         if progress is not None:
             progress(1.0)
         change10 = smooth_in_time(model_to_blender(out10) - model_to_blender(source10), CHANGE_SMOOTHING)
-        return self._compose(joints, fps, change10, edits)
+        weight = edit_weight(len(joints), fps, edits)
+        out = self._compose(joints, fps, change10, weight)
+        if foot_lock:
+            out = lock_feet(out, ground_height(joints), fps, weight)
+        return out.astype(np.float32)
 
     def _window_inputs(self, out10, source10, a):
         """The window at frame a: the source (model space, W frames), its normalized canonical
@@ -290,8 +297,8 @@ class Editor:
         return m.grad
 
     @staticmethod
-    def _compose(joints, fps, change10, edits) -> np.ndarray:
-        """Back to the input's frames: source outside the ranges, faded edit inside.
+    def _compose(joints, fps, change10, weight) -> np.ndarray:
+        """Back to the input's frames: the source where ``weight`` is 0, the faded edit inside.
 
         The edit's change (edited - source at 10 fps) is interpolated and added to the input,
         so frames between the model's keep the source's own detail at any frame rate."""
@@ -301,16 +308,22 @@ class Editor:
         k1 = np.minimum(k0 + 1, len(change10) - 1)
         frac = (t - k0)[:, None, None]
         edited = joints + (1 - frac) * change10[k0] + frac * change10[k1]
-        weight = np.zeros(n)
-        blend = max(int(round(BLEND_SECONDS * fps)), 1)
-        for first, last, _ in _merged(edits):
-            idx = np.arange(first, last + 1)
-            ramp = np.minimum(np.minimum(idx - first + 1, last - idx + 1) / (blend + 1), 1.0)
-            weight[idx] = ramp * ramp * (3 - 2 * ramp)                     # smoothstep
         out = joints.copy()
         inside = weight > 0
         out[inside] = (1 - weight[inside, None, None]) * joints[inside] + weight[inside, None, None] * edited[inside]
-        return out.astype(np.float32)
+        return out
+
+
+def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
+    """(n_frames,) how much of the edit each frame gets: 0 outside every range, a smoothstep
+    over BLEND_SECONDS at each range's ends, 1 inside."""
+    weight = np.zeros(n_frames)
+    blend = max(int(round(BLEND_SECONDS * fps)), 1)
+    for first, last, _ in _merged(edits):
+        idx = np.arange(first, last + 1)
+        ramp = np.minimum(np.minimum(idx - first + 1, last - idx + 1) / (blend + 1), 1.0)
+        weight[idx] = ramp * ramp * (3 - 2 * ramp)                     # smoothstep
+    return weight
 
 
 def smooth_in_time(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -350,13 +363,15 @@ def default_editor(path: str | Path = EDITOR_PATH) -> Editor:
         return _LOADED[path]
 
 
-def edit_keypoints(joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0) -> np.ndarray:
+def edit_keypoints(joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True) -> np.ndarray:
     """Edit (T, 28, 3) float32 keypoints (Blender world, Z up, metres) at ``fps``.
 
     ``edits``: (first_frame, last_frame, text) with 0-based inclusive frame indices into
     ``joints``. Returns (T, 28, 3) at the same fps; frames outside every edit are the source
-    exactly. Same seed, same result. Bad input raises ValueError with a message to act on.
+    exactly. Same seed, same result. ``foot_lock``: planted feet stay put (core/feet.py).
+    Bad input raises ValueError with a message to act on.
     """
     joints = validate_joints(joints, fps)
     validate_edits(len(joints), edits)
-    return default_editor().edit(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance)
+    return default_editor().edit(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
+                                 foot_lock=foot_lock)

@@ -57,7 +57,9 @@ class InpaintingEditor(Editor):
 
 
 def inpaint(editor: Editor, joints, fps: float, edits, mask: np.ndarray, *, seed: int = 0,
-            sampler: str = "ddim", guidance: float = 3.0, release_steps: int = RELEASE_STEPS) -> np.ndarray:
-    """``editor.edit`` as the inpainting baseline: joints with ``mask`` (28,) = 0 held on the source."""
+            sampler: str = "ddim", guidance: float = 3.0, release_steps: int = RELEASE_STEPS,
+            foot_lock: bool = True) -> np.ndarray:
+    """``editor.edit`` as the inpainting baseline: joints with ``mask`` (28,) = 0 held on the source
+    (and, as in every edit, planted feet held still unless ``foot_lock`` is off)."""
     return InpaintingEditor(editor, mask, release_steps).edit(joints, fps, edits, seed=seed, sampler=sampler,
-                                                              guidance=guidance)
+                                                              guidance=guidance, foot_lock=foot_lock)

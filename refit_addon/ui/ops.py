@@ -96,6 +96,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     seed: IntProperty(name="Seed", default=0, min=0)
     guidance: FloatProperty(name="Guidance", default=3.0, min=0.0)
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
+    foot_lock: BoolProperty(name="Foot Lock", default=True)
     refit_only: BoolProperty(name="Re-fit Only", default=False,
                              description="Ignore the edits: re-fit the source to check the rig map and the fit")
 
@@ -112,7 +113,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         settings = obj.refit
         edits = [] if self.refit_only else [(e.first, e.last, e.text) for e in settings.edits if e.enabled]
         return api.prepare_edit(obj, edits, seed=self.seed, guidance=self.guidance, sampler=self.sampler,
-                                bone_map=bone_map_of(settings),
+                                foot_lock=self.foot_lock, bone_map=bone_map_of(settings),
                                 action=settings.source_action or _current_action(obj))
 
     def _done(self, context, job):

@@ -70,6 +70,8 @@ class RefitSceneSettings(PropertyGroup):
                                         "(classifier-free guidance scale)")
     seed: IntProperty(name="Seed", default=0, min=0, description="Random seed: another seed, another take")
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
+    foot_lock: BoolProperty(name="Foot Lock", default=True,
+                            description="Keep planted feet where they are put down: no sliding from the edit")
 
 
 class RefitJobState(PropertyGroup):

@@ -1,0 +1,62 @@
+"""Foot contact cleanup: a foot that is on the ground stays where it was put down.
+
+Sampled edits slide planted feet: on the held-out triplets the edited motions' feet skated in
+12-24% of frames against 1-4% for real mocap (REFERENCE §7's measure). After an edit, where
+a foot's ball (the contact point of the 28 keypoints) is within ``CONTACT_MARGIN`` of the
+lowest its source ever goes, for two frames or more, the ball is held at its mean horizontal
+position over that contact; the ankle takes the same shift, so the foot stays rigid, and the
+leg follows in pose fitting. The shift fades in and out over ``FADE_SECONDS`` around each
+contact and is scaled by the edit's own weight, so frames the edit does not touch (weight 0)
+are never moved. Heights are left alone. Blender world (Z up, metres); no bpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import keypoints as kp
+
+#: (ball, ankle) keypoints of each foot.
+FEET = ((kp.KEYPOINT_INDEX["left_foot"], kp.KEYPOINT_INDEX["left_ankle"]),
+        (kp.KEYPOINT_INDEX["right_foot"], kp.KEYPOINT_INDEX["right_ankle"]))
+CONTACT_MARGIN = 0.025   # m above the source's lowest ball height (the ReFit body's ball rests ~2.5 cm up)
+FADE_SECONDS = 0.1
+
+
+def ground_height(source: np.ndarray) -> float:
+    """The lowest the source's balls of the feet reach: the floor as this clip has it."""
+    return float(np.asarray(source)[:, [ball for ball, _ in FEET], 2].min())
+
+
+def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray) -> np.ndarray:
+    """(T, 28, 3) with planted feet held still, where ``weight`` (T,) in [0, 1] allows it."""
+    out = np.array(joints, dtype=np.float64)
+    weight = np.asarray(weight, np.float64)
+    fade = max(int(round(FADE_SECONDS * fps)), 1)
+    for ball, ankle in FEET:
+        contact = (out[:, ball, 2] < ground + CONTACT_MARGIN) & (weight > 0)
+        shift = np.zeros((len(out), 2))
+        strength = np.zeros(len(out))
+        for first, last in _runs(contact):
+            if last == first:
+                continue   # one low frame is not a contact
+            held = out[first:last + 1, ball, :2].mean(axis=0)
+            seg = slice(first, last + 1)
+            shift[seg] = held - out[seg, ball, :2]
+            strength[seg] = 1.0
+            for d in range(1, fade + 1):   # fade the end shifts out, where no other contact is stronger
+                ramp = 1.0 - d / (fade + 1)
+                for f, edge in ((first - d, first), (last + d, last)):
+                    if 0 <= f < len(out) and strength[f] < ramp:
+                        shift[f] = ramp * shift[edge]
+                        strength[f] = ramp
+        shift *= weight[:, None]
+        out[:, ball, :2] += shift
+        out[:, ankle, :2] += shift
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) of each run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
