@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=5e-4)
     ap.add_argument("--total-steps", type=int, default=60_000, help="length of the learning-rate schedule")
     ap.add_argument("--mcm-ratio", type=float, default=0.2, help="share of MotionCutMix samples")
-    ap.add_argument("--relative-floor", type=float, default=0.1,
+    ap.add_argument("--relative-floor", type=float, default=0.003,
                     help="weigh each window's loss by 1 / max(its edit's mean square, this); 0: unweighted")
     ap.add_argument("--high-noise-share", type=float, default=0.5,
                     help="share of windows trained at the noisiest 30%% of steps")

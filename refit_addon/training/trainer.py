@@ -13,7 +13,11 @@ One step (appendix C.1, REFERENCE §2-3, with the cheap wins of §9):
   a 30-degree arm raise costs ~20x less than a MotionCutMix window, and a model trained so
   for 4,800 steps ignored every fine-grained instruction ("raise the left hand by 30
   degrees": +1 degree) while following body-part ones ("raise your left arm high": +60);
-  750 steps with both weightings took the first to +11..17 degrees. Min-SNR weights were
+  750 steps with both weightings took the first to +11..17 degrees. The floor is 0.003: at
+  0.1 the smallest edits (head turn, median mean square 0.0024; head pitch 0.0034; stance,
+  arm swing, kick 0.01) still weighed 10-40x less than an arm raise (0.10), and a head turn of
+  60 degrees came out as 5; 1,800 steps at 0.003 took window-level success on val from 55%
+  to 68% (head turn 0 -> 56%). Min-SNR weights were
   tried first: for x0 prediction they fade the noisiest steps to ~0, where the edit is decided;
 - the instruction dropped to the null text 10% of the time (classifier-free guidance);
 - the coordinator learns composed (MotionCutMix) vs real windows at the noise of the last
@@ -53,7 +57,7 @@ class TrainConfig:
     ema_decay: float = 0.999
     coordinator_steps: int = 20          # noise levels the coordinator sees: the last 20 steps
     mcm_ratio: float = 0.2
-    relative_floor: float | None = 0.1   # each window's loss / max(its residual's mean square, floor)
+    relative_floor: float | None = 0.003   # each window's loss / max(its residual's mean square, floor)
     high_noise_share: float = 0.5        # share of windows whose step is drawn from the noisiest 30%
     seed: int = 0
     # x0 clamp for the residual divided by measure_residual_scale: 99.9% of its values lie
