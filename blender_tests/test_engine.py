@@ -169,3 +169,10 @@ def test_foot_lock_only_moves_the_feet_inside_the_edit(editor, walk):
     np.testing.assert_array_equal(held[:20], walk[:20])
     np.testing.assert_array_equal(held[71:], walk[71:])
     np.testing.assert_array_equal(held[..., 2], free[..., 2])
+
+
+def test_a_foot_travelling_along_the_ground_is_a_shuffle_and_is_not_held():
+    joints, ground, ball, ankle = _sliding_foot()
+    long = joints.copy()                                   # 3 cm a frame over 20 frames: 60 cm, not a plant
+    long[:, [ball, ankle], 0] += (0.02 * np.arange(len(joints)))[:, None]
+    np.testing.assert_allclose(lock_feet(long, ground, 30.0, np.ones(len(long)))[:, ball], long[:, ball], atol=1e-12)

@@ -1,13 +1,18 @@
 """Foot contact cleanup: a foot that is on the ground stays where it was put down.
 
 Sampled edits slide planted feet: on the held-out triplets the edited motions' feet skated in
-12-24% of frames against 1-4% for real mocap (REFERENCE §7's measure). After an edit, where
-a foot's ball (the contact point of the 28 keypoints) is within ``CONTACT_MARGIN`` of the
-lowest its source ever goes, for two frames or more, the ball is held at its mean horizontal
-position over that contact; the ankle takes the same shift, so the foot stays rigid, and the
-leg follows in pose fitting. The shift fades in and out over ``FADE_SECONDS`` around each
-contact and is scaled by the edit's own weight, so frames the edit does not touch (weight 0)
-are never moved. Heights are left alone. Blender world (Z up, metres); no bpy.
+11-19% of frames against 1-4% for real mocap (REFERENCE §7's measure). After an edit, a foot
+is planted where its ball (the contact point of the 28 keypoints) is within ``CONTACT_MARGIN``
+of the lowest its source ever goes, for two frames or more; there the ball is held at its
+mean horizontal position, and the ankle takes the same shift, so the foot stays rigid and the
+leg follows in pose fitting. A contact that would need a shift over ``MAX_SHIFT`` is left as
+it is: that foot travels along the ground (a shuffle), and pinning it would tear it off the
+leg (a 25 cm pose-fit error in the demo's "walk like an old man"). Most sliding is fast, so
+speed cannot tell a slide from a step: in the held-out edits the median sliding foot moved
+1.5 m/s, and the median contact needed a 1.5 cm shift (90% under 8.5 cm). The shift fades in and out over
+``FADE_SECONDS`` around each contact and is scaled by the edit's own weight, so frames the
+edit does not touch (weight 0) are never moved. Heights are left alone. Blender world (Z up,
+metres); no bpy.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from . import keypoints as kp
 FEET = ((kp.KEYPOINT_INDEX["left_foot"], kp.KEYPOINT_INDEX["left_ankle"]),
         (kp.KEYPOINT_INDEX["right_foot"], kp.KEYPOINT_INDEX["right_ankle"]))
 CONTACT_MARGIN = 0.025   # m above the source's lowest ball height (the ReFit body's ball rests ~2.5 cm up)
+MAX_SHIFT = 0.10         # m
 FADE_SECONDS = 0.1
 
 
@@ -42,6 +48,8 @@ def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray)
                 continue   # one low frame is not a contact
             held = out[first:last + 1, ball, :2].mean(axis=0)
             seg = slice(first, last + 1)
+            if np.linalg.norm(held - out[seg, ball, :2], axis=-1).max() > MAX_SHIFT:
+                continue
             shift[seg] = held - out[seg, ball, :2]
             strength[seg] = 1.0
             for d in range(1, fade + 1):   # fade the end shifts out, where no other contact is stronger
