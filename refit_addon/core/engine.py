@@ -52,7 +52,8 @@ SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fa
 # the change's acceleration at the first and last new frame of a window is 3x that inside);
 # the filter keeps quadratic trends and passes what real 10 fps mocap moves at. On
 # `scripts/evaluate.py --n 10` it took jitter from 3.6-4.0 to 1.7-2.0 (style), 14.7-17.4 to
-# 8.4-11.1 (body part), 1.9-2.0 to 1.3-1.4 (fine-grained), and no MPJPE got worse.
+# 8.4-11.1 (body part), 1.9-2.0 to 1.3-1.4 (fine-grained), and no MPJPE got worse; fine-grained
+# success went 55.6 -> 53.3% (DDIM: two of 90 triplets, both kick height, whose peak it rounds).
 CHANGE_SMOOTHING = np.array([-2.0, 3.0, 6.0, 7.0, 6.0, 3.0, -2.0]) / 21.0
 
 Edit = tuple[int, int, str]
