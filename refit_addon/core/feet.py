@@ -41,27 +41,28 @@ def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray)
     fade = max(int(round(FADE_SECONDS * fps)), 1)
     for ball, ankle in FEET:
         contact = (out[:, ball, 2] < ground + CONTACT_MARGIN) & (weight > 0)
-        shift = np.zeros((len(out), 2))
-        strength = np.zeros(len(out))
-        for first, last in _runs(contact):
-            if last == first:
-                continue   # one low frame is not a contact
-            held = out[first:last + 1, ball, :2].mean(axis=0)
-            seg = slice(first, last + 1)
-            if np.linalg.norm(held - out[seg, ball, :2], axis=-1).max() > MAX_SHIFT:
-                continue
-            shift[seg] = held - out[seg, ball, :2]
-            strength[seg] = 1.0
-            for d in range(1, fade + 1):   # fade the end shifts out, where no other contact is stronger
-                ramp = 1.0 - d / (fade + 1)
-                for f, edge in ((first - d, first), (last + d, last)):
-                    if 0 <= f < len(out) and strength[f] < ramp:
-                        shift[f] = ramp * shift[edge]
-                        strength[f] = ramp
-        shift *= weight[:, None]
+        shift = _holding_shift(out[:, ball, :2], contact, fade) * weight[:, None]
         out[:, ball, :2] += shift
         out[:, ankle, :2] += shift
     return out
+
+
+def _holding_shift(xy: np.ndarray, contact: np.ndarray, fade: int) -> np.ndarray:
+    """(T, 2) the shift that holds ``xy`` at its mean over each contact of 2+ frames, faded out
+    over ``fade`` frames either side; where fades meet, the stronger one wins."""
+    shift = np.zeros_like(xy)
+    strength = np.zeros(len(xy))
+    for first, last in _runs(contact):
+        held = xy[first:last + 1].mean(axis=0)
+        if last == first or np.linalg.norm(held - xy[first:last + 1], axis=-1).max() > MAX_SHIFT:
+            continue   # one low frame is not a contact; a long slide is a shuffle
+        idx = np.arange(max(first - fade, 0), min(last + fade, len(xy) - 1) + 1)
+        ramp = 1.0 - np.maximum(first - idx, idx - last).clip(min=0) / (fade + 1)
+        stronger = ramp > strength[idx]
+        idx, ramp = idx[stronger], ramp[stronger]
+        shift[idx] = ramp[:, None] * (held - xy[np.clip(idx, first, last)])
+        strength[idx] = ramp
+    return shift
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -17,8 +17,8 @@ One step (appendix C.1, REFERENCE §2-3, with the cheap wins of §9):
   0.1 the smallest edits (head turn, median mean square 0.0024; head pitch 0.0034; stance,
   arm swing, kick 0.01) still weighed 10-40x less than an arm raise (0.10), and a head turn of
   60 degrees came out as 5; 1,800 steps at 0.003 took window-level success on val from 55%
-  to 68% (head turn 0 -> 56%). Min-SNR weights were
-  tried first: for x0 prediction they fade the noisiest steps to ~0, where the edit is decided;
+  to 68% (head turn 0 -> 56%). Min-SNR weights were tried first: for x0 prediction they fade
+  the noisiest steps to ~0, where the edit is decided;
 - the instruction dropped to the null text 10% of the time (classifier-free guidance);
 - the coordinator learns composed (MotionCutMix) vs real windows at the noise of the last
   20 steps, from the same batch;
@@ -109,9 +109,7 @@ class Trainer:
         params = list(self.denoiser.parameters()) + list(self.coordinator.parameters())
         self.optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
         self.step = 0
-        self.residual_scale = measure_residual_scale(sampler, context, batch_size=config.batch_size).to(self.device)
-        if self.world > 1:   # every rank scales by rank 0's measurement
-            torch.distributed.broadcast(self.residual_scale, 0)
+        self._residual_scale: torch.Tensor | None = None   # a state or weights may bring one
         self.generator = torch.Generator(device="cpu").manual_seed(config.seed * 1000 + self.rank)
         self._train_denoiser, self._train_coordinator = self.denoiser, self.coordinator
         if self.world > 1:
@@ -120,6 +118,21 @@ class Trainer:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self._train_denoiser = DDP(self.denoiser, device_ids=ids)
             self._train_coordinator = DDP(self.coordinator, device_ids=ids)
+
+    @property
+    def residual_scale(self) -> torch.Tensor:
+        """(3,) what the residual is divided by: from the resumed state or weights, else measured
+        on first use (every rank reaches that in its first train_step, and takes rank 0's)."""
+        if self._residual_scale is None:
+            scale = measure_residual_scale(self.sampler, self.context, batch_size=self.config.batch_size)
+            self._residual_scale = scale.to(self.device)
+            if self.world > 1:
+                torch.distributed.broadcast(self._residual_scale, 0)
+        return self._residual_scale
+
+    @residual_scale.setter
+    def residual_scale(self, value: torch.Tensor) -> None:
+        self._residual_scale = value.to(self.device)
 
     # -- state ----------------------------------------------------------------------------------
 
