@@ -58,6 +58,15 @@ def test_boundaries_fade_without_a_pop(editor, walk):
     assert step_in < 0.25 * middle + 1e-6
 
 
+def test_no_fade_at_the_clips_own_ends(editor, walk):
+    """An edit that runs to the last frame keeps its full weight there (nothing to blend into)."""
+    out = editor.edit(walk, 30.0, [(45, 89, "lean forward")], sampler="ddim")
+    inside = editor.edit(walk, 30.0, [(45, 88, "lean forward")], sampler="ddim")
+    assert np.abs(out[89] - walk[89]).max() > 0.5 * np.abs(out[80] - walk[80]).max() > 1e-4
+    np.testing.assert_array_equal(inside[89], walk[89])
+    assert np.abs(inside[88] - walk[88]).max() < 0.25 * np.abs(inside[75] - walk[75]).max() + 1e-6
+
+
 def test_empty_edit_list_returns_the_source(editor, walk):
     np.testing.assert_array_equal(editor.edit(walk, 30.0, []), walk)
 

@@ -18,7 +18,8 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    gradient pushes the sample away from "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic), then back to the input's frame rate; frames outside every range are the
-   source, exactly; inside, the edit fades in and out over a few frames at each boundary.
+   source, exactly; inside, the edit fades in and out over a few frames where a range meets
+   unedited frames (not at the clip's first or last frame).
 5. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
 """
 
@@ -317,12 +318,18 @@ class Editor:
 
 def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
     """(n_frames,) how much of the edit each frame gets: 0 outside every range, a smoothstep
-    over BLEND_SECONDS at each range's ends, 1 inside."""
+    over BLEND_SECONDS at each range's ends, 1 inside.
+
+    A range that reaches the clip's first or last frame does not fade there: there is no
+    source frame beyond it to blend into, and fading would pull an edit that changed the
+    path (a slower walk ends metres behind) back onto the source in a fraction of a second."""
     weight = np.zeros(n_frames)
     blend = max(int(round(BLEND_SECONDS * fps)), 1)
     for first, last, _ in _merged(edits):
         idx = np.arange(first, last + 1)
-        ramp = np.minimum(np.minimum(idx - first + 1, last - idx + 1) / (blend + 1), 1.0)
+        fade_in = idx - first + 1 if first > 0 else np.full(len(idx), blend + 1)
+        fade_out = last - idx + 1 if last < n_frames - 1 else np.full(len(idx), blend + 1)
+        ramp = np.minimum(np.minimum(fade_in, fade_out) / (blend + 1), 1.0)
         weight[idx] = ramp * ramp * (3 - 2 * ramp)                     # smoothstep
     return weight
 
