@@ -150,7 +150,14 @@ def test_guidance_weights_select_and_extrapolate_branches():
     assert not torch.allclose(cond, uncond, atol=1e-4)  # the text matters, so the checks bite
     torch.testing.assert_close(w0, uncond, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(w1, cond, atol=1e-5, rtol=1e-5)
-    torch.testing.assert_close(w3, uncond + 3 * (cond - uncond), atol=1e-5, rtol=1e-5)
+    # w = 3 extrapolates the pose; the frame's common horizontal travel stays conditional
+    change = (cond - uncond).unflatten(-1, (-1, 3))
+    travel = torch.zeros_like(change)
+    travel[..., [0, 2]] = change[..., [0, 2]].mean(-2, keepdim=True)
+    torch.testing.assert_close(w3, uncond + (3 * change - 2 * travel).flatten(-2), atol=1e-5, rtol=1e-5)
+    moved = (w3 - cond).unflatten(-1, (-1, 3))[..., [0, 2]].mean(-2)   # no common horizontal shift
+    torch.testing.assert_close(moved, torch.zeros_like(moved), atol=1e-5, rtol=1e-5)
+    assert (w3 - (uncond + 3 * (cond - uncond))).abs().max() > 1e-4     # ...unlike plain CFG
 
 
 def test_guidance_runs_one_forward_of_twice_the_batch():

@@ -130,7 +130,7 @@ def test_bone_scales_resize_exactly_the_bones_below_each_joint():
 
 
 def test_frame_table_reads_between_frames_and_keeps_bones():
-    deltas, root = walking(20)
+    deltas, root = walking(20, cadence=0.5)   # slow enough that halfway poses are near the chord
     table = body.FrameTable(matrix_to_quaternion(deltas), root)
     d, r = table(np.array([[3.0, 3.5, 4.0]]))
     joints = fk(d.double(), r.double())[0]
@@ -496,7 +496,9 @@ def test_onset_windows_start_from_the_source(synthetic_cache):
     starting = (TASKS.index("style"), TASKS.index("body_part"))
     for share in (1.0, 0.0):
         b = WindowSampler(synthetic_cache, seed=3, mcm_ratio=0.5, onset_share=share).sample(64)
-        rows = torch.isin(b["task"], torch.tensor(starting))
+        # (a donor part can match its base, a standing kick's legs on a standing wave: no edit)
+        edited = (b["target"] - b["source"]).abs().amax((1, 2)) > 1e-3
+        rows = torch.isin(b["task"], torch.tensor(starting)) & edited
         src, tgt = b["source"][rows], b["target"][rows]
         context_moved = (tgt[:, :CONTEXT] - src[:, :CONTEXT]).abs().amax((1, 2))
         assert int(rows.sum()) >= 10 and bool(((tgt[:, -1] - src[:, -1]).abs().amax(-1) > 1e-3).all())

@@ -14,7 +14,8 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    a residual over the source in normalized canonical space, divided by a per-axis scale
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
-   classifier-free guidance (w = 3), and in the final 20 steps the body-part coordinator's
+   classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
+   ``model.guided_epsilon_or_x0``), and in the final 20 steps the body-part coordinator's
    gradient pushes the sample away from "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic), then back to the input's frame rate; frames outside every range are the

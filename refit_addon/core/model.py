@@ -206,6 +206,8 @@ class BodyPartCoordinator(nn.Module):
 
 # --------------------------------------------------------------------------- guidance
 
+HORIZONTAL_AXES = [0, 2]  # model space is Y up
+
 
 def guided_epsilon_or_x0(
     model: MotionDenoiser,
@@ -223,6 +225,11 @@ def guided_epsilon_or_x0(
     text dropout); source motion and progress condition both (REFERENCE §3). w = 0 gives the
     unconditional output, w = 1 the conditional one, the paper uses w = 3. t and progress
     may be scalars for the whole batch. Returns whatever the model predicts (x0 or epsilon).
+
+    Where the body goes is not extrapolated: the part of (c - u) that moves every joint of a
+    frame alike horizontally (features are per-axis scaled, so that is the joint mean on the
+    horizontal axes) is guided at min(w, 1). Extrapolating it 3x turned "walk like an old
+    man" (40% shorter steps in the training pairs) into walking backwards.
     """
     B = x_t.shape[0]
     t = _per_sample(t, B, torch.long, x_t.device)  # (B,)
@@ -236,7 +243,10 @@ def guided_epsilon_or_x0(
         torch.cat([text_emb, null_emb]),
     )  # (2B, W, 84)
     cond, uncond = out.chunk(2)  # (B, W, 84) each
-    return uncond + guidance * (cond - uncond)
+    change = (cond - uncond).unflatten(-1, (-1, 3))  # (B, W, J, 3)
+    travel = torch.zeros_like(change)
+    travel[..., HORIZONTAL_AXES] = change[..., HORIZONTAL_AXES].mean(dim=-2, keepdim=True)
+    return uncond + (guidance * (change - travel) + min(guidance, 1.0) * travel).flatten(-2)
 
 
 def _per_sample(value: Tensor | float | int, B: int, dtype: torch.dtype, device) -> Tensor:
