@@ -176,6 +176,8 @@ class StandInEngine:
         from importlib import import_module
 
         self.kp = import_module(refit.package.__name__ + ".core.keypoints")
+        real = import_module(refit.package.__name__ + ".core.engine")
+        self.BLEND_SECONDS, self.path_gaps = real.BLEND_SECONDS, real.path_gaps   # geometry, not the model
         self.angle = angle
         self.calls = []
 

@@ -136,7 +136,7 @@ def test_demo_runs_end_to_end(refit, tmp_path):
     if trained:
         assert "not trained yet" not in run.stdout
         assert "edit       5-18 'raise the right hand higher'" in run.stdout
-        assert "edit       19-37 'walk like an old man'" in run.stdout
+        assert "edit       19-40 'walk like an old man'" in run.stdout
     else:
         assert ("the editing model is not trained yet (refit_addon/weights/refit_editor.safetensors missing): "
                 "re-fitting the walk without edits") in run.stdout
@@ -151,11 +151,11 @@ def test_demo_runs_end_to_end(refit, tmp_path):
     assert [c.type for c in obj.children] == ['MESH']
     scene = bpy.context.scene
     assert (scene.frame_start, scene.frame_end, scene.render.fps) == (1, 40, 30)
-    # The saved result moves only inside the edits (frames 5-37), and there it follows the model.
+    # The saved result moves only inside the edits (frames 5-40), and there it follows the model.
     source, result = bpy.data.actions["walk"], obj.animation_data.action
     change = np.linalg.norm(world_keypoints(refit, obj, result) - world_keypoints(refit, obj, source), axis=-1)
     change = change.max(-1)                                           # (40,) metres, frames 1-40
     if trained:
-        assert change[np.r_[0:4, 37:40]].max() < 1e-5 and change[4:37].max() > 0.01
+        assert change[0:4].max() < 1e-5 and change[4:40].min() > 1e-4 and change[4:40].max() > 0.01
     else:
         assert change.max() < 0.02

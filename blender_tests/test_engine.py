@@ -12,7 +12,7 @@ import torch
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.feet import FEET, ground_height, lock_feet
-from refit_addon.core.engine import CHANGE_SMOOTHING, Editor, save_editor, smooth_in_time, validate_edits
+from refit_addon.core.engine import CHANGE_SMOOTHING, Editor, path_gaps, save_editor, smooth_in_time, validate_edits
 from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
 
@@ -65,6 +65,21 @@ def test_no_fade_at_the_clips_own_ends(editor, walk):
     assert np.abs(out[89] - walk[89]).max() > 0.5 * np.abs(out[80] - walk[80]).max() > 1e-4
     np.testing.assert_array_equal(inside[89], walk[89])
     assert np.abs(inside[88] - walk[88]).max() < 0.25 * np.abs(inside[75] - walk[75]).max() + 1e-6
+
+
+def test_path_gaps_name_ranges_that_end_off_the_source_path(walk):
+    """A range that leaves the body behind its source path where it fades out is reported,
+    with the gap; one that runs to the clip's end, hands over to the next, or stays on the
+    path is not."""
+    behind = walk.copy()
+    lag = np.clip((np.arange(90) - 20) / 40, 0, None)[:, None] * np.array([0.0, 0.5, 0.0])  # 0.5 m per 40 frames
+    behind[:, :, :] += lag[:, None, :]
+    edits = [(20, 50, "walk like an old man"), (60, 89, "slower")]
+    gaps = path_gaps(walk, behind, 30.0, edits)
+    assert [e for e, _ in gaps] == [edits[0]]
+    assert gaps[0][1] == pytest.approx(0.5 * (50 - 6 - 20) / 40, abs=1e-6)   # where the fade starts
+    assert path_gaps(walk, behind, 30.0, [(20, 40, "slower"), (41, 60, "old")])[0][0] == (41, 60, "old")
+    assert path_gaps(walk, walk + 0.05, 30.0, edits) == []                      # under 10 cm
 
 
 def test_empty_edit_list_returns_the_source(editor, walk):

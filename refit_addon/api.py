@@ -65,6 +65,7 @@ class EditResult:
     edits: tuple[Edit, ...]
     frame_range: tuple[int, int]
     timings: dict[str, float] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()   # things the user should look at (an edit ending off the path)
 
 
 class Cancelled(Exception):
@@ -166,6 +167,15 @@ def _editor(engine, weights=None):
         raise MissingDependencyError(f"the editing engine is not installed/trained: {err}") from err
 
 
+def _path_warnings(source, edited, fps, spans, first_frame) -> tuple[str, ...]:
+    from .core.engine import BLEND_SECONDS, path_gaps
+
+    return tuple(f"'{text}' ends {gap:.2f} m off the original path: over the {BLEND_SECONDS:g} s "
+                 f"before frame {last + first_frame + 1} the character slides back to it; end the range "
+                 "on the action's last frame to keep the new path"
+                 for (_, last, text), gap in path_gaps(source, edited, fps, spans))
+
+
 class EditJob:
     """An edit read from Blender: arrays in, arrays out. ``solve`` never touches bpy."""
 
@@ -184,6 +194,7 @@ class EditJob:
         self.weights = weights                # editing model file; None = the shipped one
         self.slot_id = slot_id
         self.timings = timings
+        self.warnings: tuple[str, ...] = ()
         self.progress = (0.0, "Ready")
         self._cancel = threading.Event()
         self._solved = None
@@ -232,6 +243,7 @@ class EditJob:
             if targets.shape != self.keypoints.shape:
                 raise RuntimeError(f"the engine returned keypoints of shape {targets.shape}, "
                                    f"expected {self.keypoints.shape}")
+            self.warnings = _path_warnings(self.keypoints * self.unit_scale, edited, self.fps, spans, f0)
             self.timings["engine_s"] = time.perf_counter() - start
         self._step(0.6, "Fitting the rig")
         start = time.perf_counter()
@@ -287,7 +299,7 @@ class EditJob:
         })
         self.timings["write_s"] = time.perf_counter() - start
         span = (int(self.frames[0]), int(self.frames[-1]))
-        return EditResult(action, source, mean_cm, max_cm, self.edits, span, dict(self.timings))
+        return EditResult(action, source, mean_cm, max_cm, self.edits, span, dict(self.timings), self.warnings)
 
 
 def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,

@@ -29,7 +29,7 @@ from refit_batch import parse_edit  # noqa: E402  (scripts/, beside this file)
 
 FPS = 30
 DEFAULT_FRAMES = 150
-DEFAULT_EDITS = ((20, 70, "raise the right hand higher"), (71, 140, "walk like an old man"))
+DEFAULT_EDITS = ((20, 70, "raise the right hand higher"), (71, 150, "walk like an old man"))
 
 SOURCE_COLOR = "#adb5bd"                  # the source: a wide light "ghost" behind the result
 KEPT_COLOR = "#343a40"                    # the result outside every edit
@@ -37,10 +37,11 @@ EDIT_COLORS = ("#e8590c", "#7048e8", "#0c8599", "#c2255c")
 
 
 def default_edits(n_frames: int) -> list[tuple[int, int, str]]:
-    """DEFAULT_EDITS moved to a walk of n_frames (frames 1..n), keeping their share of it."""
+    """DEFAULT_EDITS moved to a walk of n_frames (frames 1..n), keeping their share of it (and
+    the last one ending on the last frame)."""
     scale = n_frames / DEFAULT_FRAMES
-    return [(max(1, round(first * scale)), round((last + 1) * scale) - 1, text)
-            for first, last, text in DEFAULT_EDITS]
+    return [(max(1, round(first * scale)), n_frames if last == DEFAULT_FRAMES else round((last + 1) * scale) - 1,
+             text) for first, last, text in DEFAULT_EDITS]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -281,6 +282,8 @@ def main(argv=None) -> int:
               f"pelvis {dp:+.3f} m")
     if not result.edits:
         print("  edits      none applied (re-fit)")
+    for warning in result.warnings:
+        print(f"  warning    {warning}")
     print(f"  result     action {result.action.name!r}, fit error {result.fit_error_cm:.2f} cm mean, "
           f"{result.max_fit_error_cm:.2f} cm max")
     print("  time       " + " | ".join(f"{k} {v:.2f} s" for k, v in timings.items()))

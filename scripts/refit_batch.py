@@ -175,7 +175,8 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
         outputs.append(job.save)
     what = "; ".join(f"{e.first}-{e.last}: {e.text}" for e in result.edits) or "re-fit"
     return (f"{obj.name}: {result.action.name} ({what}), fit error {result.fit_error_cm:.2f} cm"
-            + (f" -> {', '.join(outputs)}" if outputs else ""))
+            + (f" -> {', '.join(outputs)}" if outputs else "")
+            + "".join(f"; warning: {w}" for w in result.warnings))
 
 
 def _one_line(err: BaseException) -> str:

@@ -48,6 +48,7 @@ SAMPLERS = {"ddpm": 100, "ddim": 10}     # sampler -> steps (ddpm: every trainin
 COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appendix B.6, Fig. A1)
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
+PATH_GAP_M = 0.1                         # a range ending further off the source's path is reported
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 # Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps. Sampled windows carry
 # frame-to-frame noise and a step where each window meets the next (measured, DDIM, test split:
@@ -333,6 +334,26 @@ def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
         ramp = np.minimum(np.minimum(fade_in, fade_out) / (blend + 1), 1.0)
         weight[idx] = ramp * ramp * (3 - 2 * ramp)                     # smoothstep
     return weight
+
+
+def path_gaps(source: np.ndarray, edited: np.ndarray, fps: float, edits: Sequence) -> list[tuple[Edit, float]]:
+    """(edit, metres) for each range that ends before the clip does and whose edit moved the
+    body off the source's path: the horizontal root distance where the range starts fading
+    out. The character covers that gap in BLEND_SECONDS to meet the unedited frames (a slower
+    walk ends behind), which an animator should hear about; a range that runs to the clip's
+    last frame keeps its path and has no gap."""
+    edits = validate_edits(len(source), edits)
+    blend = max(int(round(BLEND_SECONDS * fps)), 1)
+    gaps = []
+    starts = {first for first, _, _ in edits}
+    for first, last, text in edits:
+        if last >= len(source) - 1 or last + 1 in starts:   # the clip's end, or handed over
+            continue
+        at = max(last - blend, first)
+        gap = float(np.linalg.norm(np.asarray(edited)[at, 0, :2] - np.asarray(source)[at, 0, :2]))
+        if gap >= PATH_GAP_M:
+            gaps.append(((first, last, text), gap))
+    return gaps
 
 
 def smooth_in_time(x: np.ndarray, weights: np.ndarray) -> np.ndarray:

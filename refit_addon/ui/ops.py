@@ -120,6 +120,8 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         result = job.finish()
         record_result(bpy.data.objects[job.object_name], result)
         self.report({'INFO'}, f"ReFit: {result.action.name} (fit error {result.fit_error_cm:.2f} cm)")
+        for warning in result.warnings:
+            self.report({'WARNING'}, f"ReFit: {warning}")
         return {'FINISHED'}
 
     def run(self, context, obj):
