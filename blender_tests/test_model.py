@@ -23,6 +23,7 @@ from refit_addon.core.model import (
     guided_epsilon_or_x0,
     load_checkpoint,
     save_checkpoint,
+    travel_part,
 )
 from refit_addon.core.text import TextEncoder
 
@@ -151,10 +152,8 @@ def test_guidance_weights_select_and_extrapolate_branches():
     torch.testing.assert_close(w0, uncond, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(w1, cond, atol=1e-5, rtol=1e-5)
     # w = 3 extrapolates the pose; the frame's common horizontal travel stays conditional
-    change = (cond - uncond).unflatten(-1, (-1, 3))
-    travel = torch.zeros_like(change)
-    travel[..., [0, 2]] = change[..., [0, 2]].mean(-2, keepdim=True)
-    torch.testing.assert_close(w3, uncond + (3 * change - 2 * travel).flatten(-2), atol=1e-5, rtol=1e-5)
+    change = cond - uncond
+    torch.testing.assert_close(w3, uncond + 3 * change - 2 * travel_part(change), atol=1e-5, rtol=1e-5)
     moved = (w3 - cond).unflatten(-1, (-1, 3))[..., [0, 2]].mean(-2)   # no common horizontal shift
     torch.testing.assert_close(moved, torch.zeros_like(moved), atol=1e-5, rtol=1e-5)
     assert (w3 - (uncond + 3 * (cond - uncond))).abs().max() > 1e-4     # ...unlike plain CFG
@@ -243,6 +242,31 @@ def test_ddpm_steps_keep_the_forward_marginals():
     std = math.sqrt(1 - alpha_bar)
     assert abs(x.mean().item() - math.sqrt(alpha_bar) * 0.6) < 4 * std / math.sqrt(n)
     assert abs(x.std().item() / std - 1) < 0.02  # sampling error ~0.4%
+
+
+def test_ddpm_adds_the_noise_it_is_given():
+    scheduler = DDPMScheduler()
+    scheduler.set_timesteps(100)
+    g = torch.Generator().manual_seed(0)
+    x0, x, noise = (torch.randn(2, 16, 84, generator=g, dtype=torch.float64) for _ in range(3))
+    drawn = scheduler.step(x0, 50, x, generator=torch.Generator().manual_seed(1))
+    given = scheduler.step(x0, 50, x, noise=noise)
+    mean = scheduler.step(x0, 50, x, noise=torch.zeros_like(noise))
+    torch.testing.assert_close(given - mean, math.sqrt(scheduler.variance(50)) * noise)
+    torch.testing.assert_close(drawn - mean, math.sqrt(scheduler.variance(50))
+                               * torch.randn(x.shape, generator=torch.Generator().manual_seed(1), dtype=x.dtype))
+
+
+def test_travel_part_is_the_frames_common_horizontal_shift():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 16, 84, generator=g)
+    travel = travel_part(x).unflatten(-1, (-1, 3))
+    joints = x.unflatten(-1, (-1, 3))
+    torch.testing.assert_close(travel[..., [0, 2]], joints[..., [0, 2]].mean(-2, keepdim=True).expand(-1, -1, 28, -1))
+    assert (travel[..., 1] == 0).all()                              # height is pose, not travel
+    rest = (x - travel_part(x)).unflatten(-1, (-1, 3))[..., [0, 2]].mean(-2)
+    torch.testing.assert_close(rest, torch.zeros_like(rest))        # nothing of it left
+    torch.testing.assert_close(travel_part(travel_part(x)), travel_part(x))
 
 
 @pytest.mark.parametrize("prediction_type", ["sample", "epsilon"])

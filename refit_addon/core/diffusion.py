@@ -178,8 +178,12 @@ class DDPMScheduler(_Scheduler):
         t: Tensor | int,
         sample: Tensor,
         generator: torch.Generator | None = None,
+        noise: Tensor | None = None,
     ) -> Tensor:
-        """One reverse step x_t -> x_{t-1} ~ p(x_{t-1} | x_t) = q(x_{t-1} | x_t, x0_hat)."""
+        """One reverse step x_t -> x_{t-1} ~ p(x_{t-1} | x_t) = q(x_{t-1} | x_t, x0_hat).
+
+        ``noise``: the standard normal draw to add (as diffusers' ``variance_noise``); by
+        default drawn from ``generator``."""
         t = int(t)
         prev = self._prev_timestep(t)
 
@@ -200,9 +204,10 @@ class DDPMScheduler(_Scheduler):
         # 4. add noise of variance beta~_t (eq. 7; Algorithm 2, line 4); none on the last step
         if prev < 0:
             return mean
-        noise = torch.randn(
-            sample.shape, generator=generator, device=sample.device, dtype=sample.dtype
-        )
+        if noise is None:
+            noise = torch.randn(
+                sample.shape, generator=generator, device=sample.device, dtype=sample.dtype
+            )
         return mean + math.sqrt(self.variance(t)) * noise
 
 

@@ -39,7 +39,8 @@ from .canonical import NormalizationStats, blender_to_model, canonicalize_segmen
 from .feet import ground_height, lock_feet
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
-from .model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser, guided_epsilon_or_x0, load_checkpoint
+from .model import (BodyPartCoordinator, DenoiserConfig, MotionDenoiser, guided_epsilon_or_x0, load_checkpoint,
+                    travel_part)
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
@@ -283,10 +284,15 @@ class Editor:
         x[:, :c] = ctx_res
         text = text_emb[None]
         null = torch.zeros_like(text)
+        ddpm = isinstance(sched, DDPMScheduler)
         for t in sched.timesteps:
             out = guided_epsilon_or_x0(self.denoiser, x, src_n, t, progress, text, null, guidance)
-            x = sched.step(out, t, x, generator=generator)
-            if self.coordinator is not None and 0 < int(t) < COORDINATOR_STEPS and isinstance(sched, DDPMScheduler):
+            if ddpm:   # where the body goes is not sampled: drawn per window, it adds up over a clip
+                noise = torch.randn(x.shape, generator=generator)
+                x = sched.step(out, t, x, noise=noise - travel_part(noise))
+            else:
+                x = sched.step(out, t, x)
+            if self.coordinator is not None and 0 < int(t) < COORDINATOR_STEPS and ddpm:
                 gradient = self._composed_gradient(x * scale + src_n, int(t)) * scale   # chain rule to x
                 x = x - COORDINATOR_SCALE * sched.variance(int(t)) * gradient
             x[:, :c] = ctx_res

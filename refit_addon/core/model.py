@@ -209,6 +209,16 @@ class BodyPartCoordinator(nn.Module):
 HORIZONTAL_AXES = [0, 2]  # model space is Y up
 
 
+def travel_part(x: Tensor) -> Tensor:
+    """The part of (..., W, 84) that moves every joint of a frame alike horizontally: where the
+    body goes, as opposed to its pose. Features are per-axis scaled, so it is the joint mean on
+    the horizontal axes."""
+    joints = x.unflatten(-1, (-1, 3))  # (..., W, J, 3)
+    travel = torch.zeros_like(joints)
+    travel[..., HORIZONTAL_AXES] = joints[..., HORIZONTAL_AXES].mean(dim=-2, keepdim=True)
+    return travel.flatten(-2)
+
+
 def guided_epsilon_or_x0(
     model: MotionDenoiser,
     x_t: Tensor,
@@ -226,9 +236,8 @@ def guided_epsilon_or_x0(
     unconditional output, w = 1 the conditional one, the paper uses w = 3. t and progress
     may be scalars for the whole batch. Returns whatever the model predicts (x0 or epsilon).
 
-    Where the body goes is not extrapolated: the part of (c - u) that moves every joint of a
-    frame alike horizontally (features are per-axis scaled, so that is the joint mean on the
-    horizontal axes) is guided at min(w, 1). Extrapolating it 3x turned "walk like an old
+    Where the body goes is not extrapolated: the travel part of (c - u) (``travel_part``) is
+    guided at min(w, 1). Extrapolating it 3x turned "walk like an old
     man" (40% shorter steps in the training pairs) into walking backwards.
     """
     B = x_t.shape[0]
@@ -243,10 +252,9 @@ def guided_epsilon_or_x0(
         torch.cat([text_emb, null_emb]),
     )  # (2B, W, 84)
     cond, uncond = out.chunk(2)  # (B, W, 84) each
-    change = (cond - uncond).unflatten(-1, (-1, 3))  # (B, W, J, 3)
-    travel = torch.zeros_like(change)
-    travel[..., HORIZONTAL_AXES] = change[..., HORIZONTAL_AXES].mean(dim=-2, keepdim=True)
-    return uncond + (guidance * (change - travel) + min(guidance, 1.0) * travel).flatten(-2)
+    change = cond - uncond
+    travel = travel_part(change)
+    return uncond + guidance * (change - travel) + min(guidance, 1.0) * travel
 
 
 def _per_sample(value: Tensor | float | int, B: int, dtype: torch.dtype, device) -> Tensor:
