@@ -124,6 +124,15 @@ def test_score_of_the_unchanged_source(walk10):
     assert out["keep_cm"] == pytest.approx(0.0, abs=1e-4) and out["jitter"] == pytest.approx(1.0, rel=1e-5)
     assert out["edit_cm"] == pytest.approx(10.0 / arm.sum(), rel=1e-5)   # one of the arm's joints is 10 cm off
     assert out["E2S"]["R@1"] == 100.0 and np.isnan(out["success"])
+    assert out["pose_cm"] == pytest.approx(out["edit_cm"], rel=1e-5)   # the pelvis is where it was
+
+
+def test_pose_error_leaves_out_where_the_body_goes(walk10):
+    shifted = walk10 + [0.3, -0.2, 0.0]                  # the same motion 36 cm away
+    assert metrics.mpjpe_cm(shifted, walk10) == pytest.approx(36.06, abs=0.01)
+    assert metrics.pose_cm(shifted, walk10) == pytest.approx(0.0, abs=1e-6)
+    raised = walk10 + [0.0, 0.0, 0.1]                    # height is pose: a crouch must count
+    assert metrics.pose_cm(raised, walk10) == pytest.approx(10.0, rel=1e-6)
 
 
 # -- inpainting baseline ----------------------------------------------------------------------

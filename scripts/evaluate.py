@@ -43,7 +43,8 @@ TASKS = {"style": "Style transfer", "body_part": "Body part replacement", "fine"
          "keep": "Keep (identity instruction)"}
 COLUMNS = [  # (header, key path into metrics.score's dict, format, scale)
     ("FID↓", ("fid",), "{:.3f}", 1), ("Div→", ("diversity",), "{:.3f}", 1),
-    ("Edit cm↓", ("edit_cm",), "{:.2f}", 1), ("Keep cm↓", ("keep_cm",), "{:.2f}", 1),
+    ("Edit cm↓", ("edit_cm",), "{:.2f}", 1), ("Pose cm↓", ("pose_cm",), "{:.2f}", 1),
+    ("Keep cm↓", ("keep_cm",), "{:.2f}", 1),
     ("Success %↑", ("success",), "{:.1f}", 1), ("Skate %↓", ("skate",), "{:.1f}", 100),
     ("Jitter→1", ("jitter",), "{:.2f}", 1),
     *[(f"{d} {k}", (d, k), "{:.2f}" if k == "AvgR" else "{:.1f}", 1)
@@ -154,7 +155,8 @@ def main(argv=None) -> int:
 
     header = (f"Checkpoint {args.weights} (step {steps}), {args.split} split, n={args.n}, seed {args.seed}, "
               f"guidance {args.guidance}, {args.threads} torch thread(s). Edit / Keep cm: MPJPE to the target on "
-              "the edited joints / on the others, edited frames; Success: fine-grained change "
+              "the edited joints / on the others, edited frames; Pose cm: Edit with the pelvis's horizontal "
+              "position removed from both each frame (where the body goes left out); Success: fine-grained change "
               ">= half the asked amount, asked way; Skate: foot-skating frames at 20 fps; Jitter: mean "
               "acceleration over the source's.\n\n")
     text = header + tables(results, timing, counts, args.batch)

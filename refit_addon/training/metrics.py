@@ -46,6 +46,16 @@ def mpjpe_cm(a: np.ndarray, b: np.ndarray, joints: np.ndarray | None = None) -> 
     return float(err.mean() * 100) if err.size else float("nan")
 
 
+def pose_cm(a: np.ndarray, b: np.ndarray, joints: np.ndarray | None = None) -> float:
+    """``mpjpe_cm`` with both bodies over the same spot each frame (pelvis's horizontal
+    position removed): how the body moves, apart from where it goes. Two takes of one content
+    walk different paths, which ``mpjpe_cm`` counts in full."""
+    a, b = (np.asarray(x, np.float64) for x in (a, b))
+    a = a - a[:, :1] * [1, 1, 0]
+    b = b - b[:, :1] * [1, 1, 0]
+    return mpjpe_cm(a, b, joints)
+
+
 def foot_skating_ratio(joints: np.ndarray, fps: float = 10.0) -> float:
     """Share of 20 fps frame steps in which a foot on the ground slides faster than 0.5 m/s."""
     feet = resample(np.asarray(joints)[:, FEET], fps, SKATING_FPS)         # (T20, 2, 3)
@@ -139,7 +149,7 @@ def score(triplets: list[Triplet], edited: list[np.ndarray], embeddings: dict[st
     fine-grained task) are NaN. Jitter and skating look at the edited frames and one more on
     each side, so a pop where an edit starts or ends counts.
     """
-    rows = {"edit_cm": [], "keep_cm": [], "skate": [], "jitter": [], "success": []}
+    rows = {"edit_cm": [], "pose_cm": [], "keep_cm": [], "skate": [], "jitter": [], "success": []}
     kinds: dict[str, list[bool]] = {}
     for t, out in zip(triplets, edited):
         first, last = edit_range(t)
@@ -147,6 +157,7 @@ def score(triplets: list[Triplet], edited: list[np.ndarray], embeddings: dict[st
         near = slice(max(first - 1, 0), last + 2)
         inside = t.mask > 0
         rows["edit_cm"].append(mpjpe_cm(out[frames], t.target[frames], inside))
+        rows["pose_cm"].append(pose_cm(out[frames], t.target[frames], inside))
         rows["keep_cm"].append(mpjpe_cm(out[frames], t.target[frames], ~inside))
         rows["skate"].append(foot_skating_ratio(out[near]))
         rows["jitter"].append(jitter_ratio(out[near], t.source[near]))
