@@ -237,8 +237,8 @@ def guided_epsilon_or_x0(
     may be scalars for the whole batch. Returns whatever the model predicts (x0 or epsilon).
 
     Where the body goes is not extrapolated: the travel part of (c - u) (``travel_part``) is
-    guided at min(w, 1). Extrapolating it 3x turned "walk like an old
-    man" (40% shorter steps in the training pairs) into walking backwards.
+    guided at min(w, 1). Extrapolating it 3x turned "walk like an old man" (40% shorter steps
+    in the training pairs) into walking backwards.
     """
     B = x_t.shape[0]
     t = _per_sample(t, B, torch.long, x_t.device)  # (B,)

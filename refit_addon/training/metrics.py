@@ -31,6 +31,8 @@ from . import adjustments
 from .evaluation import AdjustmentSpec, Triplet
 
 FEET = (kp.KEYPOINT_INDEX["left_foot"], kp.KEYPOINT_INDEX["right_foot"])
+PELVIS = kp.KEYPOINT_INDEX["pelvis"]
+HORIZONTAL = np.array([1.0, 1.0, 0.0])   # Blender world, Z up
 SKATING_FPS = 20.0
 CONTACT_HEIGHT_M = 0.05
 SKATING_SPEED_MS = 0.5
@@ -51,9 +53,7 @@ def pose_cm(a: np.ndarray, b: np.ndarray, joints: np.ndarray | None = None) -> f
     position removed): how the body moves, apart from where it goes. Two takes of one content
     walk different paths, which ``mpjpe_cm`` counts in full."""
     a, b = (np.asarray(x, np.float64) for x in (a, b))
-    a = a - a[:, :1] * [1, 1, 0]
-    b = b - b[:, :1] * [1, 1, 0]
-    return mpjpe_cm(a, b, joints)
+    return mpjpe_cm(a - a[:, PELVIS, None] * HORIZONTAL, b - b[:, PELVIS, None] * HORIZONTAL, joints)
 
 
 def foot_skating_ratio(joints: np.ndarray, fps: float = 10.0) -> float:
