@@ -19,9 +19,10 @@ from refit_addon.core.diffusion import DDIMScheduler, DDPMScheduler, SchedulerCo
 from refit_addon.core.model import (
     BodyPartCoordinator,
     DenoiserConfig,
+    GuidedDenoiser,
     MotionDenoiser,
-    guided_epsilon_or_x0,
     load_checkpoint,
+    pose_noise,
     save_checkpoint,
     travel_part,
 )
@@ -126,8 +127,9 @@ def test_sampling_is_reproducible_with_a_generator():
         g = torch.Generator().manual_seed(seed)
         x = torch.randn(source.shape, generator=g)
         with torch.no_grad():
+            denoiser = GuidedDenoiser(model, source, progress, text, null, 3.0)
             for t in scheduler.timesteps:
-                out = guided_epsilon_or_x0(model, x, source, t, progress, text, null, 3.0)
+                out = denoiser(x, t)
                 x = scheduler.step(out, t, x, generator=g)
         return x
 
@@ -145,9 +147,7 @@ def test_guidance_weights_select_and_extrapolate_branches():
     with torch.no_grad():
         cond = model(x_t, source, t, progress, text)
         uncond = model(x_t, source, t, progress, null.expand(3, -1))
-        w0 = guided_epsilon_or_x0(model, x_t, source, t, progress, text, null, 0.0)
-        w1 = guided_epsilon_or_x0(model, x_t, source, t, progress, text, null, 1.0)
-        w3 = guided_epsilon_or_x0(model, x_t, source, t, progress, text, null, 3.0)
+        w0, w1, w3 = (GuidedDenoiser(model, source, progress, text, null, w)(x_t, t) for w in (0.0, 1.0, 3.0))
     assert not torch.allclose(cond, uncond, atol=1e-4)  # the text matters, so the checks bite
     torch.testing.assert_close(w0, uncond, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(w1, cond, atol=1e-5, rtol=1e-5)
@@ -159,14 +159,19 @@ def test_guidance_weights_select_and_extrapolate_branches():
     assert (w3 - (uncond + 3 * (cond - uncond))).abs().max() > 1e-4     # ...unlike plain CFG
 
 
-def test_guidance_runs_one_forward_of_twice_the_batch():
+def test_guidance_runs_one_forward_of_twice_the_batch_per_step():
     model = tiny_denoiser()
-    batches = []
-    model.register_forward_hook(lambda module, args, out: batches.append(out.shape[0]))
+    batches, conditioned = [], []
+    model.backbone.register_forward_hook(lambda module, args, out: batches.append(out.shape[0]))
+    model.source_in.register_forward_hook(lambda module, args, out: conditioned.append(out.shape[0]))
     x_t, source, t, progress, text = make_inputs(B=3)
     with torch.no_grad():
-        guided_epsilon_or_x0(model, x_t, source, 50, 0.25, text, torch.zeros(384), 3.0)
-    assert batches == [6]
+        denoiser = GuidedDenoiser(model, source, 0.25, text, torch.zeros(384), 3.0)
+        first, again = denoiser(x_t, 50), denoiser(x_t, 50)
+        plain = model(x_t, source, torch.full((3,), 50), torch.full((3,), 0.25), text)
+    assert batches == [6, 6, 3] and conditioned == [6, 3]   # the window's condition: computed once
+    torch.testing.assert_close(first, again)
+    torch.testing.assert_close(GuidedDenoiser(model, source, 0.25, text, torch.zeros(384), 1.0)(x_t, 50), plain)
 
 
 # ------------------------------------------------------------------------ schedulers
@@ -267,6 +272,15 @@ def test_travel_part_is_the_frames_common_horizontal_shift():
     rest = (x - travel_part(x)).unflatten(-1, (-1, 3))[..., [0, 2]].mean(-2)
     torch.testing.assert_close(rest, torch.zeros_like(rest))        # nothing of it left
     torch.testing.assert_close(travel_part(travel_part(x)), travel_part(x))
+
+
+def test_pose_noise_is_the_generators_draw_without_its_travel():
+    noise = pose_noise((3, 16, 84), torch.Generator().manual_seed(4))
+    drawn = torch.randn(3, 16, 84, generator=torch.Generator().manual_seed(4))
+    torch.testing.assert_close(noise, drawn - travel_part(drawn))
+    torch.testing.assert_close(travel_part(noise), torch.zeros_like(noise))     # no drift drawn
+    heights = noise.unflatten(-1, (-1, 3))[..., 1]
+    torch.testing.assert_close(heights, drawn.unflatten(-1, (-1, 3))[..., 1])   # the pose's noise stays
 
 
 @pytest.mark.parametrize("prediction_type", ["sample", "epsilon"])

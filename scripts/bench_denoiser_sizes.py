@@ -26,8 +26,8 @@ from refit_addon.core.diffusion import DDIMScheduler, DDPMScheduler  # noqa: E40
 from refit_addon.core.model import (  # noqa: E402
     BodyPartCoordinator,
     DenoiserConfig,
+    GuidedDenoiser,
     MotionDenoiser,
-    guided_epsilon_or_x0,
 )
 
 CONFIGS = {
@@ -121,7 +121,7 @@ def bench_sampling(config: DenoiserConfig, W: int, seconds: float):
 
     @torch.inference_mode()
     def one_call():
-        guided_epsilon_or_x0(model, x, source, 50, progress, text, null, 3.0)
+        GuidedDenoiser(model, source, progress, text, null, 3.0)(x, 50)
 
     def coordinator_grad():
         xg = x.detach().requires_grad_(True)
@@ -131,8 +131,9 @@ def bench_sampling(config: DenoiserConfig, W: int, seconds: float):
         @torch.inference_mode()
         def run():
             sample = torch.randn(x.shape)
+            denoiser = GuidedDenoiser(model, source, progress, text, null, 3.0)
             for t in scheduler.timesteps:
-                out = guided_epsilon_or_x0(model, sample, source, t, progress, text, null, 3.0)
+                out = denoiser(sample, t)
                 sample = scheduler.step(out, t, sample)
                 sample[:, :2] = source[:, :2]  # clean context frames, as the engine does
 

@@ -18,6 +18,12 @@ fresh subprocess, for each sampler (ddpm: 100 steps per window, the default; ddi
 On cores another job keeps busy, 2 threads can be many times slower than 1 (measured: 55x
 for ddpm beside a training run), so that row takes minutes; that is the finding, not a bug.
 
+The figures depend on the machine as much as on the code: the same code on the same kind of
+2-core machine gave 56.9 ddpm frames/s one day and 13.4 another. So the table is headed by
+two reference figures of the machine itself, a pure-Python loop (what the many small torch
+calls of a 16-frame window cost) and a one-thread 512x512 matmul; compare runs by them, and
+compare code against a baseline in the same run.
+
 The paper's figure (appendix Table A4, one RTX 3090, 16-frame windows): 0.474 s sampling
 + 0.046 s coordinator + 0.126 s SMPL-X fit per window = 24.76 frames/s.
 """
@@ -47,6 +53,28 @@ PEAK_GOAL_MIB, LOAD_GOAL_S = 2048, 10.0
 
 def _rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # Linux: KiB
+
+
+def machine_reference() -> str:
+    """How fast this machine is at what an edit spends its time on (see the docstring)."""
+    import torch
+
+    start = time.perf_counter()
+    total = 0
+    for i in range(10**7):
+        total += i
+    loop_s = time.perf_counter() - start
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    a = torch.randn(512, 512)
+    a @ a
+    start = time.perf_counter()
+    for _ in range(100):
+        a @ a
+    gflops = 100 * 2 * 512**3 / (time.perf_counter() - start) / 1e9
+    torch.set_num_threads(threads)
+    return (f"This machine: a Python loop of 10^7 additions takes {loop_s:.2f} s; a 512x512 float32 matmul "
+            f"runs at {gflops:.0f} GFLOP/s on one thread.")
 
 
 def measure(weights: Path, sampler: str, threads: int) -> dict:
@@ -121,6 +149,8 @@ def main(argv=None) -> int:
         print(json.dumps(measure(args.weights, args.child[0], int(args.child[1]))))
         return 0
 
+    reference = machine_reference()
+    print(reference, flush=True)
     rows = []
     for threads in args.threads:
         for sampler in args.sampler:
@@ -131,8 +161,8 @@ def main(argv=None) -> int:
             rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
             print(f"  {sampler}, {threads} thread(s): {rows[-1]['edit_s']:.2f} s", flush=True)
     frames10 = rows[0]["frames10"]
-    text = (f"Checkpoint {args.weights}; {FRAMES}-frame walk at {FPS:g} fps, one edit over the whole clip "
-            f"= {frames10} edited frames at 10 fps.\n\n" + table(rows, frames10))
+    text = (f"{reference}\n\nCheckpoint {args.weights}; {FRAMES}-frame walk at {FPS:g} fps, one edit over the "
+            f"whole clip = {frames10} edited frames at 10 fps.\n\n" + table(rows, frames10))
     print("\n" + text)
     if args.out:
         args.out.write_text(text)

@@ -8,8 +8,9 @@ coordinator's push and the clean context frames (REFERENCE §2-3):
     scheduler = DDIMScheduler()                  # same training schedule as DDPMScheduler
     scheduler.set_timesteps(10)
     x = torch.randn(B, W, 84, generator=g)
+    denoiser = GuidedDenoiser(model, source, progress, text, null, 3.0)
     for t in scheduler.timesteps:
-        out = guided_epsilon_or_x0(model, x, source, t, progress, text, null, 3.0)
+        out = denoiser(x, t)
         x = scheduler.step(out, t, x, generator=g)
         x[:, :2] = context                       # context frames stay clean
 

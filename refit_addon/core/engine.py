@@ -15,8 +15,9 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
-   ``model.guided_epsilon_or_x0``), and in the final 20 steps the body-part coordinator's
-   gradient pushes the sample away from "spatially composed" (lambda = 1).
+   ``model.GuidedDenoiser``), noise without a travel part (``model.pose_noise``), and in the
+   final 20 steps the body-part coordinator's gradient pushes the sample away from
+   "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic), then back to the input's frame rate; frames outside every range are the
    source, exactly; inside, the edit fades in and out over a few frames where a range meets
@@ -39,8 +40,7 @@ from .canonical import NormalizationStats, blender_to_model, canonicalize_segmen
 from .feet import ground_height, lock_feet
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
-from .model import (BodyPartCoordinator, DenoiserConfig, MotionDenoiser, guided_epsilon_or_x0, load_checkpoint,
-                    travel_part)
+from .model import BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
@@ -280,18 +280,14 @@ class Editor:
         """Generate frames a .. a+W-1 (model space) given clean context out10[a:a+context]."""
         c, scale = self.context, self.residual_scale
         _, src_n, ctx_res, ctx_tf = self._window_inputs(out10, source10, a)
-        x = torch.randn(src_n.shape, generator=generator)
+        x = pose_noise(src_n.shape, generator)   # where the body goes is not sampled (pose_noise)
         x[:, :c] = ctx_res
         text = text_emb[None]
-        null = torch.zeros_like(text)
+        denoiser = GuidedDenoiser(self.denoiser, src_n, progress, text, torch.zeros_like(text), guidance)
         ddpm = isinstance(sched, DDPMScheduler)
         for t in sched.timesteps:
-            out = guided_epsilon_or_x0(self.denoiser, x, src_n, t, progress, text, null, guidance)
-            if ddpm:   # where the body goes is not sampled: drawn per window, it adds up over a clip
-                noise = torch.randn(x.shape, generator=generator)
-                x = sched.step(out, t, x, noise=noise - travel_part(noise))
-            else:
-                x = sched.step(out, t, x)
+            out = denoiser(x, t)
+            x = sched.step(out, t, x, noise=pose_noise(x.shape, generator)) if ddpm else sched.step(out, t, x)
             if self.coordinator is not None and 0 < int(t) < COORDINATOR_STEPS and ddpm:
                 gradient = self._composed_gradient(x * scale + src_n, int(t)) * scale   # chain rule to x
                 x = x - COORDINATOR_SCALE * sched.variance(int(t)) * gradient

@@ -23,8 +23,9 @@ model is the same either way. Two departures from the release, both deliberate:
   in a pre-norm Transformer a large constant on the residual stream only shrinks every
   block's relative contribution at initialisation.
 
-Also here: classifier-free guidance in one batched forward, and a self-describing
-safetensors checkpoint (weights + config + normalisation + text-encoder id). No bpy.
+Also here: classifier-free guidance in one batched forward (``GuidedDenoiser``), and a
+self-describing safetensors checkpoint (weights + config + normalisation + text-encoder id).
+No bpy.
 """
 
 from __future__ import annotations
@@ -164,9 +165,18 @@ class MotionDenoiser(nn.Module):
         self, x_t: Tensor, source: Tensor, t: Tensor, progress: Tensor, text_emb: Tensor
     ) -> Tensor:
         # x_t, source: (B, W, 84); t: (B,) long; progress: (B,) in [0, 1); text_emb: (B, 384)
-        frames = self.motion_in(x_t) + self.source_in(source)  # (B, W, d), learned sum
-        cond = self.text_in(self.standardize_text(text_emb)) + self.progress_emb(progress) + self.step_emb(t)
-        h = self.backbone(cond, frames)  # (B, 1+W, d)
+        return self.denoise(x_t, t, self.condition(source, progress, text_emb))
+
+    def condition(self, source: Tensor, progress: Tensor, text_emb: Tensor) -> tuple[Tensor, Tensor]:
+        """What stays fixed over a window's sampling steps: the source frames' features
+        (B, W, d) and the text + progress part of the condition token (B, d)."""
+        return self.source_in(source), self.text_in(self.standardize_text(text_emb)) + self.progress_emb(progress)
+
+    def denoise(self, x_t: Tensor, t: Tensor, condition: tuple[Tensor, Tensor]) -> Tensor:
+        """One step's prediction given ``condition(source, progress, text_emb)``."""
+        source_frames, cond = condition
+        frames = self.motion_in(x_t) + source_frames  # (B, W, d), learned sum
+        h = self.backbone(cond + self.step_emb(t), frames)  # (B, 1+W, d)
         return self.out(h[:, 1:])  # (B, W, 84), condition token dropped
 
     def standardize_text(self, text_emb: Tensor) -> Tensor:
@@ -219,42 +229,50 @@ def travel_part(x: Tensor) -> Tensor:
     return travel.flatten(-2)
 
 
-def guided_epsilon_or_x0(
-    model: MotionDenoiser,
-    x_t: Tensor,
-    source: Tensor,
-    t: Tensor | int,
-    progress: Tensor | float,
-    text_emb: Tensor,
-    null_emb: Tensor,
-    guidance: float,
-) -> Tensor:
-    """Classifier-free guidance (Ho & Salimans 2022): u + w (c - u), in ONE batched forward.
+def pose_noise(shape: tuple[int, ...], generator: torch.Generator | None = None) -> Tensor:
+    """Standard normal noise of ``shape`` (..., W, 84) with its travel part removed.
+
+    Samplers draw the pose, not where the body goes: a travel drawn for each window (in the
+    starting noise or a DDPM step's) adds up over a clip's windows like a random walk, and the
+    body ends metres off the path the source and the instruction give."""
+    noise = torch.randn(shape, generator=generator)
+    return noise - travel_part(noise)
+
+
+class GuidedDenoiser:
+    """Classifier-free guidance (Ho & Salimans 2022) for one window: u + w (c - u), in ONE
+    batched forward per step.
 
     Only the text differs between the branches (null text = zeros, as in training's 10%
     text dropout); source motion and progress condition both (REFERENCE §3). w = 0 gives the
-    unconditional output, w = 1 the conditional one, the paper uses w = 3. t and progress
-    may be scalars for the whole batch. Returns whatever the model predicts (x0 or epsilon).
+    unconditional output, w = 1 the conditional one, the paper uses w = 3. progress may be a
+    scalar for the whole batch. A call returns whatever the model predicts (x0 or epsilon).
+    The two branches' conditions are computed here, once per window, not at every step
+    (``MotionDenoiser.condition``).
 
     Where the body goes is not extrapolated: the travel part of (c - u) (``travel_part``) is
     guided at min(w, 1). Extrapolating it 3x turned "walk like an old man" (40% shorter steps
     in the training pairs) into walking backwards.
     """
-    B = x_t.shape[0]
-    t = _per_sample(t, B, torch.long, x_t.device)  # (B,)
-    progress = _per_sample(progress, B, x_t.dtype, x_t.device)  # (B,)
-    null_emb = null_emb.to(text_emb).expand(B, -1) if null_emb.dim() == 1 else null_emb  # (B, 384)
-    out = model(
-        torch.cat([x_t, x_t]),
-        torch.cat([source, source]),
-        torch.cat([t, t]),
-        torch.cat([progress, progress]),
-        torch.cat([text_emb, null_emb]),
-    )  # (2B, W, 84)
-    cond, uncond = out.chunk(2)  # (B, W, 84) each
-    change = cond - uncond
-    travel = travel_part(change)
-    return uncond + guidance * (change - travel) + min(guidance, 1.0) * travel
+
+    def __init__(self, model: MotionDenoiser, source: Tensor, progress: Tensor | float, text_emb: Tensor,
+                 null_emb: Tensor, guidance: float):
+        B = source.shape[0]
+        progress = _per_sample(progress, B, source.dtype, source.device)  # (B,)
+        null_emb = null_emb.to(text_emb).expand(B, -1) if null_emb.dim() == 1 else null_emb  # (B, 384)
+        self.model = model
+        self.guidance = guidance
+        self.condition = model.condition(torch.cat([source, source]), torch.cat([progress, progress]),
+                                         torch.cat([text_emb, null_emb]))
+
+    def __call__(self, x_t: Tensor, t: Tensor | int) -> Tensor:
+        B = x_t.shape[0]
+        t = _per_sample(t, B, torch.long, x_t.device)  # (B,)
+        out = self.model.denoise(torch.cat([x_t, x_t]), torch.cat([t, t]), self.condition)  # (2B, W, 84)
+        cond, uncond = out.chunk(2)  # (B, W, 84) each
+        change = cond - uncond
+        travel = travel_part(change)
+        return uncond + self.guidance * (change - travel) + min(self.guidance, 1.0) * travel
 
 
 def _per_sample(value: Tensor | float | int, B: int, dtype: torch.dtype, device) -> Tensor:

@@ -4,9 +4,10 @@ MDM-style body-part editing: during sampling, the joints outside the edit mask a
 by the source, noised to the current step's level, after every step, so only the masked
 joints are generated; in the final ``release_steps`` noise levels (20 in the paper) the
 constraint is lifted and the whole body may adapt. The network, windows, context frames,
-canonicalization and classifier-free guidance are the editor's own (``InpaintingEditor``
-reuses ``Editor.edit`` and overrides only the per-window sampling loop); there is no
-body-part coordinator: the baseline is the network with masking alone.
+canonicalization, classifier-free guidance and noise without travel (``pose_noise``) are the
+editor's own (``InpaintingEditor`` reuses ``Editor.edit`` and overrides only the per-window
+sampling loop); there is no body-part coordinator: the baseline is the network with masking
+alone.
 
 In the residual space the network works in, "the source" is residual 0 when the window is
 placed where the source is (the first window of a run, whose context is the source). Later
@@ -20,8 +21,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..core.diffusion import DDPMScheduler
 from ..core.engine import Editor
-from ..core.model import guided_epsilon_or_x0
+from ..core.model import GuidedDenoiser, pose_noise
 
 RELEASE_STEPS = 20   # appendix C.2: the constraint is released in the final 20 diffusion steps
 
@@ -41,14 +43,15 @@ class InpaintingEditor(Editor):
         known = (self._normalized(ctx_tf.apply(src)) - src_n) / self.residual_scale   # the source, where this window goes
 
         steps = sched.timesteps.tolist()
-        x = torch.randn(src_n.shape, generator=generator)
+        ddpm = isinstance(sched, DDPMScheduler)
+        x = pose_noise(src_n.shape, generator)
         x[..., held] = sched.add_noise(known, x, steps[0])[..., held]
         x[:, :c] = ctx_res
         text = text_emb[None]
-        null = torch.zeros_like(text)
+        denoiser = GuidedDenoiser(self.denoiser, src_n, progress, text, torch.zeros_like(text), guidance)
         for t, prev in zip(steps, steps[1:] + [-1]):
-            out = guided_epsilon_or_x0(self.denoiser, x, src_n, t, progress, text, null, guidance)
-            x = sched.step(out, t, x, generator=generator)
+            out = denoiser(x, t)
+            x = sched.step(out, t, x, noise=pose_noise(x.shape, generator)) if ddpm else sched.step(out, t, x)
             if t >= self.release_steps:        # x is now at noise level prev (-1: clean)
                 noise = torch.randn(x.shape, generator=generator)
                 x[..., held] = sched.add_noise(known, noise, prev)[..., held]
