@@ -125,6 +125,16 @@ def test_score_of_the_unchanged_source(walk10):
     assert out["edit_cm"] == pytest.approx(10.0 / arm.sum(), rel=1e-5)   # one of the arm's joints is 10 cm off
     assert out["E2S"]["R@1"] == 100.0 and np.isnan(out["success"])
     assert out["pose_cm"] == pytest.approx(out["edit_cm"], rel=1e-5)   # the pelvis is where it was
+    assert out["edit_cm_each"] == pytest.approx([10.0 / arm.sum()] * 3, rel=1e-5)
+
+
+def test_paired_difference_sees_a_small_gain_that_the_spread_of_means_hides():
+    source = np.array([4.0, 118.0, 30.0, 9.0])         # triplets' errors far apart, as in style
+    edited = source - [1.0, 1.2, 0.8, 1.0]
+    mean, se = metrics.paired_difference(edited, source)
+    assert mean == pytest.approx(-1.0)
+    assert se == pytest.approx(np.std([1.0, 1.2, 0.8, 1.0], ddof=1) / 2)
+    assert abs(mean) > 5 * se and abs(mean) < 0.05 * source.std()
 
 
 def test_pose_error_leaves_out_where_the_body_goes(walk10):

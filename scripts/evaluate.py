@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 from refit_addon.core.engine import EDITOR_PATH, MODEL_FPS, SAMPLERS, Editor  # noqa: E402
 from refit_addon.training.evaluation import evaluation_triplets  # noqa: E402
 from refit_addon.training.inpainting import inpaint  # noqa: E402
-from refit_addon.training.metrics import edit_range, score  # noqa: E402
+from refit_addon.training.metrics import edit_range, paired_difference, score  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.retrieval import ENCODER_PATH, MotionEmbedder  # noqa: E402
 
@@ -52,10 +52,12 @@ COLUMNS = [  # (header, key path into metrics.score's dict, format, scale)
 ]
 
 
+SOURCE = "Source unchanged"
+
+
 def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, guidance: float) -> dict:
     """Method name -> fn(triplet, edits, seed) -> edited (T, 28, 3) at 10 fps."""
-    rows = {"Target (real data)": lambda t, edits, seed: t.target,
-            "Source unchanged": lambda t, edits, seed: t.source}
+    rows = {"Target (real data)": lambda t, edits, seed: t.target, SOURCE: lambda t, edits, seed: t.source}
     if inpaint_sampler:
         rows[f"Inpainting ({inpaint_sampler})"] = lambda t, edits, seed: inpaint(
             editor, t.source, MODEL_FPS, edits, t.mask, seed=seed, sampler=inpaint_sampler, guidance=guidance)
@@ -83,6 +85,17 @@ def _cell(result: dict, path: tuple, fmt: str, scale: float) -> str:
     return fmt.format(result * scale) if np.isfinite(result) else "—"
 
 
+def _differences(results: dict, task: str) -> str:
+    """One line: each edited row's Edit cm minus the baselines', per triplet, mean ± s.e."""
+    each = {m: per_task[task]["edit_cm_each"] for m, per_task in results.items()}
+    inpainting = [m for m in each if m.startswith("Inpainting")]
+    refit = [m for m in each if m.startswith("ReFit")]
+    pairs = [(m, SOURCE) for m in inpainting + refit] + [(m, b) for m in refit for b in inpainting]
+    cells = [f"{m} − {b}: {mean:+.2f} ± {se:.2f}" for m, b in pairs
+             for mean, se in [paired_difference(each[m], each[b])]]
+    return "Edit cm difference per triplet (mean ± standard error): " + ("; ".join(cells) if cells else "—") + "."
+
+
 def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str:
     lines = []
     for task, title in TASKS.items():
@@ -94,7 +107,7 @@ def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str
                   "|---|" + "---:|" * len(COLUMNS)]
         for method, per_task in results.items():
             lines.append(f"| {method} | " + " | ".join(_cell(per_task[task], *c[1:]) for c in COLUMNS) + " |")
-        lines.append("")
+        lines += ["", _differences(results, task), ""]
     kinds = sorted({k for per_task in results.values() for k in per_task.get("fine", {}).get("success_by_kind", {})})
     if kinds:
         lines += ["### Fine-grained success rate by adjustment kind (%)", "",

@@ -127,6 +127,16 @@ def diversity(embeddings: np.ndarray) -> float:
     return float(d.sum() / max(n * (n - 1), 1))
 
 
+def paired_difference(a, b) -> tuple[float, float]:
+    """Mean and standard error over triplets of a - b, two methods' per-triplet errors on the
+    same triplets. A task's mean error is ruled by a few long walks (a style triplet's Edit
+    ran from 4 to 118 cm), so two methods' means differ by less than either varies; the
+    per-triplet difference says whether one is really closer."""
+    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
+    se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else np.nan
+    return float(d.mean()), float(se)
+
+
 def edit_range(triplet: Triplet) -> tuple[int, int]:
     """First and last frame the editor is asked to change: where the target leaves the source
     (and the adjustment's measured frames); the whole clip when nothing differs (keep)."""
@@ -171,6 +181,7 @@ def score(triplets: list[Triplet], edited: list[np.ndarray], embeddings: dict[st
         values = values[np.isfinite(values)]
         out[key] = float(values.mean() * (100 if key == "success" else 1)) if len(values) else float("nan")
     out["success_by_kind"] = {k: float(np.mean(v) * 100) for k, v in sorted(kinds.items())}
+    out["edit_cm_each"] = [float(v) for v in rows["edit_cm"]]
     e, s, g = embeddings["edited"], embeddings["source"], embeddings["target"]
     out["fid"] = frechet_distance(e, g)
     out["diversity"] = diversity(e)
