@@ -142,6 +142,18 @@ def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk)
     assert moved[1] / moved[0] == pytest.approx(3.0, rel=0.05)
 
 
+def test_the_last_window_holds_only_the_clips_own_frames(editor):
+    """34 frames at 10 fps: windows at 0, 14 and 28; the last one is 6 frames long instead of 16
+    with the final source frame repeated 10 times (a body standing still the network never saw)."""
+    widths = []
+    hook = editor.denoiser.source_in.register_forward_hook(lambda m, args, out: widths.append(args[0].shape[1]))
+    try:
+        editor.edit(walk_keypoints(102, fps=30.0), 30.0, [(0, 101, "lean forward")], sampler="ddim")
+    finally:
+        hook.remove()
+    assert widths == [16, 16, 6]
+
+
 def test_the_change_filter_keeps_slow_motion_and_removes_frame_noise():
     """The edit's change is smoothed before it is applied: a quadratic trend (a raised arm
     easing in) passes exactly, frame-to-frame alternation (sampling noise) is cut by 4x+."""

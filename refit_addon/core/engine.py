@@ -9,7 +9,8 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    so a time-variant edit switches instruction at the exact frame (fading in over the
    last few frames before it, generated with both instructions). Each window is 16
    frames: 2 clean context frames (the last frames already produced, or the source just
-   before the range) + 14 new. The source window is canonicalized by its own first frame,
+   before the range) + 14 new; a window that would run past the clip's last frame stops
+   there (fewer new frames) rather than see a source standing still. The source window is canonicalized by its own first frame,
    the context by its own (first context frame); the network predicts the edited window as
    a residual over the source in normalized canonical space, divided by a per-axis scale
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
@@ -260,6 +261,7 @@ class Editor:
         form (1, W, 84), the context's residual in the network's units (1, C, 84), and the
         context's canonical transform, which places the generated window."""
         w, c = self.window, self.context
+        w = min(w, max(len(source10) - a, c + 1))   # the clip's last window stops at its last frame
         src = _padded(source10, a, w)
         src_canon, _ = canonicalize_segment(src)
         ctx_canon, ctx_tf = canonicalize_segment(out10[a:a + c])
