@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="FIRST:LAST:TEXT", help="an instruction over frames FIRST..LAST (repeatable)")
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="folder for the .blend and the .png")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--sampler", choices=("ddpm", "ddim"), help="ddpm: quality (default), ddim: fast")
+    p.add_argument("--sampler", choices=("ddpm", "ddim"), help="ddpm: 100 steps (default), ddim: 10 steps, about 10x faster")
     p.add_argument("--weights", type=Path, help="editing model to use instead of the shipped one")
     return p
 

@@ -9,8 +9,9 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 from bpy.types import PropertyGroup
 
 SAMPLERS = (
-    ('ddpm', "Quality", "Full diffusion sampling (DDPM): best results, slower"),
-    ('ddim', "Fast", "Fewer denoising steps (DDIM): quicker previews"),
+    ('ddpm', "Full", "All 100 diffusion steps per window (DDPM), as in the paper: about 10x slower than Fast"),
+    ('ddim', "Fast", "10 denoising steps per window (DDIM): about 10x faster, and on the bundled model as "
+                     "close to held-out targets as Full"),
 )
 
 
