@@ -282,7 +282,7 @@ class Editor:
         """Generate frames a .. a+W-1 (model space) given clean context out10[a:a+context]."""
         c, scale = self.context, self.residual_scale
         _, src_n, ctx_res, ctx_tf = self._window_inputs(out10, source10, a)
-        x = pose_noise(src_n.shape, generator)   # where the body goes is not sampled (pose_noise)
+        x = pose_noise(src_n.shape, generator)   # no travel drawn: see pose_noise
         x[:, :c] = ctx_res
         text = text_emb[None]
         denoiser = GuidedDenoiser(self.denoiser, src_n, progress, text, torch.zeros_like(text), guidance)
