@@ -223,10 +223,13 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
     ``initial`` (T, J, 3, 3): world deltas of a known nearby pose (the source motion, when
     re-fitting an edit); each frame starts from it or from the initializer, whichever is closer.
 
-    Frames still off by more than ``retry_cm`` after the batch fit (an initializer guess in the
-    wrong basin, e.g. a ballet kick unlike any training pose) are fitted again with twice the
-    steps, from where they are and from the nearest good frame's solution; the best is kept.
-    ``retry_cm=None`` turns that off (the plain batch fit).
+    Frames still off by more than ``retry_cm`` after the batch fit, and by more than twice the
+    clip's median frame (an initializer guess in the wrong basin, e.g. a ballet kick unlike any
+    training pose), are fitted again with twice the steps, from where they are and from the
+    nearest good frame's solution; the best is kept. Where most frames are off, the targets are
+    out of the rig's reach (an edit that stretched a limb), not in a wrong basin: retrying them
+    all took a 300-frame edited walk from 1.7 to 12.3 s for 2.28 -> 2.17 cm. ``retry_cm=None``
+    turns retries off (the plain batch fit).
     """
     start = time.perf_counter()
     target = torch.as_tensor(np.asarray(targets), dtype=torch.float32)
@@ -247,8 +250,9 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
     deltas, root, error = _refine(rig, target, base, target[:, 0], steps, lr, smoothness)
     for _ in range(2 if retry_cm else 0):
         worst = error.max(dim=1).values
-        bad = torch.nonzero(worst > retry_cm / 100).flatten()
-        good = torch.nonzero(worst <= retry_cm / 100).flatten()
+        limit = max(retry_cm / 100, 2 * float(worst.median()))
+        bad = torch.nonzero(worst > limit).flatten()
+        good = torch.nonzero(worst <= limit).flatten()
         if len(bad) == 0:
             break
         inits = [deltas[bad]]
