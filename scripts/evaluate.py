@@ -91,8 +91,10 @@ def _differences(results: dict, task: str) -> str:
     inpainting = [m for m in each if m.startswith("Inpainting")]
     refit = [m for m in each if m.startswith("ReFit")]
     pairs = [(m, SOURCE) for m in inpainting + refit] + [(m, b) for m in refit for b in inpainting]
-    cells = [f"{m} − {b}: {mean:+.2f} ± {se:.2f}" for m, b in pairs
-             for mean, se in [paired_difference(each[m], each[b])]]
+    cells = []
+    for m, b in pairs:
+        mean, se = paired_difference(each[m], each[b])
+        cells.append(f"{m} − {b}: {mean:+.2f} ± {se:.2f}")
     return "Edit cm difference per triplet (mean ± standard error): " + ("; ".join(cells) if cells else "—") + "."
 
 
