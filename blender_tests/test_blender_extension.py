@@ -72,7 +72,7 @@ _WITHOUT_TORCH = textwrap.dedent("""
         # The path finder, blind to the engine packages: as if they were not installed.
         @classmethod
         def find_spec(cls, name, path=None, target=None):
-            if name.split(".")[0] in ("torch", "safetensors", "sentence_transformers"):
+            if name.split(".")[0] in ("torch", "safetensors", "tokenizers"):
                 return None
             return importlib.machinery.PathFinder.find_spec(name, path, target)
 

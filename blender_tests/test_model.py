@@ -458,6 +458,23 @@ def test_text_vectors_are_unit_float32_and_cached(encoder):
     assert np.linalg.norm(encoder.encode(["raise the right hand"])[0]) > 0.99
 
 
+def test_text_vectors_are_sentence_transformers_own(encoder):
+    """The plain-torch MiniLM (core/minilm.py) against the library it stands in for, on a
+    batch of mixed lengths (padding), capitals and accents, and a text past the token limit."""
+    import os
+
+    os.environ["HF_HUB_OFFLINE"] = "1"
+    from sentence_transformers import SentenceTransformer
+
+    from refit_addon.core.text import _bundled_model_path
+
+    texts = ["raise the right hand higher", "Walk like an OLD man, slowly", "x",
+             "tourne la tête à gauche — très vite!", "kick " * 300]
+    reference = SentenceTransformer(str(_bundled_model_path()), device="cpu", local_files_only=True)
+    expected = reference.encode(texts, normalize_embeddings=True, convert_to_numpy=True)
+    np.testing.assert_allclose(encoder.encode(texts), expected, atol=2e-6)
+
+
 def test_text_is_the_same_from_a_fresh_encoder(encoder):
     fresh = TextEncoder()
     text = ["kick with the left leg", "wave with both arms"]
@@ -494,7 +511,7 @@ def test_text_disk_cache_survives_a_new_encoder(tmp_path, encoder):
 # ---------------------------------------------------------------------------- layering
 
 
-@pytest.mark.parametrize("module", ["text.py", "diffusion.py", "model.py"])
+@pytest.mark.parametrize("module", ["text.py", "minilm.py", "diffusion.py", "model.py"])
 def test_core_modules_never_import_blender(module):
     tree = ast.parse((CORE / module).read_text())
     imported = set()
