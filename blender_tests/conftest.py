@@ -184,15 +184,21 @@ class StandInEngine:
     def default_editor(self, path=None):
         return self
 
-    def edit(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True, progress=None):
+    def edit(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
+             keep_other_parts=True, progress=None):
         if progress is not None:
             progress(0.5)
         return self.edit_keypoints(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
-                                   foot_lock=foot_lock)
+                                   foot_lock=foot_lock, keep_other_parts=keep_other_parts)
 
-    def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True):
+    def moved_parts(self, text):
+        return "the right arm"      # what this stand-in moves, whatever the text
+
+    def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
+                       keep_other_parts=True):
         self.calls.append(dict(shape=joints.shape, dtype=joints.dtype, fps=fps, edits=list(edits),
-                               seed=seed, sampler=sampler, guidance=guidance, foot_lock=foot_lock))
+                               seed=seed, sampler=sampler, guidance=guidance, foot_lock=foot_lock,
+                               keep_other_parts=keep_other_parts))
         out = joints.copy()
         c, s = np.cos(self.angle), np.sin(self.angle)
         turn = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)  # the right arm (-X) goes up

@@ -60,12 +60,15 @@ def test_edits_change_only_their_frames(refit, walking_rig, stand_in_engine):
     source = obj.animation_data.action
     slot = refit.compat.slot_identifier(obj)
     edits = [(30, 44, "raise the right arm"), (8, 20, "raise the right arm more")]
-    result = refit.api.edit_action(obj, edits, seed=7, sampler="ddim", guidance=2.5, foot_lock=False)
+    result = refit.api.edit_action(obj, edits, seed=7, sampler="ddim", guidance=2.5, foot_lock=False,
+                                   keep_other_parts=False)
     (call,) = stand_in_engine.calls
     assert call["shape"] == (48, 28, 3) and call["dtype"] == np.float32
     assert call["edits"] == [(7, 19, "raise the right arm more"), (29, 43, "raise the right arm")]
-    assert (call["seed"], call["sampler"], call["guidance"], call["foot_lock"]) == (7, "ddim", 2.5, False)
+    assert (call["seed"], call["sampler"], call["guidance"], call["foot_lock"], call["keep_other_parts"]) == \
+        (7, "ddim", 2.5, False, False)
     assert [(e.first, e.last) for e in result.edits] == [(8, 20), (30, 44)]
+    assert result.notes == ()      # keep_other_parts=False: nothing was held
 
     inside = lambda f: (8 <= f) & (f <= 20) | (30 <= f) & (f <= 44)  # noqa: E731
     src, new = fcurve_table(refit, source, slot), fcurve_table(refit, result.action, slot)
@@ -90,6 +93,13 @@ def test_edits_change_only_their_frames(refit, walking_rig, stand_in_engine):
     assert err_cm.mean() < 2.5, err_cm.mean(0)
     wrist = stand_in_engine.kp.KEYPOINT_INDEX["right_wrist"]
     assert (got[frames, wrist, 2] - world_keypoints(refit, obj, source)[frames, wrist, 2]).mean() > 0.1
+
+
+def test_the_result_says_which_parts_an_instruction_moved(refit, walking_rig, stand_in_engine):
+    result = refit.api.edit_action(walking_rig, [(10, 20, "raise the right arm"), (30, 40, "raise the right arm")],
+                                   sampler="ddim")
+    assert stand_in_engine.calls[0]["keep_other_parts"] is True     # the default
+    assert result.notes == ("'raise the right arm' moved the right arm; the rest kept its pose (Keep Other Parts)",)
 
 
 def test_sparse_keys_outside_edits_stay(refit, stand_in_engine):

@@ -76,3 +76,18 @@ def test_bvh_in_bvh_out(refit, bandai_bvh, tmp_path):
     assert joints(text) == joints(original)
     frames = lambda t: next(ln for ln in t.splitlines() if ln.startswith("Frames:")).split()[1]  # noqa: E731
     assert frames(text) == frames(original)
+
+
+def test_engine_switches_reach_the_job(monkeypatch):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("refit_batch", BATCH)
+    batch = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "refit_batch", batch)   # dataclasses look their module up
+    spec.loader.exec_module(batch)
+    parser = batch.build_parser()
+    (default,) = batch.jobs_from(parser.parse_args(["scene.blend", "--edit", "0:10:raise the right arm"]))
+    (off,) = batch.jobs_from(parser.parse_args(["scene.blend", "--edit", "0:10:raise the right arm",
+                                                "--no-keep-other-parts", "--no-foot-lock"]))
+    assert (default.keep_other_parts, default.foot_lock) == (True, True)
+    assert (off.keep_other_parts, off.foot_lock) == (False, False)

@@ -37,10 +37,12 @@ def test_edit_history_compare_refine_delete(refit, walking_rig, stand_in_engine)
     source = obj.animation_data.action
     _add_edit(obj, 10, 20, "raise the right arm")
     _add_edit(obj, 25, 30, "disabled edit", enabled=False)
-    assert bpy.ops.refit.edit_motion(seed=3, guidance=2.0, sampler='ddim', foot_lock=False) == {'FINISHED'}
+    assert bpy.ops.refit.edit_motion(seed=3, guidance=2.0, sampler='ddim', foot_lock=False,
+                                     keep_other_parts=False) == {'FINISHED'}
     (call,) = stand_in_engine.calls
     assert call["edits"] == [(9, 19, "raise the right arm")]
-    assert (call["seed"], call["guidance"], call["sampler"], call["foot_lock"]) == (3, 2.0, "ddim", False)
+    assert (call["seed"], call["guidance"], call["sampler"], call["foot_lock"], call["keep_other_parts"]) == \
+        (3, 2.0, "ddim", False, False)
     settings = obj.refit
     assert len(settings.history) == 1
     first = settings.history[0]
@@ -249,7 +251,7 @@ class _ModalHarness:
         self.op.reports = []
         self.op.report = lambda kind, msg: self.op.reports.append((set(kind), msg))
         self.op.armature = ""
-        for name in ("seed", "guidance", "sampler", "foot_lock", "refit_only"):
+        for name in ("seed", "guidance", "sampler", "foot_lock", "keep_other_parts", "refit_only"):
             setattr(self.op, name, props[name].default)
         wm = bpy.context.window_manager
         self.removed = []

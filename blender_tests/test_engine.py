@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from refit_addon.core import keypoints as kp
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.feet import FEET, ground_height, lock_feet
@@ -40,6 +41,22 @@ def test_frames_outside_the_ranges_are_the_source(editor, walk):
     np.testing.assert_array_equal(out[:20], walk[:20])
     np.testing.assert_array_equal(out[71:], walk[71:])
     assert np.abs(out[30:60] - walk[30:60]).max() > 1e-4  # the (random) model changed something
+
+
+def test_the_parts_an_instruction_does_not_name_keep_the_source(editor, walk):
+    """The (random) network moves every joint; with keep_other_parts only the named arm moves."""
+    right_arm = kp.part_mask("right_arm") > 0
+    edits = [(0, 89, "raise the right arm")]      # a training instruction: certain what it names
+    held = editor.edit(walk, 30.0, edits, sampler="ddim", foot_lock=False)
+    free = editor.edit(walk, 30.0, edits, sampler="ddim", foot_lock=False, keep_other_parts=False)
+    assert np.abs(free[:, ~right_arm] - walk[:, ~right_arm]).max() > 1e-3
+    np.testing.assert_allclose(held[:, ~right_arm], walk[:, ~right_arm], atol=1e-5)
+    assert np.abs(held[:, right_arm] - walk[:, right_arm]).max() > 1e-3
+
+
+def test_the_editor_says_which_parts_an_instruction_moves(editor):
+    assert editor.moved_parts("raise the right arm") == "the right arm"
+    assert editor.moved_parts("walk like an old man") == "the whole body"
 
 
 def test_same_seed_same_result_and_seeds_differ(editor, walk):
@@ -136,7 +153,8 @@ def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk)
         path = tmp_path / f"constant_{scale}.safetensors"
         save_editor(path, denoiser, None, stats, SchedulerConfig(), window=16, context=2,
                     residual_scale=(scale, scale, scale), fp16=False)
-        out = Editor(path).edit(walk, 30.0, [(0, 89, "lean forward")], sampler="ddim", foot_lock=False)
+        out = Editor(path).edit(walk, 30.0, [(0, 89, "lean forward")], sampler="ddim", foot_lock=False,
+                                keep_other_parts=False)
         moved.append(np.abs(out[10:40] - walk[10:40]).mean())   # 10 fps frames 3-13: window 1
     assert moved[0] > 1e-4
     assert moved[1] / moved[0] == pytest.approx(3.0, rel=0.05)

@@ -66,6 +66,7 @@ class EditResult:
     frame_range: tuple[int, int]
     timings: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()   # things the user should look at (an edit ending off the path)
+    notes: tuple[str, ...] = ()      # what the edit did, for the record (the parts an instruction moved)
 
 
 class Cancelled(Exception):
@@ -167,6 +168,16 @@ def _editor(engine, weights=None):
         raise MissingDependencyError(f"the editing engine is not installed/trained: {err}") from err
 
 
+def _part_notes(editor, edits) -> tuple[str, ...]:
+    """For each instruction that names only some parts: which, and that the rest was kept."""
+    notes = []
+    for text in dict.fromkeys(e.text for e in edits):
+        parts = editor.moved_parts(text)
+        if parts != "the whole body":
+            notes.append(f"'{text}' moved {parts}; the rest kept its pose (Keep Other Parts)")
+    return tuple(notes)
+
+
 def _path_warnings(source, edited, fps, spans, first_frame) -> tuple[str, ...]:
     from .core.engine import BLEND_SECONDS, path_gaps
 
@@ -195,6 +206,7 @@ class EditJob:
         self.slot_id = slot_id
         self.timings = timings
         self.warnings: tuple[str, ...] = ()
+        self.notes: tuple[str, ...] = ()
         self.progress = (0.0, "Ready")
         self._cancel = threading.Event()
         self._solved = None
@@ -244,6 +256,8 @@ class EditJob:
                 raise RuntimeError(f"the engine returned keypoints of shape {targets.shape}, "
                                    f"expected {self.keypoints.shape}")
             self.warnings = _path_warnings(self.keypoints * self.unit_scale, edited, self.fps, spans, f0)
+            if self.engine_options.get("keep_other_parts", True):
+                self.notes = _part_notes(editor, self.edits)
             self.timings["engine_s"] = time.perf_counter() - start
         self._step(0.6, "Fitting the rig")
         start = time.perf_counter()
@@ -299,12 +313,14 @@ class EditJob:
         })
         self.timings["write_s"] = time.perf_counter() - start
         span = (int(self.frames[0]), int(self.frames[-1]))
-        return EditResult(action, source, mean_cm, max_cm, self.edits, span, dict(self.timings), self.warnings)
+        return EditResult(action, source, mean_cm, max_cm, self.edits, span, dict(self.timings), self.warnings,
+                          self.notes)
 
 
 def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
                  sampler: str | None = None, guidance: float | None = None, foot_lock: bool = True,
-                 frame_range: tuple[int, int] | None = None, action=None, scene=None, weights=None) -> EditJob:
+                 keep_other_parts: bool = True, frame_range: tuple[int, int] | None = None, action=None,
+                 scene=None, weights=None) -> EditJob:
     """Validate an edit request and read the armature (main thread). See ``edit_action``."""
     action = _source_action(obj, action)
     span = action_frame_range(action)
@@ -345,6 +361,7 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
     if guidance is not None:
         options["guidance"] = float(guidance)
     options["foot_lock"] = bool(foot_lock)
+    options["keep_other_parts"] = bool(keep_other_parts)
     fps = scene.render.fps / scene.render.fps_base
     anim = obj.animation_data
     slot_id = compat.slot_identifier(obj) if anim is not None and anim.action == action else None
@@ -357,7 +374,8 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
 
 def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
                 sampler: str | None = None, guidance: float | None = None, foot_lock: bool = True,
-                frame_range: tuple[int, int] | None = None, action=None, weights=None) -> EditResult:
+                keep_other_parts: bool = True, frame_range: tuple[int, int] | None = None, action=None,
+                weights=None) -> EditResult:
     """Edit ``obj``'s action (or ``action``) and assign the result, a new action ``<source>.refit``.
 
     edits: (first_frame, last_frame, text) in scene frames, inclusive, not overlapping; an
@@ -365,6 +383,8 @@ def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[s
     seed, sampler ("ddpm" quality / "ddim" fast), guidance: passed to the editing engine
         (None: the engine's defaults).
     foot_lock: hold planted feet still where the edit would slide them (core/feet.py).
+    keep_other_parts: the body parts an instruction does not name keep the source's pose
+        ("raise the right hand" leaves the legs and the left arm exactly as they were; core/parts.py).
     bone_map: keypoint name -> bone name, replacing the auto-detected rig map.
     frame_range: (first, last) scene frames to work on (default: the action's range).
     weights: an editing model file (scripts/train.py's output) instead of the shipped one.
@@ -373,6 +393,7 @@ def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[s
     either way the scene is left as it was.
     """
     job = prepare_edit(obj, edits, seed=seed, bone_map=bone_map, sampler=sampler, guidance=guidance,
-                       foot_lock=foot_lock, frame_range=frame_range, action=action, weights=weights)
+                       foot_lock=foot_lock, keep_other_parts=keep_other_parts, frame_range=frame_range,
+                       action=action, weights=weights)
     job.solve()
     return job.finish()

@@ -55,15 +55,18 @@ COLUMNS = [  # (header, key path into metrics.score's dict, format, scale)
 SOURCE = "Source unchanged"
 
 
-def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, guidance: float) -> dict:
+def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, guidance: float,
+            parts_free: bool = False) -> dict:
     """Method name -> fn(triplet, edits, seed) -> edited (T, 28, 3) at 10 fps."""
     rows = {"Target (real data)": lambda t, edits, seed: t.target, SOURCE: lambda t, edits, seed: t.source}
     if inpaint_sampler:
         rows[f"Inpainting ({inpaint_sampler})"] = lambda t, edits, seed: inpaint(
             editor, t.source, MODEL_FPS, edits, t.mask, seed=seed, sampler=inpaint_sampler, guidance=guidance)
     for s in samplers:
-        rows[f"ReFit ({s})"] = lambda t, edits, seed, s=s: editor.edit(t.source, MODEL_FPS, edits, seed=seed,
-                                                                       sampler=s, guidance=guidance)
+        for hold in (True, False) if parts_free else (True,):
+            name = f"ReFit ({s})" if hold else f"ReFit ({s}, parts free)"
+            rows[name] = lambda t, edits, seed, s=s, hold=hold: editor.edit(
+                t.source, MODEL_FPS, edits, seed=seed, sampler=s, guidance=guidance, keep_other_parts=hold)
     return rows
 
 
@@ -85,17 +88,24 @@ def _cell(result: dict, path: tuple, fmt: str, scale: float) -> str:
     return fmt.format(result * scale) if np.isfinite(result) else "—"
 
 
-def _differences(results: dict, task: str) -> str:
-    """One line: each edited row's Edit cm minus the baselines', per triplet, mean ± s.e."""
-    each = {m: per_task[task]["edit_cm_each"] for m, per_task in results.items()}
+def _differences(results: dict, task: str, measure: str = "edit") -> str:
+    """One line: each edited row's Edit (or Keep) cm minus the baselines' and, for a
+    "parts free" row, minus its held row, per triplet, mean ± s.e.; "" when Keep does not
+    apply (every joint may move)."""
+    each = {m: per_task[task][f"{measure}_cm_each"] for m, per_task in results.items()}
     inpainting = [m for m in each if m.startswith("Inpainting")]
     refit = [m for m in each if m.startswith("ReFit")]
     pairs = [(m, SOURCE) for m in inpainting + refit] + [(m, b) for m in refit for b in inpainting]
+    pairs += [(m, m.replace(", parts free", "")) for m in refit if m.endswith("parts free)")]
     cells = []
     for m, b in pairs:
         mean, se = paired_difference(each[m], each[b])
-        cells.append(f"{m} − {b}: {mean:+.2f} ± {se:.2f}")
-    return "Edit cm difference per triplet (mean ± standard error): " + ("; ".join(cells) if cells else "—") + "."
+        if np.isfinite(mean):
+            cells.append(f"{m} − {b}: {mean:+.2f} ± {se:.2f}")
+    if measure == "keep" and not cells:
+        return ""
+    return (f"{measure.capitalize()} cm difference per triplet (mean ± standard error): "
+            + ("; ".join(cells) if cells else "—") + ".")
 
 
 def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str:
@@ -110,6 +120,8 @@ def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str
         for method, per_task in results.items():
             lines.append(f"| {method} | " + " | ".join(_cell(per_task[task], *c[1:]) for c in COLUMNS) + " |")
         lines += ["", _differences(results, task), ""]
+        keep = _differences(results, task, "keep")
+        lines += [keep, ""] if keep else []
     kinds = sorted({k for per_task in results.values() for k in per_task.get("fine", {}).get("success_by_kind", {})})
     if kinds:
         lines += ["### Fine-grained success rate by adjustment kind (%)", "",
@@ -136,6 +148,8 @@ def main(argv=None) -> int:
                     help="ReFit rows (ddpm: 100 steps per window, the slow one)")
     ap.add_argument("--inpaint-sampler", default="ddim", choices=[*SAMPLERS, "none"],
                     help="sampler of the inpainting baseline ('none' leaves it out)")
+    ap.add_argument("--parts-free", action="store_true",
+                    help="also a ReFit row per sampler without the part hold (keep_other_parts=False)")
     ap.add_argument("--guidance", type=float, default=3.0)
     ap.add_argument("--batch", type=int, default=32, help="retrieval batch size")
     ap.add_argument("--seed", type=int, default=0, help="triplets and retrieval shuffle")
@@ -158,7 +172,7 @@ def main(argv=None) -> int:
 
     results, timing = {}, {}
     rows = methods(editor, args.sampler, None if args.inpaint_sampler == "none" else args.inpaint_sampler,
-                   args.guidance)
+                   args.guidance, args.parts_free)
     for name, fn in rows.items():
         edited, timing[name] = run(fn, triplets, name)
         emb = embedder.embed(edited)

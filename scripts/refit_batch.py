@@ -51,6 +51,7 @@ class Job:
     sampler: str | None = None
     guidance: float | None = None
     foot_lock: bool = True
+    keep_other_parts: bool = True
 
 
 def parse_edit(text: str) -> tuple[int, int, str]:
@@ -89,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--guidance", type=float, help="classifier-free guidance scale (engine default 3)")
     p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false",
                    help="let the edit move planted feet (by default they are held still)")
+    p.add_argument("--no-keep-other-parts", dest="keep_other_parts", action="store_false",
+                   help="let the edit move body parts the instruction does not name (by default they keep "
+                        "the source's pose)")
     p.add_argument("--jobs", help="JSON list of jobs, each with the keys of these options")
     p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
     return p
@@ -118,7 +122,8 @@ def jobs_from(args) -> list[Job]:
         return jobs
     return [Job(blend=args.blend, object=args.object, edits=args.edits, save=args.save, bvh=args.bvh,
                 bvh_out=args.bvh_out, bvh_scale=args.bvh_scale, frame_range=args.frame_range, seed=args.seed,
-                sampler=args.sampler, guidance=args.guidance, foot_lock=args.foot_lock)]
+                sampler=args.sampler, guidance=args.guidance, foot_lock=args.foot_lock,
+                keep_other_parts=args.keep_other_parts)]
 
 
 def _pick_armature(bpy, name: str | None):
@@ -158,7 +163,8 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
         obj = _pick_armature(bpy, job.object)
     try:
         result = api.edit_action(obj, job.edits, seed=job.seed, sampler=job.sampler, guidance=job.guidance,
-                                 foot_lock=job.foot_lock, frame_range=job.frame_range)
+                                 foot_lock=job.foot_lock, keep_other_parts=job.keep_other_parts,
+                                 frame_range=job.frame_range)
     except (ValueError, MissingDependencyError) as err:
         raise JobError(str(err)) from err
     outputs = []

@@ -23,7 +23,10 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    quadratic), then back to the input's frame rate; frames outside every range are the
    source, exactly; inside, the edit fades in and out over a few frames where a range meets
    unedited frames (not at the clip's first or last frame).
-5. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
+5. The body parts an instruction does not name are put back on the source's pose
+   (``keep_other_parts``, core/parts.py: a small network reads which keypoints the
+   instruction moves), before the change is taken.
+6. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from .feet import ground_height, lock_feet
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .model import BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise
+from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
@@ -158,9 +162,9 @@ def save_editor(path: str | Path, denoiser: MotionDenoiser, coordinator: BodyPar
 
 
 class Editor:
-    """A loaded editing model (denoiser, coordinator, text encoder); thread-safe to call."""
+    """A loaded editing model (denoiser, coordinator, part predictor, text encoder); thread-safe to call."""
 
-    def __init__(self, path: str | Path = EDITOR_PATH):
+    def __init__(self, path: str | Path = EDITOR_PATH, parts_path: str | Path = PARTS_PATH):
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"editing model not found at {path}; train it with scripts/train.py")
@@ -187,16 +191,24 @@ class Editor:
         self.denoiser.requires_grad_(False)
         from .text import TextEncoder
 
-        if meta.get("text_encoder") != TextEncoder.ENCODER_ID:
-            raise ValueError(f"{path} was trained with text encoder {meta.get('text_encoder')!r}")
+        self.parts, parts_meta = load_part_predictor(parts_path)
+        for file, info in ((path, meta), (parts_path, parts_meta)):
+            if info.get("text_encoder") != TextEncoder.ENCODER_ID:
+                raise ValueError(f"{file} was trained with text encoder {info.get('text_encoder')!r}")
         self.text = TextEncoder()
         self.metadata = meta
         self._lock = threading.Lock()
 
     # -- the API --------------------------------------------------------------------------------
 
+    def moved_parts(self, text: str) -> str:
+        """The body parts ``text`` names, as ``keep_other_parts`` reads them ("the right arm")."""
+        with self._lock, torch.no_grad():
+            return describe_moves(self.parts.moves(torch.from_numpy(self.text.encode([text])))[0])
+
     def edit(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
-             guidance: float = 3.0, foot_lock: bool = True, progress: Progress | None = None) -> np.ndarray:
+             guidance: float = 3.0, foot_lock: bool = True, keep_other_parts: bool = True,
+             progress: Progress | None = None) -> np.ndarray:
         """See `edit_keypoints`. ``progress(fraction)`` may raise EditCancelled to stop."""
         joints = validate_joints(joints, fps)
         edits = validate_edits(len(joints), edits)
@@ -208,14 +220,16 @@ class Editor:
             return joints.astype(np.float32)
         with self._lock, torch.no_grad(), single_threaded_torch():
             return self._edit(joints, float(fps), edits, int(seed), sampler, float(guidance), bool(foot_lock),
-                              progress)
+                              bool(keep_other_parts), progress)
 
-    def _edit(self, joints, fps, edits, seed, sampler, guidance, foot_lock, progress) -> np.ndarray:
+    def _edit(self, joints, fps, edits, seed, sampler, guidance, foot_lock, keep_other_parts, progress):
         source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
         out10 = source10.copy()
         runs = _runs(edits, fps, len(source10))
         texts = sorted({t for run in runs for *_, t in run.texts})
         embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
+        moves = dict(zip(texts, self.parts.moves(torch.stack([embeddings[t] for t in texts]))))
+        moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
         generator = torch.Generator().manual_seed(seed)
         sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))
         sched.set_timesteps(SAMPLERS[sampler])
@@ -236,6 +250,7 @@ class Editor:
                     weight = np.clip((frames - blend[0] + 1) / (blend[1] - blend[0] + 1), 0, 1)[:, None, None]
                     weight[frames >= blend[1]] = 1.0
                     out10[frames] = (1 - weight) * out10[frames] + weight * window[frames - a]
+                    moves10[frames] = (1 - weight[:, :, 0]) * moves10[frames] + weight[:, :, 0] * moves[text]
                     done += 1
                     if progress is not None:
                         progress(min(done / total, 0.99))
@@ -249,6 +264,8 @@ class Editor:
                 a = start - self.context
         if progress is not None:
             progress(1.0)
+        if keep_other_parts:
+            out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_in_time(model_to_blender(out10) - model_to_blender(source10), CHANGE_SMOOTHING)
         weight = edit_weight(len(joints), fps, edits)
         out = self._compose(joints, fps, change10, weight)
@@ -397,15 +414,18 @@ def default_editor(path: str | Path = EDITOR_PATH) -> Editor:
         return _LOADED[path]
 
 
-def edit_keypoints(joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True) -> np.ndarray:
+def edit_keypoints(joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
+                   keep_other_parts=True) -> np.ndarray:
     """Edit (T, 28, 3) float32 keypoints (Blender world, Z up, metres) at ``fps``.
 
     ``edits``: (first_frame, last_frame, text) with 0-based inclusive frame indices into
     ``joints``. Returns (T, 28, 3) at the same fps; frames outside every edit are the source
     exactly. Same seed, same result. ``foot_lock``: planted feet stay put (core/feet.py).
+    ``keep_other_parts``: the body parts the instruction does not name keep the source's
+    pose (core/parts.py).
     Bad input raises ValueError with a message to act on.
     """
     joints = validate_joints(joints, fps)
     validate_edits(len(joints), edits)
     return default_editor().edit(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
-                                 foot_lock=foot_lock)
+                                 foot_lock=foot_lock, keep_other_parts=keep_other_parts)

@@ -63,6 +63,8 @@ def inpaint(editor: Editor, joints, fps: float, edits, mask: np.ndarray, *, seed
             sampler: str = "ddim", guidance: float = 3.0, release_steps: int = RELEASE_STEPS,
             foot_lock: bool = True) -> np.ndarray:
     """``editor.edit`` as the inpainting baseline: joints with ``mask`` (28,) = 0 held on the source
-    (and, as in every edit, planted feet held still unless ``foot_lock`` is off)."""
+    while sampling (and, as in every edit, planted feet held still unless ``foot_lock`` is off).
+    ReFit's part hold after sampling (core/parts.py) is not part of the baseline."""
     return InpaintingEditor(editor, mask, release_steps).edit(joints, fps, edits, seed=seed, sampler=sampler,
-                                                              guidance=guidance, foot_lock=foot_lock)
+                                                              guidance=guidance, foot_lock=foot_lock,
+                                                              keep_other_parts=False)

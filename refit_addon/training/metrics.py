@@ -133,6 +133,9 @@ def paired_difference(a, b) -> tuple[float, float]:
     ran from 4 to 118 cm), so two methods' means differ by less than either varies; the
     per-triplet difference says whether one is really closer."""
     d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
+    d = d[np.isfinite(d)]                  # triplets where the measure applies to both
+    if not len(d):
+        return float("nan"), float("nan")
     se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else np.nan
     return float(d.mean()), float(se)
 
@@ -182,6 +185,7 @@ def score(triplets: list[Triplet], edited: list[np.ndarray], embeddings: dict[st
         out[key] = float(values.mean() * (100 if key == "success" else 1)) if len(values) else float("nan")
     out["success_by_kind"] = {k: float(np.mean(v) * 100) for k, v in sorted(kinds.items())}
     out["edit_cm_each"] = [float(v) for v in rows["edit_cm"]]
+    out["keep_cm_each"] = [float(v) for v in rows["keep_cm"]]   # NaN where every joint may move
     e, s, g = embeddings["edited"], embeddings["source"], embeddings["target"]
     out["fid"] = frechet_distance(e, g)
     out["diversity"] = diversity(e)

@@ -97,6 +97,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     guidance: FloatProperty(name="Guidance", default=3.0, min=0.0)
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
     foot_lock: BoolProperty(name="Foot Lock", default=True)
+    keep_other_parts: BoolProperty(name="Keep Other Parts", default=True)
     refit_only: BoolProperty(name="Re-fit Only", default=False,
                              description="Ignore the edits: re-fit the source to check the rig map and the fit")
 
@@ -113,13 +114,16 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         settings = obj.refit
         edits = [] if self.refit_only else [(e.first, e.last, e.text) for e in settings.edits if e.enabled]
         return api.prepare_edit(obj, edits, seed=self.seed, guidance=self.guidance, sampler=self.sampler,
-                                foot_lock=self.foot_lock, bone_map=bone_map_of(settings),
+                                foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts,
+                                bone_map=bone_map_of(settings),
                                 action=settings.source_action or _current_action(obj))
 
     def _done(self, context, job):
         result = job.finish()
         record_result(bpy.data.objects[job.object_name], result)
         self.report({'INFO'}, f"ReFit: {result.action.name} (fit error {result.fit_error_cm:.2f} cm)")
+        for note in result.notes:
+            self.report({'INFO'}, f"ReFit: {note}")
         for warning in result.warnings:
             self.report({'WARNING'}, f"ReFit: {warning}")
         return {'FINISHED'}

@@ -82,6 +82,7 @@ class REFIT_PT_main(Panel):
         col.prop(scene_settings, "guidance")
         col.prop(scene_settings, "seed")
         col.prop(scene_settings, "foot_lock")
+        col.prop(scene_settings, "keep_other_parts")
         layout.row().prop(scene_settings, "sampler", expand=True)
 
         job = context.window_manager.refit_job
@@ -93,7 +94,7 @@ class REFIT_PT_main(Panel):
         for text, refit_only in (("Edit Motion", False), ("Re-fit Only", True)):
             op = row.operator("refit.edit_motion", text=text, icon='ARMATURE_DATA' if refit_only else 'PLAY')
             op.seed, op.guidance, op.sampler = scene_settings.seed, scene_settings.guidance, scene_settings.sampler
-            op.foot_lock = scene_settings.foot_lock
+            op.foot_lock, op.keep_other_parts = scene_settings.foot_lock, scene_settings.keep_other_parts
             op.refit_only = refit_only
 
 

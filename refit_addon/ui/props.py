@@ -73,6 +73,9 @@ class RefitSceneSettings(PropertyGroup):
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
     foot_lock: BoolProperty(name="Foot Lock", default=True,
                             description="Keep planted feet where they are put down: no sliding from the edit")
+    keep_other_parts: BoolProperty(name="Keep Other Parts", default=True,
+                                   description="Body parts an instruction does not name keep their original "
+                                               "pose (\"raise the right hand\" leaves the legs as they were)")
 
 
 class RefitJobState(PropertyGroup):

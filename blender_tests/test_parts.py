@@ -1,0 +1,124 @@
+"""Which parts an instruction moves (the shipped part predictor) and holding the others."""
+
+import numpy as np
+import pytest
+import torch
+
+from refit_addon.core import keypoints as kp
+from refit_addon.core.canonical import yaw_matrix
+from refit_addon.core.parts import PartPredictorConfig, hold_parts, load_part_predictor
+from refit_addon.core.procedural import walk_keypoints
+from refit_addon.core.canonical import blender_to_model
+from refit_addon.core.text import TextEncoder
+from refit_addon.training.parts import case_mask, train_part_predictor
+
+
+@pytest.fixture(scope="module")
+def motions():
+    source = blender_to_model(walk_keypoints(40, fps=10.0))
+    rng = np.random.default_rng(0)
+    edited = source + rng.normal(0, 0.05, source.shape)
+    return source, edited
+
+
+def test_all_moved_is_the_edit_and_all_held_is_the_source(motions):
+    source, edited = motions
+    ones, zeros = np.ones(source.shape[:2]), np.zeros(source.shape[:2])
+    np.testing.assert_allclose(hold_parts(source, edited, ones), edited, atol=1e-12)
+    np.testing.assert_allclose(hold_parts(source, edited, zeros), source, atol=1e-12)
+
+
+def test_a_moved_arm_keeps_its_bones_and_the_rest_is_the_source(motions):
+    source, edited = motions
+    arm = kp.part_mask("right_arm") > 0
+    out = hold_parts(source, edited, np.broadcast_to(arm, source.shape[:2]).astype(float))
+    np.testing.assert_allclose(out[:, ~arm], source[:, ~arm], atol=1e-12)
+    parents = np.array(kp.KEYPOINT_PARENTS)
+    for j in np.flatnonzero(arm):
+        np.testing.assert_allclose(out[:, j] - out[:, parents[j]], edited[:, j] - edited[:, parents[j]], atol=1e-12)
+    assert np.abs(out[:, arm] - source[:, arm]).max() > 0.01
+
+
+def test_held_parts_turn_with_an_edited_pelvis(motions):
+    """Legs that turn the body 40 degrees carry the held upper body round with them: when the
+    edit is the source turned about the pelvis, holding the upper body changes nothing."""
+    source, _ = motions
+    turn = yaw_matrix(np.full(len(source), np.radians(40)))
+    pelvis = source[:, :1]
+    edited = np.einsum("tij,tkj->tki", turn, source - pelvis) + pelvis
+    lower = kp.part_mask("lower_body")
+    out = hold_parts(source, edited, np.broadcast_to(lower, source.shape[:2]))
+    np.testing.assert_allclose(out, edited, atol=1e-9)
+
+
+def test_moves_are_described_by_part():
+    from refit_addon.core.parts import describe_moves
+
+    assert describe_moves(kp.part_mask("right_arm")) == "the right arm"
+    assert describe_moves(kp.part_mask("both_arms")) == "both arms"
+    assert describe_moves(kp.part_mask("upper_body")) == "the torso and head and both arms"
+    assert describe_moves(kp.part_mask("lower_body")) == "both legs"
+    assert describe_moves(np.maximum(kp.part_mask("left_leg"), kp.part_mask("torso_head"))) == \
+        "the torso and head and the left leg"
+    assert describe_moves(np.ones(kp.NUM_KEYPOINTS)) == "the whole body"
+
+
+def test_case_masks_are_the_samples_masks():
+    assert case_mask(("keep",)) is None
+    assert case_mask(("style", "old", "happy", "walk")).min() == 1.0
+    wave = case_mask(("part", "bye", "right"))          # the arm, or 30% of the time the upper body
+    assert wave[kp.part_mask("right_arm") > 0].min() == pytest.approx(1.0)
+    assert wave[kp.KEYPOINT_INDEX["neck"]] == pytest.approx(0.3)
+    assert wave[kp.part_mask("lower_body") > 0].max() == 0.0
+    assert case_mask(("fine", "speed", 0.5, "")).min() == 1.0
+
+
+def test_training_fits_masks():
+    g = torch.Generator().manual_seed(0)
+    text = torch.nn.functional.normalize(torch.randn(3, 384, generator=g), dim=-1)
+    masks = torch.from_numpy(np.stack([kp.part_mask("left_arm"), kp.part_mask("lower_body"),
+                                       np.ones(kp.NUM_KEYPOINTS, np.float32)]))
+    model = train_part_predictor(text, masks, steps=300, batch=3, config=PartPredictorConfig(hidden=32))
+    np.testing.assert_array_equal(model.moves(text), masks.numpy())
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    model, meta = load_part_predictor()
+    assert meta["text_encoder"] == TextEncoder.ENCODER_ID
+    return model, TextEncoder()
+
+
+def _moves(shipped, text):
+    model, encoder = shipped
+    return model.moves(torch.from_numpy(encoder.encode([text])))[0]
+
+
+@pytest.mark.parametrize("text, moved", [
+    ("raise the right arm", "right_arm"),
+    ("lift the left arm by 30 degrees", "left_arm"),
+    ("look to the left", "torso_head"),
+    ("swing the arms more", "both_arms"),
+])
+def test_a_training_instruction_moves_its_part_and_holds_the_rest(shipped, text, moved):
+    moves = _moves(shipped, text)
+    part = kp.part_mask(moved) > 0
+    assert moves[part].min() == 1.0 and moves[~part].max() == 0.0
+
+
+@pytest.mark.parametrize("text, moved, held", [
+    ("raise the right hand higher", "right_arm", "lower_body"),
+    ("lift your left arm a bit more", "left_arm", "lower_body"),
+    ("nod the head", "torso_head", "lower_body"),
+])
+def test_a_new_phrasing_keeps_its_edit(shipped, text, moved, held):
+    """Unlike the templates, the vector is less certain: the named part must still move fully
+    (a held part would lose the user's edit); the clearly unnamed legs stay (mostly) held."""
+    moves = _moves(shipped, text)
+    assert moves[kp.part_mask(moved) > 0].min() >= 0.99
+    assert moves[kp.part_mask(held) > 0].max() <= 0.25
+
+
+@pytest.mark.parametrize("text", ["walk like an old man", "walk slower", "walk like a zombie"])
+def test_a_whole_body_instruction_moves_everything(shipped, text):
+    assert _moves(shipped, text).min() == 1.0

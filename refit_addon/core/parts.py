@@ -1,0 +1,132 @@
+"""Which body parts an instruction moves, and holding the others on the source.
+
+"Raise the right hand higher" names the right arm: the rest of the body should stay as it
+was, exactly, not 1-2 cm off where the network happened to drift (measured before this
+module: 1.34 cm on the joints outside the edited part, fine-grained test split). Two pieces:
+
+- ``PartPredictor``: the instruction's sentence vector -> for each of the 28 keypoints, the
+  probability that the edit moves it, trained on the training instructions and the masks
+  of the samples they came with (``training/parts.py``); a style names the whole body,
+  an arm gesture the arm (and 30% of the time the upper body), "walk slower" everything;
+- ``hold_parts``: the edited keypoints rebuilt bone by bone down the skeleton, each bone
+  from the edit where its keypoint moves and from the source where it does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from . import keypoints as kp
+from .canonical import facing_angle, yaw_matrix
+from .model import load_checkpoint, save_checkpoint
+
+PARTS_PATH = Path(__file__).resolve().parents[1] / "weights" / "part_predictor.safetensors"
+#: Probabilities at or below HELD are held exactly, at or above MOVED are the edit exactly,
+#: linear between. Lopsided on purpose: holding a part the user named loses their edit,
+#: while letting an unnamed part move only costs what the network drifts. Phrasings unlike
+#: the training instructions get soft probabilities ("hold the left hand up": 0.16-0.34
+#: on the left arm, over three training seeds and settings), and these still move.
+HELD, MOVED = 0.05, 0.5
+
+
+@dataclass
+class PartPredictorConfig:
+    text_dim: int = 384
+    hidden: int = 256
+    dropout: float = 0.1
+
+
+class PartPredictor(nn.Module):
+    """Sentence vectors (B, text_dim) -> logits (B, 28) that the edit moves each keypoint.
+
+    The vectors are standardized per dimension first (statistics of the training
+    instructions): "left" and "right" move a sentence vector only a little, and the
+    predictor has to tell them apart."""
+
+    def __init__(self, config: PartPredictorConfig = PartPredictorConfig()):
+        super().__init__()
+        self.config = config
+        self.register_buffer("text_mean", torch.zeros(config.text_dim))
+        self.register_buffer("text_std", torch.ones(config.text_dim))
+        self.net = nn.Sequential(nn.Linear(config.text_dim, config.hidden), nn.GELU(), nn.Dropout(config.dropout),
+                                 nn.Linear(config.hidden, kp.NUM_KEYPOINTS))
+
+    def set_text_statistics(self, text: torch.Tensor) -> None:
+        self.text_mean.copy_(text.mean(0))
+        self.text_std.copy_(text.std(0).clamp(min=1e-4))
+
+    def forward(self, text: torch.Tensor) -> torch.Tensor:
+        return self.net((text - self.text_mean) / self.text_std)
+
+    @torch.no_grad()
+    def moves(self, text: torch.Tensor) -> np.ndarray:
+        """(B, 28) in [0, 1]: 0 = hold on the source, 1 = take the edit; confident
+        probabilities (outside HELD..MOVED) are exactly 0 or 1."""
+        p = torch.sigmoid(self(text.float())).double().numpy()
+        return np.clip((p - HELD) / (MOVED - HELD), 0.0, 1.0)
+
+
+def save_part_predictor(path: str | Path, model: PartPredictor, text_encoder: str, extra: dict | None = None) -> None:
+    save_checkpoint(path, {"parts": model}, {"parts": asdict(model.config)},
+                    {"text_encoder": text_encoder, **(extra or {})}, fp16=True)
+
+
+def load_part_predictor(path: str | Path = PARTS_PATH) -> tuple[PartPredictor, dict]:
+    """(model in eval mode, metadata); the metadata names the text encoder it reads."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"part predictor not found at {path}; train it with scripts/train_parts.py")
+    states, meta = load_checkpoint(path)
+    model = PartPredictor(PartPredictorConfig(**meta["config"]["parts"]))
+    model.load_state_dict(states["parts"])
+    return model.eval().requires_grad_(False), meta
+
+
+def hold_parts(source: np.ndarray, edited: np.ndarray, moves: np.ndarray) -> np.ndarray:
+    """(T, 28, 3) model-space keypoints (Y up): ``edited`` where ``moves`` (T, 28) is 1,
+    the source's pose where it is 0.
+
+    Rebuilt from the pelvis down: the pelvis blends between source and edit; every other
+    keypoint hangs off its rebuilt parent by a bone vector that blends the edit's with the
+    source's. A held bone is the source's turned by the yaw the edit gave the body, as far
+    as the pelvis moves: a swapped-in walk that turns left carries the held upper body round
+    with it, while an arm edit (pelvis held) leaves the rest of the body the source's pose.
+    Where the edit equals the source, so does the result."""
+    source, edited = np.asarray(source, np.float64), np.asarray(edited, np.float64)
+    m = np.asarray(moves, np.float64)[..., None]                       # (T, 28, 1)
+    turn = m[:, 0, 0] * _wrapped(facing_angle(edited) - facing_angle(source))
+    rotation = yaw_matrix(turn)                                         # (T, 3, 3)
+    out = np.empty_like(edited)
+    out[:, 0] = source[:, 0] + m[:, 0] * (edited[:, 0] - source[:, 0])
+    for j, parent in enumerate(kp.KEYPOINT_PARENTS[1:], start=1):
+        held = np.einsum("tij,tj->ti", rotation, source[:, j] - source[:, parent])
+        out[:, j] = out[:, parent] + m[:, j] * (edited[:, j] - edited[:, parent]) + (1 - m[:, j]) * held
+    return out
+
+
+#: The groups a report names, in the order it names them.
+_NAMED_GROUPS = (("the torso and head", "torso_head"), ("the left arm", "left_arm"), ("the right arm", "right_arm"),
+                 ("the left leg", "left_leg"), ("the right leg", "right_leg"))
+
+
+def describe_moves(moves: np.ndarray) -> str:
+    """(28,) moves -> what an animator reads: "the right arm", "both legs", "the whole body"."""
+    moves = np.asarray(moves)
+    named = [name for name, part in _NAMED_GROUPS if moves[kp.part_mask(part) > 0].mean() >= 0.5]
+    if len(named) == len(_NAMED_GROUPS) or not named:
+        return "the whole body" if named else "no body part"
+    for side_a, side_b, both in (("the left arm", "the right arm", "both arms"),
+                                 ("the left leg", "the right leg", "both legs")):
+        if side_a in named and side_b in named:
+            named[named.index(side_a)] = both
+            named.remove(side_b)
+    return " and ".join(named) if len(named) < 3 else ", ".join(named[:-1]) + " and " + named[-1]
+
+
+def _wrapped(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi

@@ -1,0 +1,63 @@
+"""Train the part predictor (core/parts.py) on the cache's instructions and export it.
+
+    python scripts/prepare_data.py --data ../shared/data --out cache/refit_data
+    python scripts/train_parts.py --cache cache/refit_data
+
+Targets: ``training.parts.part_targets`` (the masks the training samples carry). A tenth of
+the strings is held out first and the error on them printed; then the model is trained
+again on every string and written (fp16 safetensors) to --out. About a minute on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from refit_addon.core.parts import PARTS_PATH, save_part_predictor  # noqa: E402
+from refit_addon.core.text import TextEncoder  # noqa: E402
+from refit_addon.training.motion_cache import MotionCache  # noqa: E402
+from refit_addon.training.parts import part_targets, train_part_predictor  # noqa: E402
+
+
+def errors(model, embeddings: torch.Tensor, masks: np.ndarray) -> tuple[float, float]:
+    """(mean absolute error per keypoint, share of strings with a keypoint off by more than 0.5)."""
+    off = np.abs(model.moves(embeddings) - masks)
+    return float(off.mean()), float((off > 0.5).any(1).mean())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", type=Path, default=ROOT / "cache" / "refit_data", help="prepare_data.py output")
+    ap.add_argument("--out", type=Path, default=PARTS_PATH)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+
+    cache = MotionCache.load(args.cache)
+    strings, masks = part_targets(cache)
+    encoder = TextEncoder(cache_path=args.cache / "text_embeddings.npz")
+    embeddings = torch.from_numpy(encoder.encode(strings))
+    held = np.random.default_rng(args.seed).permutation(len(strings))[: len(strings) // 10]
+    train = np.setdiff1d(np.arange(len(strings)), held)
+    check = train_part_predictor(embeddings[train], torch.from_numpy(masks[train]), args.steps, seed=args.seed)
+    (t_mae, t_wrong), (h_mae, h_wrong) = errors(check, embeddings[train], masks[train]), \
+        errors(check, embeddings[held], masks[held])
+    print(f"{len(strings)} instructions; trained on 90%: error per keypoint {t_mae:.4f}, strings with a keypoint "
+          f"off by > 0.5: {t_wrong:.2%}; held-out 10%: {h_mae:.4f}, {h_wrong:.2%}")
+    model = train_part_predictor(embeddings, torch.from_numpy(masks), args.steps, seed=args.seed)
+    save_part_predictor(args.out, model, TextEncoder.ENCODER_ID,
+                        {"instructions": len(strings), "steps": args.steps, "held_out_error": h_mae,
+                         "held_out_wrong_share": h_wrong})
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
