@@ -282,6 +282,8 @@ def main(argv=None) -> int:
               f"pelvis {dp:+.3f} m")
     if not result.edits:
         print("  edits      none applied (re-fit)")
+    for note in result.notes:
+        print(f"  parts      {note}")
     for warning in result.warnings:
         print(f"  warning    {warning}")
     print(f"  result     action {result.action.name!r}, fit error {result.fit_error_cm:.2f} cm mean, "
