@@ -511,7 +511,7 @@ def test_text_disk_cache_survives_a_new_encoder(tmp_path, encoder):
 # ---------------------------------------------------------------------------- layering
 
 
-@pytest.mark.parametrize("module", ["text.py", "minilm.py", "diffusion.py", "model.py"])
+@pytest.mark.parametrize("module", ["text.py", "minilm.py", "parts.py", "diffusion.py", "model.py"])
 def test_core_modules_never_import_blender(module):
     tree = ast.parse((CORE / module).read_text())
     imported = set()
