@@ -6,10 +6,11 @@ import torch
 
 from refit_addon.core import keypoints as kp
 from refit_addon.core.canonical import yaw_matrix
-from refit_addon.core.parts import PartPredictorConfig, hold_parts, load_part_predictor
+from refit_addon.core.parts import (PartPredictorConfig, hold_parts, instruction_moves, load_part_predictor,
+                                    moves_from_probabilities)
 from refit_addon.core.procedural import walk_keypoints
 from refit_addon.core.canonical import blender_to_model
-from refit_addon.core.text import TextEncoder
+from refit_addon.core.text import TextEncoder, mirror_text
 from refit_addon.training.parts import case_mask, train_part_predictor
 
 
@@ -79,7 +80,7 @@ def test_training_fits_masks():
     masks = torch.from_numpy(np.stack([kp.part_mask("left_arm"), kp.part_mask("lower_body"),
                                        np.ones(kp.NUM_KEYPOINTS, np.float32)]))
     model = train_part_predictor(text, masks, steps=300, batch=3, config=PartPredictorConfig(hidden=32))
-    np.testing.assert_array_equal(model.moves(text), masks.numpy())
+    np.testing.assert_array_equal(moves_from_probabilities(model.probabilities(text)), masks.numpy())
 
 
 @pytest.fixture(scope="module")
@@ -90,8 +91,16 @@ def shipped():
 
 
 def _moves(shipped, text):
-    model, encoder = shipped
-    return model.moves(torch.from_numpy(encoder.encode([text])))[0]
+    return instruction_moves(*shipped, [text])[0]
+
+
+def test_mirrored_instructions_hold_mirrored_parts(shipped):
+    texts = ["raise the left arm", "Raise the LEFT hand higher", "wave with the right hand", "bend forward"]
+    moves = instruction_moves(*shipped, texts)
+    mirrored = instruction_moves(*shipped, [mirror_text(t.lower()) for t in texts])
+    np.testing.assert_allclose(mirrored, moves[:, kp.MIRROR_PERMUTATION], atol=1e-6)   # batch padding: 1e-7
+    forward = moves[3]
+    np.testing.assert_allclose(forward, forward[kp.MIRROR_PERMUTATION], atol=1e-12)   # no side: both alike
 
 
 @pytest.mark.parametrize("text, moved", [

@@ -20,7 +20,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.parts import PARTS_PATH, save_part_predictor  # noqa: E402
+from refit_addon.core.parts import PARTS_PATH, moves_from_probabilities, save_part_predictor  # noqa: E402
 from refit_addon.core.text import TextEncoder  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.parts import part_targets, train_part_predictor  # noqa: E402
@@ -28,7 +28,7 @@ from refit_addon.training.parts import part_targets, train_part_predictor  # noq
 
 def errors(model, embeddings: torch.Tensor, masks: np.ndarray) -> tuple[float, float]:
     """(mean absolute error per keypoint, share of strings with a keypoint off by more than 0.5)."""
-    off = np.abs(model.moves(embeddings) - masks)
+    off = np.abs(moves_from_probabilities(model.probabilities(embeddings)) - masks)
     return float(off.mean()), float((off > 0.5).any(1).mean())
 
 

@@ -45,7 +45,7 @@ from .feet import ground_height, lock_feet
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .model import BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise
-from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor
+from .parts import PARTS_PATH, describe_moves, hold_parts, instruction_moves, load_part_predictor
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
@@ -204,7 +204,7 @@ class Editor:
     def moved_parts(self, text: str) -> str:
         """The body parts ``text`` names, as ``keep_other_parts`` reads them ("the right arm")."""
         with self._lock, torch.no_grad():
-            return describe_moves(self.parts.moves(torch.from_numpy(self.text.encode([text])))[0])
+            return describe_moves(instruction_moves(self.parts, self.text, [text])[0])
 
     def edit(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
              guidance: float = 3.0, foot_lock: bool = True, keep_other_parts: bool = True,
@@ -228,7 +228,7 @@ class Editor:
         runs = _runs(edits, fps, len(source10))
         texts = sorted({t for run in runs for *_, t in run.texts})
         embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
-        moves = dict(zip(texts, self.parts.moves(torch.stack([embeddings[t] for t in texts]))))
+        moves = dict(zip(texts, instruction_moves(self.parts, self.text, texts)))
         moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
         generator = torch.Generator().manual_seed(seed)
         sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))

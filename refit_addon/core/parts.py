@@ -24,6 +24,7 @@ from torch import nn
 from . import keypoints as kp
 from .canonical import facing_angle, yaw_matrix
 from .model import load_checkpoint, save_checkpoint
+from .text import TextEncoder, mirror_text
 
 PARTS_PATH = Path(__file__).resolve().parents[1] / "weights" / "part_predictor.safetensors"
 #: Probabilities at or below HELD are held exactly, at or above MOVED are the edit exactly,
@@ -64,11 +65,27 @@ class PartPredictor(nn.Module):
         return self.net((text - self.text_mean) / self.text_std)
 
     @torch.no_grad()
-    def moves(self, text: torch.Tensor) -> np.ndarray:
-        """(B, 28) in [0, 1]: 0 = hold on the source, 1 = take the edit; confident
-        probabilities (outside HELD..MOVED) are exactly 0 or 1."""
-        p = torch.sigmoid(self(text.float())).double().numpy()
-        return np.clip((p - HELD) / (MOVED - HELD), 0.0, 1.0)
+    def probabilities(self, text: torch.Tensor) -> np.ndarray:
+        return torch.sigmoid(self(text.float())).double().numpy()
+
+
+def moves_from_probabilities(p: np.ndarray) -> np.ndarray:
+    """(..., 28) in [0, 1]: 0 = hold on the source, 1 = take the edit; confident
+    probabilities (outside HELD..MOVED) are exactly 0 or 1."""
+    return np.clip((np.asarray(p) - HELD) / (MOVED - HELD), 0.0, 1.0)
+
+
+def instruction_moves(predictor: PartPredictor, encoder: TextEncoder, texts: list[str]) -> np.ndarray:
+    """(N, 28) how much of the edit each keypoint takes, per instruction.
+
+    The probabilities are averaged with the mirror image of the mirrored instruction's: the
+    training set holds every instruction with its mirror, so this is what the data says, and
+    it makes an instruction without a side ("bend forward") treat both sides alike (alone,
+    the network held most of the left arm and moved the right)."""
+    mirrored = [mirror_text(t.lower()) for t in texts]
+    p = predictor.probabilities(torch.from_numpy(encoder.encode(list(texts) + mirrored)))
+    p = 0.5 * (p[:len(texts)] + p[len(texts):][:, kp.MIRROR_PERMUTATION])
+    return moves_from_probabilities(p)
 
 
 def save_part_predictor(path: str | Path, model: PartPredictor, text_encoder: str, extra: dict | None = None) -> None:

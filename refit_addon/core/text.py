@@ -23,6 +23,7 @@ Never imports bpy: the add-on runs this in its worker process.
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -31,6 +32,12 @@ import numpy as np
 ENCODER_ID = "all-MiniLM-L6-v2"
 EMBED_DIM = 384  # all-MiniLM-L6-v2's sentence embedding width
 NULL_TEXT = ""  # the unconditional "instruction"
+_SIDE_WORD = re.compile(r"\b(left|right)\b")
+
+
+def mirror_text(text: str) -> str:
+    """The instruction for the left/right mirrored motion: the two side words swapped."""
+    return _SIDE_WORD.sub(lambda m: "right" if m.group(1) == "left" else "left", text)
 
 
 class TextEncoder:

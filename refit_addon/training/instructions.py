@@ -10,8 +10,7 @@ trainer embeds each string once (REFERENCE §9). All strings are lower case, and
 
 from __future__ import annotations
 
-import re
-
+from ..core.text import mirror_text
 from .adjustments import KINDS
 
 #: Dataset style labels that mean the same thing in instructions.
@@ -240,14 +239,6 @@ KEEP_INSTRUCTIONS = ("keep the motion the same", "no change", "leave it as it is
 
 
 # ---------------------------------------------------------------------------------------------
-
-_SIDE_WORD = re.compile(r"\b(left|right)\b")
-
-
-def mirror_text(text: str) -> str:
-    """The instruction for the left/right mirrored motion: the two side words swapped."""
-    return _SIDE_WORD.sub(lambda m: "right" if m.group(1) == "left" else "left", text)
-
 
 def _unique(strings) -> list[str]:
     """Whitespace-normalized, de-duplicated, order kept."""
