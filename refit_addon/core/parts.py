@@ -2,12 +2,15 @@
 
 "Raise the right hand higher" names the right arm: the rest of the body should stay as it
 was, exactly, not 1-2 cm off where the network happened to drift (measured before this
-module: 1.34 cm on the joints outside the edited part, fine-grained test split). Two pieces:
+module: 1.34 cm on the joints outside the edited part, fine-grained test split; after it,
+0.16 cm). Three pieces:
 
 - ``PartPredictor``: the instruction's sentence vector -> for each of the 28 keypoints, the
   probability that the edit moves it, trained on the training instructions and the masks
   of the samples they came with (``training/parts.py``); a style names the whole body,
   an arm gesture the arm (and 30% of the time the upper body), "walk slower" everything;
+- ``instruction_moves``: its reading of an instruction averaged with that of the mirrored
+  instruction, mirrored back, mapped to how much of the edit each keypoint takes;
 - ``hold_parts``: the edited keypoints rebuilt bone by bone down the skeleton, each bone
   from the edit where its keypoint moves and from the source where it does not.
 """
@@ -30,8 +33,8 @@ PARTS_PATH = Path(__file__).resolve().parents[1] / "weights" / "part_predictor.s
 #: Probabilities at or below HELD are held exactly, at or above MOVED are the edit exactly,
 #: linear between. Lopsided on purpose: holding a part the user named loses their edit,
 #: while letting an unnamed part move only costs what the network drifts. Phrasings unlike
-#: the training instructions get soft probabilities ("hold the left hand up": 0.16-0.34
-#: on the left arm, over three training seeds and settings), and these still move.
+#: the training instructions get soft probabilities ("bend forward": 0.33 on each arm), and
+#: these still move (62% of the edit).
 HELD, MOVED = 0.05, 0.5
 
 
