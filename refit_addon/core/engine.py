@@ -228,7 +228,8 @@ class Editor:
         runs = _runs(edits, fps, len(source10))
         texts = sorted({t for run in runs for *_, t in run.texts})
         embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
-        moves = dict(zip(texts, instruction_moves(self.parts, self.text, texts)))
+        everything = np.ones((len(texts), kp.NUM_KEYPOINTS))
+        moves = dict(zip(texts, instruction_moves(self.parts, self.text, texts) if keep_other_parts else everything))
         moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
         generator = torch.Generator().manual_seed(seed)
         sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))

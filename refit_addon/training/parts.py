@@ -4,11 +4,11 @@ Its targets are the masks the training samples carry (sampler.py): for every ins
 of the cache, the keypoints the samples drawn with it may move. Within a case the mask is
 the share of its samples that move each keypoint; a string that several cases produce
 gets the most any of them moves ("kick much higher" is said of either leg, so both may
-move: the network picks the leg from the motion). A style moves the whole body; a donor's arm action its arm, or
-with MotionCutMix's 30% the whole upper body (``cutmix.donor_parts``); a fine-grained
-adjustment its part (``adjustments.edit_mask``: speed, crouch and stance move everything).
-"No change" instructions move nothing and carry no mask, so they are left out. Mirrored
-strings get the mirrored mask, as mirrored samples do.
+move: the network picks the leg from the motion). A style moves the whole body; a donor's
+arm action its arm, or with MotionCutMix's 30% the whole upper body
+(``cutmix.donor_parts``); a fine-grained adjustment its part (``adjustments.edit_mask``:
+speed, crouch and stance move everything). "No change" instructions move nothing and carry
+no mask, so they are left out. Mirrored strings get the mirrored mask, as mirrored samples do.
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ import torch
 
 from ..core import keypoints as kp
 from ..core.parts import PartPredictor, PartPredictorConfig
+from ..core.text import mirror_text
 from . import adjustments, cutmix
-from .instructions import instructions_for, mirror_text
+from .instructions import instructions_for
 from .motion_cache import MotionCache, instruction_cases
 
 
