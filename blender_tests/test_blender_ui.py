@@ -88,6 +88,7 @@ def test_panels_draw_a_full_setup(refit, walking_rig, stand_in_engine):
     bpy.ops.refit.detect_rig_map()
     main = _draw(bpy.types.REFIT_PT_main, obj)
     assert ("list", "REFIT_UL_edits") in main and ("operator", "refit.edit_motion") in main
+    assert ("prop", "foot_lock") in main and ("prop", "keep_other_parts") in main
     results = _draw(bpy.types.REFIT_PT_results, obj)
     assert ("list", "REFIT_UL_history") in results and ("label", "5-20: raise the right arm") in results
     rig = _draw(bpy.types.REFIT_PT_rig_map, obj)
