@@ -6,12 +6,12 @@ import torch
 
 from refit_addon.core import keypoints as kp
 from refit_addon.core.canonical import yaw_matrix
-from refit_addon.core.parts import (PartPredictorConfig, hold_parts, instruction_moves, load_part_predictor,
-                                    moves_from_probabilities)
+from refit_addon.core.parts import (UNFAMILIAR, PartPredictorConfig, hold_parts, instruction_moves,
+                                    load_part_predictor, moves_from_probabilities)
 from refit_addon.core.procedural import walk_keypoints
 from refit_addon.core.canonical import blender_to_model
 from refit_addon.core.text import TextEncoder, mirror_text
-from refit_addon.training.parts import case_mask, train_part_predictor
+from refit_addon.training.parts import case_mask, covering_subset, train_part_predictor
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +118,7 @@ def test_a_training_instruction_moves_its_part_and_holds_the_rest(shipped, text,
 @pytest.mark.parametrize("text, moved, held", [
     ("raise the right hand higher", "right_arm", "lower_body"),
     ("lift your left arm a bit more", "left_arm", "lower_body"),
-    ("nod the head", "torso_head", "lower_body"),
+    ("look down", "torso_head", "lower_body"),
 ])
 def test_a_new_phrasing_keeps_its_edit(shipped, text, moved, held):
     """Unlike the templates, the vector is less certain: the named part must still move fully
@@ -131,3 +131,28 @@ def test_a_new_phrasing_keeps_its_edit(shipped, text, moved, held):
 @pytest.mark.parametrize("text", ["walk like an old man", "walk slower", "walk like a zombie"])
 def test_a_whole_body_instruction_moves_everything(shipped, text):
     assert _moves(shipped, text).min() == 1.0
+
+
+@pytest.mark.parametrize("text", ["move like a robot", "limp on the left leg", "nod the head"])
+def test_an_instruction_unlike_the_training_ones_moves_everything(shipped, text):
+    """Unfamiliar text (nearest training instruction under UNFAMILIAR) is not held at all:
+    alone, the predictor read "move like a robot" as "both legs"."""
+    model, encoder = shipped
+    assert model.familiarity(torch.from_numpy(encoder.encode([text])))[0] < UNFAMILIAR
+    assert _moves(shipped, text).min() == 1.0
+
+
+def test_training_instructions_are_familiar(shipped):
+    model, encoder = shipped
+    familiarity = model.familiarity(torch.from_numpy(encoder.encode(
+        ["raise the right arm", "lean back a little", "walk like an old person", "kick with the left leg"])))
+    assert familiarity.min() >= 0.9
+
+
+def test_the_covering_subset_leaves_no_vector_alone():
+    g = torch.Generator().manual_seed(1)
+    base = torch.nn.functional.normalize(torch.randn(20, 384, generator=g), dim=-1)
+    near = torch.nn.functional.normalize(base.repeat(10, 1) + 0.01 * torch.randn(200, 384, generator=g), dim=-1)
+    kept = covering_subset(near, similarity=0.9)
+    assert 20 <= len(kept) < 60
+    assert (near @ near[kept].T).max(dim=1).values.min() >= 0.9

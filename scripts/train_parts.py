@@ -5,7 +5,8 @@
 
 Targets: ``training.parts.part_targets`` (the masks the training samples carry). A tenth of
 the strings is held out first and the error on them printed; then the model is trained
-again on every string and written (fp16 safetensors) to --out. About a minute on 2 cores.
+again on every string, scored on phrasings written by hand (``training.parts.PARAPHRASES``)
+and written (fp16 safetensors) to --out. About a minute on 2 cores.
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.parts import PARTS_PATH, moves_from_probabilities, save_part_predictor  # noqa: E402
+from refit_addon.core.parts import (PARTS_PATH, instruction_moves, moves_from_probabilities,  # noqa: E402
+                                    save_part_predictor)
 from refit_addon.core.text import TextEncoder  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
-from refit_addon.training.parts import part_targets, train_part_predictor  # noqa: E402
+from refit_addon.training.parts import PARAPHRASES, paraphrase_scores, part_targets, train_part_predictor  # noqa: E402
 
 
 def errors(model, embeddings: torch.Tensor, masks: np.ndarray) -> tuple[float, float]:
@@ -52,9 +54,13 @@ def main(argv=None) -> int:
     print(f"{len(strings)} instructions; trained on 90%: error per keypoint {t_mae:.4f}, strings with a keypoint "
           f"off by > 0.5: {t_wrong:.2%}; held-out 10%: {h_mae:.4f}, {h_wrong:.2%}")
     model = train_part_predictor(embeddings, torch.from_numpy(masks), args.steps, seed=args.seed)
+    full, leak = paraphrase_scores(instruction_moves(model, encoder, [text for text, _ in PARAPHRASES]))
+    print(f"{len(PARAPHRASES)} phrasings written by hand (training.parts.PARAPHRASES): the named part moves "
+          f"fully in {full:.0%}; {leak:.0%} of the edit reaches the other keypoints on average")
     save_part_predictor(args.out, model, TextEncoder.ENCODER_ID,
                         {"instructions": len(strings), "steps": args.steps, "held_out_error": h_mae,
-                         "held_out_wrong_share": h_wrong})
+                         "held_out_wrong_share": h_wrong, "paraphrases_fully_moved": full,
+                         "paraphrases_leak": leak})
     print(f"wrote {args.out}")
     return 0
 

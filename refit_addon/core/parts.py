@@ -10,7 +10,8 @@ module: 1.34 cm on the joints outside the edited part, fine-grained test split; 
   of the samples they came with (``training/parts.py``); a style names the whole body,
   an arm gesture the arm (and 30% of the time the upper body), "walk slower" everything;
 - ``instruction_moves``: its reading of an instruction averaged with that of the mirrored
-  instruction, mirrored back, mapped to how much of the edit each keypoint takes;
+  instruction, mirrored back, mapped to how much of the edit each keypoint takes, and held
+  less the less the instruction is like any it was trained on (``familiarity``);
 - ``hold_parts``: the edited keypoints rebuilt bone by bone down the skeleton, each bone
   from the edit where its keypoint moves and from the source where it does not.
 """
@@ -36,6 +37,13 @@ PARTS_PATH = Path(__file__).resolve().parents[1] / "weights" / "part_predictor.s
 #: the training instructions get soft probabilities ("bend forward": 0.33 on each arm), and
 #: these still move (62% of the edit).
 HELD, MOVED = 0.05, 0.5
+#: Cosine similarity of an instruction to the nearest training instruction below which the
+#: predictor is not trusted at all (everything moves), and above which it is trusted fully;
+#: linear between. Measured on phrasings written by hand (training.parts.PARAPHRASES and a
+#: few more): those it reads right sit at 0.85-1.0 ("raise the right hand higher" 0.94), while
+#: "move like a robot" (0.67), which it read as "both legs", and "limp on the left leg"
+#: (0.52) are unlike anything it was trained on.
+UNFAMILIAR, FAMILIAR = 0.7, 0.85
 
 
 @dataclass
@@ -43,6 +51,7 @@ class PartPredictorConfig:
     text_dim: int = 384
     hidden: int = 256
     dropout: float = 0.1
+    known: int = 0          # training instructions kept to tell familiar text from unfamiliar
 
 
 class PartPredictor(nn.Module):
@@ -57,6 +66,7 @@ class PartPredictor(nn.Module):
         self.config = config
         self.register_buffer("text_mean", torch.zeros(config.text_dim))
         self.register_buffer("text_std", torch.ones(config.text_dim))
+        self.register_buffer("known", torch.zeros(config.known, config.text_dim))   # unit vectors
         self.net = nn.Sequential(nn.Linear(config.text_dim, config.hidden), nn.GELU(), nn.Dropout(config.dropout),
                                  nn.Linear(config.hidden, kp.NUM_KEYPOINTS))
 
@@ -71,6 +81,11 @@ class PartPredictor(nn.Module):
     def probabilities(self, text: torch.Tensor) -> np.ndarray:
         return torch.sigmoid(self(text.float())).double().numpy()
 
+    @torch.no_grad()
+    def familiarity(self, text: torch.Tensor) -> np.ndarray:
+        """(B,) cosine similarity of each sentence vector to the nearest known instruction."""
+        return (text.float() @ self.known.float().T).max(dim=1).values.double().numpy()
+
 
 def moves_from_probabilities(p: np.ndarray) -> np.ndarray:
     """(..., 28) in [0, 1]: 0 = hold on the source, 1 = take the edit; confident
@@ -84,11 +99,14 @@ def instruction_moves(predictor: PartPredictor, encoder: TextEncoder, texts: lis
     The probabilities are averaged with the mirror image of the mirrored instruction's: the
     training set holds every instruction with its mirror, so this is what the data says, and
     it makes an instruction without a side ("bend forward") treat both sides alike (alone,
-    the network held most of the left arm and moved the right)."""
+    the network held most of the left arm and moved the right). An instruction unlike the
+    training ones (``familiarity`` under FAMILIAR) is held less, down to not at all."""
     mirrored = [mirror_text(t.lower()) for t in texts]
-    p = predictor.probabilities(torch.from_numpy(encoder.encode(list(texts) + mirrored)))
+    vectors = torch.from_numpy(encoder.encode(list(texts) + mirrored))
+    p = predictor.probabilities(vectors)
     p = 0.5 * (p[:len(texts)] + p[len(texts):][:, kp.MIRROR_PERMUTATION])
-    return moves_from_probabilities(p)
+    trust = np.clip((predictor.familiarity(vectors[:len(texts)]) - UNFAMILIAR) / (FAMILIAR - UNFAMILIAR), 0.0, 1.0)
+    return 1.0 - trust[:, None] * (1.0 - moves_from_probabilities(p))
 
 
 def save_part_predictor(path: str | Path, model: PartPredictor, text_encoder: str, extra: dict | None = None) -> None:

@@ -13,6 +13,8 @@ no mask, so they are left out. Mirrored strings get the mirrored mask, as mirror
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import torch
 
@@ -22,6 +24,33 @@ from ..core.text import mirror_text
 from . import adjustments, cutmix
 from .instructions import instructions_for
 from .motion_cache import MotionCache, instruction_cases
+
+
+#: Phrasings written by hand, none of them a template, with the part each names (None: the
+#: whole body): how the predictor reads text it was not trained on (``paraphrase_scores``).
+PARAPHRASES: tuple[tuple[str, str | None], ...] = (
+    ("raise the right hand higher", "right_arm"), ("lift your left arm a bit more", "left_arm"),
+    ("put both hands up higher", "both_arms"), ("hold the left hand up", "left_arm"),
+    ("raise the left hand", "left_arm"), ("keep the right arm lower", "right_arm"),
+    ("swing the arms less", "both_arms"), ("look to the right", "torso_head"), ("nod the head", "torso_head"),
+    ("turn your head left", "torso_head"), ("look down", "torso_head"), ("lean back a little", "upper_body"),
+    ("bend forward", "upper_body"), ("kick the right leg higher", "right_leg"), ("walk backwards", "lower_body"),
+    ("walk slower", None), ("walk faster", None), ("walk like an old man", None), ("walk like a zombie", None),
+    ("move like a robot", None), ("stride more energetically", None), ("bend the knees more", None),
+    ("crouch lower", None), ("make the steps wider", None),
+)
+
+
+def paraphrase_scores(moves: np.ndarray) -> tuple[float, float]:
+    """``moves`` (len(PARAPHRASES), 28) -> (share of phrasings whose part moves fully, mean
+    share of the edit that reaches the keypoints outside it)."""
+    full, leak = [], []
+    for (_, part), m in zip(PARAPHRASES, moves):
+        named = kp.part_mask(part) > 0 if part else np.ones(kp.NUM_KEYPOINTS, bool)
+        full.append(m[named].min() >= 0.99)
+        if (~named).any():
+            leak.append(m[~named].mean())
+    return float(np.mean(full)), float(np.mean(leak))
 
 
 def case_mask(case: tuple) -> np.ndarray | None:
@@ -51,14 +80,33 @@ def part_targets(cache: MotionCache) -> tuple[list[str], np.ndarray]:
     return strings, np.stack([union[s] for s in strings]).astype(np.float32)
 
 
+def covering_subset(embeddings: torch.Tensor, similarity: float = 0.9, chunk: int = 2048) -> torch.Tensor:
+    """Indices of a subset of unit vectors (N, D) that has, for every vector, one at least
+    ``similarity`` alike (greedy, in order): what the predictor keeps to know which text is
+    like its training instructions, at a fraction of their number."""
+    kept: list[int] = []
+    covered = torch.zeros(len(embeddings), dtype=torch.bool)
+    for i in range(len(embeddings)):
+        if covered[i]:
+            continue
+        kept.append(i)
+        for start in range(0, len(embeddings), chunk):
+            block = embeddings[start:start + chunk]
+            covered[start:start + chunk] |= block @ embeddings[i] >= similarity
+    return torch.tensor(kept)
+
+
 def train_part_predictor(embeddings: torch.Tensor, masks: torch.Tensor, steps: int = 2000, batch: int = 512,
                          lr: float = 1e-3, seed: int = 0,
                          config: PartPredictorConfig = PartPredictorConfig()) -> PartPredictor:
     """Fit sentence vectors (N, D) to masks (N, 28): binary cross-entropy on the soft
-    targets, minibatches, AdamW. Returns the model in eval mode."""
+    targets, minibatches, AdamW. Keeps a covering subset of the vectors as the known
+    instructions. Returns the model in eval mode."""
     generator = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
-    model = PartPredictor(config)
+    known = embeddings[covering_subset(embeddings)]
+    model = PartPredictor(replace(config, known=len(known)))
+    model.known.copy_(known)
     model.set_text_statistics(embeddings)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-2)
     model.train()
