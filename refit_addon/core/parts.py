@@ -40,9 +40,9 @@ HELD, MOVED = 0.05, 0.5
 #: Cosine similarity of an instruction to the nearest training instruction below which the
 #: predictor is not trusted at all (everything moves), and above which it is trusted fully;
 #: linear between. Measured on phrasings written by hand (training.parts.PARAPHRASES and a
-#: few more): those it reads right sit at 0.85-1.0 ("raise the right hand higher" 0.94), while
+#: few more): those it reads right sit at 0.85-1.0 ("raise the right hand higher" 0.92), while
 #: "move like a robot" (0.67), which it read as "both legs", and "limp on the left leg"
-#: (0.52) are unlike anything it was trained on.
+#: (0.51) are unlike anything it was trained on.
 UNFAMILIAR, FAMILIAR = 0.7, 0.85
 
 
