@@ -170,10 +170,12 @@ def _editor(engine, weights=None):
 
 def _part_notes(editor, edits) -> tuple[str, ...]:
     """For each instruction that names only some parts: which, and that the rest was kept."""
+    from .core.parts import WHOLE_BODY
+
     notes = []
     for text in dict.fromkeys(e.text for e in edits):
         parts = editor.moved_parts(text)
-        if parts != "the whole body":
+        if parts != WHOLE_BODY:
             notes.append(f"'{text}' moved {parts}; the rest kept its pose (Keep Other Parts)")
     return tuple(notes)
 

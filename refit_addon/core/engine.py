@@ -10,8 +10,9 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    last few frames before it, generated with both instructions). Each window is 16
    frames: 2 clean context frames (the last frames already produced, or the source just
    before the range) + 14 new; a window that would run past the clip's last frame stops
-   there (fewer new frames) rather than see a source standing still. The source window is canonicalized by its own first frame,
-   the context by its own (first context frame); the network predicts the edited window as
+   there (fewer new frames) rather than see a source standing still. The source window is
+   canonicalized by its own first frame, the context by its own (first context frame); the
+   network predicts the edited window as
    a residual over the source in normalized canonical space, divided by a per-axis scale
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
@@ -44,8 +45,10 @@ from .canonical import NormalizationStats, blender_to_model, canonicalize_segmen
 from .feet import ground_height, lock_feet
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
-from .model import BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise
+from .model import (BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
+                    save_checkpoint)
 from .parts import PARTS_PATH, describe_moves, hold_parts, instruction_moves, load_part_predictor
+from .text import TextEncoder
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
@@ -147,9 +150,6 @@ def save_editor(path: str | Path, denoiser: MotionDenoiser, coordinator: BodyPar
     """Write what `Editor` loads: weights, configs, normalization and the text encoder's id.
 
     ``residual_scale`` (3,): per axis, what the network's residual is divided by in training."""
-    from .model import save_checkpoint
-    from .text import TextEncoder
-
     modules = {"denoiser": denoiser}
     if coordinator is not None:
         modules["coordinator"] = coordinator
@@ -189,8 +189,6 @@ class Editor:
             self.coordinator.load_state_dict(states["coordinator"])
             self.coordinator.eval().requires_grad_(False)
         self.denoiser.requires_grad_(False)
-        from .text import TextEncoder
-
         self.parts, parts_meta = load_part_predictor(parts_path)
         for file, info in ((path, meta), (parts_path, parts_meta)):
             if info.get("text_encoder") != TextEncoder.ENCODER_ID:

@@ -147,6 +147,8 @@ def hold_parts(source: np.ndarray, edited: np.ndarray, moves: np.ndarray) -> np.
     return out
 
 
+WHOLE_BODY = "the whole body"   # what describe_moves says when every group moves
+
 #: The groups a report names, in the order it names them.
 _NAMED_GROUPS = (("the torso and head", "torso_head"), ("the left arm", "left_arm"), ("the right arm", "right_arm"),
                  ("the left leg", "left_leg"), ("the right leg", "right_leg"))
@@ -157,7 +159,7 @@ def describe_moves(moves: np.ndarray) -> str:
     moves = np.asarray(moves)
     named = [name for name, part in _NAMED_GROUPS if moves[kp.part_mask(part) > 0].mean() >= 0.5]
     if len(named) == len(_NAMED_GROUPS) or not named:
-        return "the whole body" if named else "no body part"
+        return WHOLE_BODY if named else "no body part"
     for side_a, side_b, both in (("the left arm", "the right arm", "both arms"),
                                  ("the left leg", "the right leg", "both legs")):
         if side_a in named and side_b in named:
