@@ -274,6 +274,25 @@ def test_fit_on_a_bvh_style_rig_through_alignment():
         assert cos.min() > 0.999
 
 
+def test_fit_keeps_feet_above_the_floor():
+    # An edit whose legs came out too long: the feet keypoints sink 8 cm below the floor.
+    from refit_addon.core.feet import ground_height
+    from refit_addon.core.posefit import FLOOR_KEYPOINTS
+    targets, _ = _refit_targets(n_frames=30, seed=4)
+    floor = ground_height(targets)
+    sunk = targets.copy()
+    feet = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "left_foot")]
+    sunk[10:20, feet, 2] -= sunk[10:20, feet, 2].min() - floor + 0.08
+    rig = refit_keypoint_rig()
+    free = fit_pose(rig, sunk, initializer=load_initializer())
+    held = fit_pose(rig, sunk, initializer=load_initializer(), floor=floor)
+    assert free.keypoints[:, FLOOR_KEYPOINTS, 2].min() < floor - 0.04    # fitted exactly, the foot goes through
+    assert held.keypoints[:, FLOOR_KEYPOINTS, 2].min() > floor - 0.01
+    # The floor changes nothing where the feet are above it.
+    others = np.r_[0:8, 22:30]
+    assert np.abs(held.keypoints[others] - free.keypoints[others]).max() < 0.01
+
+
 def test_fit_rejects_bad_targets():
     rig = refit_keypoint_rig()
     with pytest.raises(ValueError, match="frames, 28, 3"):

@@ -239,6 +239,7 @@ class EditJob:
 
     def solve(self) -> None:
         """Engine (if there are edits) and pose fit. Safe to run on a worker thread."""
+        from .core.feet import ground_height
         from .core.posefit import fit_pose
 
         targets = self.keypoints
@@ -275,9 +276,9 @@ class EditJob:
         source_deltas = world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2)
         from .core.threads import single_threaded_torch
 
-        with single_threaded_torch():
+        with single_threaded_torch():   # the feet stay above the lowest the source's feet go
             fit = fit_pose(self.rig, targets[fit_frames], initializer=initializer, initial=source_deltas,
-                           steps=FIT_STEPS[initializer is not None])
+                           steps=FIT_STEPS[initializer is not None], floor=ground_height(self.keypoints))
         self.timings["fit_s"] = time.perf_counter() - start
         self._step(0.95, "Writing keys")
 

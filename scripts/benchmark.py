@@ -12,8 +12,8 @@ fresh subprocess, for each sampler (ddpm: 100 steps per window, the default; ddi
 - peak memory: ``ru_maxrss`` after the first edit minus before it in the same process
   (torch allocates outside Python's heap, so tracemalloc would not see it), and the
   process's peak, load included;
-- pose fit: the edited 300 frames fitted on the ReFit body (initializer + 120 Adam steps),
-  as the add-on does after every edit; "frames/s with pose fit" = 100 / (edit + fit).
+- pose fit: the edited 300 frames fitted on the ReFit body (initializer + 120 Adam steps,
+  feet held above the source's floor), as the add-on does after every edit; "frames/s with pose fit" = 100 / (edit + fit).
 
 On cores another job keeps busy, 2 threads can be many times slower than 1 (measured: 55x
 for ddpm beside a training run), so that row takes minutes; that is the finding, not a bug.
@@ -83,6 +83,7 @@ def measure(weights: Path, sampler: str, threads: int) -> dict:
 
     from refit_addon.core.canonical import resample
     from refit_addon.core.engine import MODEL_FPS, Editor
+    from refit_addon.core.feet import ground_height
     from refit_addon.core.posefit import fit_pose, load_initializer
     from refit_addon.core.procedural import walk_keypoints
     from refit_addon.core.rigmaps import refit_keypoint_rig
@@ -105,7 +106,7 @@ def measure(weights: Path, sampler: str, threads: int) -> dict:
     edit_s = time.perf_counter() - start
     rig, initializer = refit_keypoint_rig(), load_initializer()
     start = time.perf_counter()
-    fit_pose(rig, edited, initializer=initializer)
+    fit_pose(rig, edited, initializer=initializer, floor=ground_height(joints))
     fit_s = time.perf_counter() - start
     return {"sampler": sampler, "threads": threads, "frames10": len(resample(joints, FPS, MODEL_FPS)),
             "load_s": load_s, "model_load_s": model_s, "first_edit_s": first_s, "edit_s": edit_s, "fit_s": fit_s,

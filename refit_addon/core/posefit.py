@@ -10,6 +10,9 @@ Two stages, all frames in one batch:
 2. Adam refinement (120 steps, lr 0.01) of each joint's rotation (6D) and the root
    position, minimising keypoint error plus a temporal term on the *second difference of
    the error*: it damps frame-to-frame fit jitter without pulling real accelerations.
+   Given a ``floor`` (the lowest the source's feet go), a one-sided penalty keeps the fitted
+   ankles and balls of the feet from sinking below it: edited keypoints do (a generated leg
+   slightly too long), and fitting them exactly put feet through the floor.
 
 Outputs are world rotations per bone; `local_quaternions` turns them into the rig's local
 pose rotations, sign-continuous over time.
@@ -32,6 +35,9 @@ from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_ro
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 INITIALIZER_PATH = WEIGHTS_DIR / "pose_initializer.safetensors"
+#: Keypoints the floor holds up, and how much a metre below it costs against a metre of error.
+FLOOR_KEYPOINTS = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
+FLOOR_WEIGHT = 100.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,7 +197,8 @@ def initial_deltas(rig: KeypointRig, targets: torch.Tensor, initializer: PoseIni
 
 
 def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: torch.Tensor,
-            steps: int, lr: float, smoothness: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            steps: int, lr: float, smoothness: float,
+            floor: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Adam on each joint's world delta (6D, Zhou et al. 2019) and on the root; -> deltas, root, error.
 
     The 6D parametrization is continuous and its Gram-Schmidt is elementwise, which on a CPU
@@ -202,8 +209,12 @@ def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: to
     optimizer = torch.optim.Adam([param, root], lr=lr)
     for _ in range(steps):
         optimizer.zero_grad(set_to_none=True)
-        residual = rig.keypoints_from_deltas(rotation_6d_to_matrix(param), root) - target   # (T, 28, 3)
+        fitted = rig.keypoints_from_deltas(rotation_6d_to_matrix(param), root)   # (T, 28, 3)
+        residual = fitted - target
         loss = residual.square().sum(-1).mean()
+        if floor is not None:   # per frame, in the units of one keypoint's squared error
+            below = (floor - fitted[:, FLOOR_KEYPOINTS, 2]).clamp(min=0)
+            loss = loss + FLOOR_WEIGHT * below.square().sum(-1).mean() / kp.NUM_KEYPOINTS
         if smoothness and target.shape[0] > 2:
             jerk = residual[2:] - 2 * residual[1:-1] + residual[:-2]
             loss = loss + smoothness * jerk.square().sum(-1).mean()
@@ -217,7 +228,7 @@ def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: to
 
 def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitializer | None = None,
              initial: np.ndarray | None = None, steps: int = 120, lr: float = 0.01, smoothness: float = 1.0,
-             retry_cm: float | None = 3.0) -> PoseFit:
+             retry_cm: float | None = 3.0, floor: float | None = None) -> PoseFit:
     """Fit rig rotations and root position to target keypoints (T, 28, 3), Blender world, metres.
 
     ``initial`` (T, J, 3, 3): world deltas of a known nearby pose (the source motion, when
@@ -230,6 +241,9 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
     out of the rig's reach (an edit that stretched a limb), not in a wrong basin: retrying them
     all took a 300-frame edited walk from 1.7 to 12.3 s for 2.28 -> 2.17 cm. ``retry_cm=None``
     turns retries off (the plain batch fit).
+
+    ``floor``: a height (metres, world Z) the fitted ankles and balls of the feet are held
+    above, e.g. ``feet.ground_height`` of the source; ``error`` stays the plain distance.
     """
     start = time.perf_counter()
     target = torch.as_tensor(np.asarray(targets), dtype=torch.float32)
@@ -247,7 +261,7 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
                 return (rig.keypoints_from_deltas(d, target[:, 0]) - target).norm(dim=-1).mean(-1)
             closer = start_error(known) < start_error(base)
         base = torch.where(closer[:, None, None, None], known, base)
-    deltas, root, error = _refine(rig, target, base, target[:, 0], steps, lr, smoothness)
+    deltas, root, error = _refine(rig, target, base, target[:, 0], steps, lr, smoothness, floor)
     for _ in range(2 if retry_cm else 0):
         worst = error.max(dim=1).values
         limit = max(retry_cm / 100, 2 * float(worst.median()))
@@ -259,7 +273,7 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
         if len(good):
             inits.append(deltas[good[(bad[:, None] - good[None, :]).abs().argmin(dim=1)]])
         for init in inits:
-            d2, r2, e2 = _refine(rig, target[bad], init, root[bad], 2 * steps, lr, 0.0)
+            d2, r2, e2 = _refine(rig, target[bad], init, root[bad], 2 * steps, lr, 0.0, floor)
             better = e2.max(dim=1).values < error[bad].max(dim=1).values
             idx = bad[better]
             deltas[idx], root[idx], error[idx] = d2[better], r2[better], e2[better]
