@@ -362,6 +362,19 @@ def test_pairs_segments_and_kicks_stay_within_a_split(synthetic_cache):
         assert {s[0] for s in sampler.segments} <= allowed and {k[0] for k in sampler.kicks} <= allowed
 
 
+def test_kind_weights_share_the_fine_samples(synthetic_cache):
+    uniform = WindowSampler(synthetic_cache, normalize=False, seed=2)
+    speedy = WindowSampler(synthetic_cache, normalize=False, seed=2, kind_weights={"speed": 50.0})
+    assert uniform.kind_probs is None and "speed" in speedy.fine_kinds
+    kinds = [k for _ in range(4) for k in speedy._draw("fine", 64)[0].kind]
+    plain = [k for _ in range(4) for k in uniform._draw("fine", 64)[0].kind]
+    share = kinds.count("speed") / len(kinds)
+    expected = 50 / (50 + len(speedy.fine_kinds) - 1)
+    assert abs(share - expected) < 0.08 and plain.count("speed") / len(plain) < 0.3
+    with pytest.raises(ValueError, match="kind_weights"):
+        WindowSampler(synthetic_cache, normalize=False, kind_weights={"sped": 2.0})
+
+
 def test_cache_saves_and_loads_unchanged(synthetic_cache, tmp_path):
     synthetic_cache.save(tmp_path)
     loaded = MotionCache.load(tmp_path)

@@ -51,6 +51,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=5e-4)
     ap.add_argument("--total-steps", type=int, default=60_000, help="length of the learning-rate schedule")
     ap.add_argument("--mcm-ratio", type=float, default=0.2, help="share of MotionCutMix samples")
+    ap.add_argument("--kind-weights", nargs="+", default=[], metavar="KIND=W",
+                    help="share of the fine-grained samples per adjustment kind (default 1 each), "
+                         "e.g. speed=3 kick_height=3")
     ap.add_argument("--relative-floor", type=float, default=0.003,
                     help="weigh each window's loss by 1 / max(its edit's mean square, this); 0: unweighted")
     ap.add_argument("--high-noise-share", type=float, default=0.5,
@@ -70,9 +73,13 @@ def main(argv=None) -> int:
     config = TrainConfig(denoiser=MODEL_SIZES[args.size], batch_size=args.batch, lr=args.lr,
                          total_steps=args.total_steps, mcm_ratio=args.mcm_ratio, seed=args.seed,
                          relative_floor=args.relative_floor or None, high_noise_share=args.high_noise_share)
+    try:
+        kind_weights = {k: float(w) for k, w in (item.split("=") for item in args.kind_weights)} or None
+    except ValueError:
+        raise SystemExit(f"--kind-weights takes KIND=WEIGHT pairs, got {' '.join(args.kind_weights)}")
     rank = int(__import__("os").environ.get("RANK", 0))
     sampler = WindowSampler(cache, "train", window=config.denoiser.max_frames, mcm_ratio=config.mcm_ratio,
-                            seed=config.seed * 7919 + rank)
+                            kind_weights=kind_weights, seed=config.seed * 7919 + rank)
     trainer = Trainer(config, sampler, text_embeddings(cache, args.cache), state_dir, stats=cache.stats,
                       context=CONTEXT)
     resumed = trainer.load_state()
@@ -82,7 +89,8 @@ def main(argv=None) -> int:
              f"new run from {args.init_from} (step {trainer.step})" if args.init_from else "new run")
     trainer.log(f"{start}; "
                 f"{sum(p.numel() for p in trainer.denoiser.parameters()) / 1e6:.2f}M denoiser parameters; "
-                f"device {trainer.device}, world size {trainer.world}; config {json.dumps(asdict(config.denoiser))}")
+                f"device {trainer.device}, world size {trainer.world}; kind weights {kind_weights}; "
+                f"config {json.dumps(asdict(config.denoiser))}")
     if args.export_only and not resumed:
         raise SystemExit(f"no training state in {state_dir} to export")
     if not args.export_only:

@@ -70,12 +70,15 @@ class WindowSampler:
     """Batches of training windows from a ``MotionCache`` (see the module docstring).
 
     ``task_weights`` share the samples MotionCutMix leaves (1 - ``mcm_ratio``) between
-    style, fine and keep. ``normalize=False`` returns canonical model-space metres (for
+    style, fine and keep; ``kind_weights`` (default 1 each) share the fine samples between
+    the adjustment kinds, to train the kinds a model follows worst more often.
+    ``normalize=False`` returns canonical model-space metres (for
     fitting the stats).
     """
 
     def __init__(self, cache: MotionCache, split: str = "train", window: int = 16, mcm_ratio: float = 0.3,
-                 task_weights: dict[str, float] | None = None, seed: int = 0, mirror_share: float = 0.5,
+                 task_weights: dict[str, float] | None = None, kind_weights: dict[str, float] | None = None,
+                 seed: int = 0, mirror_share: float = 0.5,
                  proportion_spread: float = 0.1, ramp_share: float = 0.5, onset_share: float = 0.5,
                  hard_mask_share: float = 0.3, max_softness: float = 0.5, normalize: bool = True):
         if normalize and cache.stats is None:
@@ -111,6 +114,11 @@ class WindowSampler:
         self.fine_kinds = [k for k in adjustments.KINDS
                            if (k != "kick_height" or self.kicks) and (k != "arm_swing" or len(self.locomotion_ids))
                            and (k != "speed" or len(self.speed_ids))]
+        unknown = set(kind_weights or {}) - set(adjustments.KINDS)
+        if unknown:
+            raise ValueError(f"kind_weights are for {', '.join(adjustments.KINDS)}; got {sorted(unknown)}")
+        kw = np.array([(kind_weights or {}).get(k, 1.0) for k in self.fine_kinds], np.float64)
+        self.kind_probs = None if kind_weights is None else kw / kw.sum()   # None: uniform
 
         weights = dict(DEFAULT_TASK_WEIGHTS if task_weights is None else task_weights)
         unknown = set(weights) - {"style", "fine", "keep"}
@@ -276,7 +284,8 @@ class WindowSampler:
                                 self.rng.uniform(0, self.max_softness, n))
             return [self.body_part_group(clip, start, list(segment), self._around(donor_clip, anchor), parts,
                                          softness, w)]
-        kind = self._pick(tuple(self.fine_kinds), n)
+        kind = (self._pick(tuple(self.fine_kinds), n) if self.kind_probs is None else
+                np.array(self.fine_kinds, dtype=object)[self.rng.choice(len(self.fine_kinds), n, p=self.kind_probs)])
         clip, start = self._windows(self.clip_ids, n)
         side = np.empty(n, dtype=object)
         for name in np.unique(kind):
