@@ -17,8 +17,9 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
-   ``model.GuidedDenoiser``), noise without a travel part (``model.pose_noise``), and in the
-   final 20 steps the body-part coordinator's gradient pushes the sample away from
+   ``model.GuidedDenoiser``; at most 1 for an instruction that changes timing, read by the
+   part predictor: ``TIMING_GUIDANCE``), noise without a travel part (``model.pose_noise``),
+   and in the final 20 steps the body-part coordinator's gradient pushes the sample away from
    "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic), then back to the input's frame rate; frames outside every range are the
@@ -47,7 +48,7 @@ from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .model import (BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
-from .parts import PARTS_PATH, describe_moves, hold_parts, instruction_moves, load_part_predictor
+from .parts import PARTS_PATH, describe_moves, hold_parts, instruction_moves, instruction_timing, load_part_predictor
 from .text import TextEncoder
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
@@ -58,6 +59,12 @@ COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appen
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
 PATH_GAP_M = 0.1                         # a range ending further off the source's path is reported
+# The most guidance an instruction that changes timing gets ("do it slower"). Guidance scales
+# the change linearly, which suits a raised arm, but a slowed walk's change is a shift in
+# phase, and scaling it blends phases: feet slide and sink. Val split, DDIM, speed triplets:
+# success 40% at w = 3, 80% at w = 1 (every other kind but arm swing and head turn is as good
+# or better at 1 too, and arm swing falls from 85% to 20%, so the rest keep w).
+TIMING_GUIDANCE = 1.0
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 # Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps. Sampled windows carry
 # frame-to-frame noise and a step where each window meets the next (measured, DDIM, test split:
@@ -228,6 +235,9 @@ class Editor:
         embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
         everything = np.ones((len(texts), kp.NUM_KEYPOINTS))
         moves = dict(zip(texts, instruction_moves(self.parts, self.text, texts) if keep_other_parts else everything))
+        timing = instruction_timing(self.parts, self.text, texts)
+        guidance_of = {t: guidance + r * (min(guidance, TIMING_GUIDANCE) - guidance)
+                       for t, r in zip(texts, timing)}
         moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
         generator = torch.Generator().manual_seed(seed)
         sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))
@@ -244,7 +254,7 @@ class Editor:
                     keep_to = min(a + self.window - 1, e_last)          # stop at the edit's end
                     p = min(max(first_new - e_first, 0) / max(e_last - e_first + 1, 1), 0.9 - 1e-6)
                     window = self._sample_window(out10, source10, a, embeddings[text], p, sched,
-                                                 guidance, generator)
+                                                 guidance_of[text], generator)
                     frames = np.arange(first_new, keep_to + 1)
                     weight = np.clip((frames - blend[0] + 1) / (blend[1] - blend[0] + 1), 0, 1)[:, None, None]
                     weight[frames >= blend[1]] = 1.0

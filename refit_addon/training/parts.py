@@ -9,6 +9,8 @@ arm action its arm, or with MotionCutMix's 30% the whole upper body
 (``cutmix.donor_parts``); a fine-grained adjustment its part (``adjustments.edit_mask``:
 speed, crouch and stance move everything). "No change" instructions move nothing and carry
 no mask, so they are left out. Mirrored strings get the mirrored mask, as mirrored samples do.
+The 29th target (``core.parts.TIMING``) is 1 for an instruction that changes timing: the
+fine-grained speed adjustment's.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 import torch
 
 from ..core import keypoints as kp
-from ..core.parts import PartPredictor, PartPredictorConfig
+from ..core.parts import TIMING, PartPredictor, PartPredictorConfig
 from ..core.text import mirror_text
 from . import adjustments, cutmix
 from .instructions import instructions_for
@@ -66,15 +68,23 @@ def case_mask(case: tuple) -> np.ndarray | None:
     return None
 
 
+def case_timing(case: tuple) -> float:
+    """1 for a case whose instructions change timing, else 0."""
+    return float(case[0] == "fine" and case[1] == "speed")
+
+
 def part_targets(cache: MotionCache) -> tuple[list[str], np.ndarray]:
-    """Every instruction the cache's samples carry a mask for, and that mask (N, 28)."""
+    """Every instruction the cache's samples carry a mask for, and its targets (N, 29): that
+    mask, then ``case_timing``."""
     union: dict[str, np.ndarray] = {}
     for case in sorted(instruction_cases(cache.clips, cache.pairs, cache.segments)):
         mask = case_mask(case)
         if mask is None:
             continue
+        mask = np.append(mask, case_timing(case)).astype(np.float32)
         for text in instructions_for(case):
-            for string, m in ((text, mask), (mirror_text(text), mask[kp.MIRROR_PERMUTATION])):
+            mirrored = np.append(mask[:TIMING][kp.MIRROR_PERMUTATION], mask[TIMING])
+            for string, m in ((text, mask), (mirror_text(text), mirrored)):
                 union[string] = np.maximum(union.get(string, m), m)
     strings = sorted(union)
     return strings, np.stack([union[s] for s in strings]).astype(np.float32)
@@ -96,10 +106,10 @@ def covering_subset(embeddings: torch.Tensor, similarity: float = 0.9, chunk: in
     return torch.tensor(kept)
 
 
-def train_part_predictor(embeddings: torch.Tensor, masks: torch.Tensor, steps: int = 2000, batch: int = 512,
+def train_part_predictor(embeddings: torch.Tensor, targets: torch.Tensor, steps: int = 2000, batch: int = 512,
                          lr: float = 1e-3, seed: int = 0,
                          config: PartPredictorConfig = PartPredictorConfig()) -> PartPredictor:
-    """Fit sentence vectors (N, D) to masks (N, 28): binary cross-entropy on the soft
+    """Fit sentence vectors (N, D) to targets (N, 29): binary cross-entropy on the soft
     targets, minibatches, AdamW. Keeps a covering subset of the vectors as the known
     instructions. Returns the model in eval mode."""
     generator = torch.Generator().manual_seed(seed)
@@ -109,10 +119,15 @@ def train_part_predictor(embeddings: torch.Tensor, masks: torch.Tensor, steps: i
     model.known.copy_(known)
     model.set_text_statistics(embeddings)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-2)
+    # Few instructions change timing (18 of 14,714): their positives weigh as much as the rest.
+    positives = targets[:, TIMING].sum().clamp(min=1)
+    pos_weight = torch.ones(targets.shape[1])
+    pos_weight[TIMING] = ((len(targets) - positives) / positives).clamp(min=1)
     model.train()
     for _ in range(steps):
         rows = torch.randint(len(embeddings), (batch,), generator=generator)
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(model(embeddings[rows]), masks[rows])
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(model(embeddings[rows]), targets[rows],
+                                                                    pos_weight=pos_weight)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
