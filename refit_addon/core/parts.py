@@ -19,7 +19,7 @@ module: 1.34 cm on the joints outside the edited part, fine-grained test split; 
 The predictor has one more output: whether the instruction changes timing ("walk slower",
 "much faster"), read by ``instruction_timing``. Classifier-free guidance extrapolates the
 change linearly, which scales a raised arm but turns a time-warp into a blend of phases
-(feet sliding, through the floor), so the engine guides those at 1 (engine.py).
+(feet sliding, through the floor), so the engine guides those at most at 1 (engine.py).
 """
 
 from __future__ import annotations
