@@ -59,10 +59,10 @@ def test_the_editor_says_which_parts_an_instruction_moves(editor):
     assert editor.moved_parts("walk like an old man") == "the whole body"
 
 
-def test_an_instruction_that_changes_timing_is_guided_at_most_at_1(editor, walk):
-    """Guidance scales a change linearly, which blends a slowed walk's phases: "do it slower"
-    (the part predictor reads it as timing) samples the same at w = 3 as at w = 1."""
-    for text, same in (("do it slower", True), ("raise the right arm", False)):
+def test_an_instruction_that_restyles_is_guided_at_most_at_1(editor, walk):
+    """Guidance scales a change linearly, which suits a raised arm but not a style or a speed:
+    those (as the part predictor reads them) sample the same at w = 3 as at w = 1."""
+    for text, same in (("do it slower", True), ("walk like an old man", True), ("raise the right arm", False)):
         strong, plain = (editor.edit(walk, 30.0, [(0, 89, text)], sampler="ddim", guidance=w) for w in (3.0, 1.0))
         assert np.array_equal(strong, plain) == same, text
 

@@ -6,12 +6,12 @@ import torch
 
 from refit_addon.core import keypoints as kp
 from refit_addon.core.canonical import yaw_matrix
-from refit_addon.core.parts import (TIMING, UNFAMILIAR, PartPredictorConfig, hold_parts, instruction_moves,
-                                    instruction_timing, load_part_predictor, moves_from_probabilities)
+from refit_addon.core.parts import (RESTYLE, UNFAMILIAR, PartPredictorConfig, hold_parts, instruction_moves,
+                                    instruction_restyles, load_part_predictor, moves_from_probabilities)
 from refit_addon.core.procedural import walk_keypoints
 from refit_addon.core.canonical import blender_to_model
 from refit_addon.core.text import TextEncoder, mirror_text
-from refit_addon.training.parts import case_mask, case_timing, covering_subset, train_part_predictor
+from refit_addon.training.parts import case_mask, case_restyles, covering_subset, train_part_predictor
 
 
 @pytest.fixture(scope="module")
@@ -72,20 +72,20 @@ def test_case_masks_are_the_samples_masks():
     assert wave[kp.KEYPOINT_INDEX["neck"]] == pytest.approx(0.3)
     assert wave[kp.part_mask("lower_body") > 0].max() == 0.0
     assert case_mask(("fine", "speed", 0.5, "")).min() == 1.0
-    assert case_timing(("fine", "speed", 0.5, "")) == 1.0
-    assert case_timing(("fine", "arm_raise", 30.0, "left")) == case_timing(("style", "old", "happy", "walk")) == 0.0
+    assert case_restyles(("fine", "speed", 0.5, "")) == case_restyles(("style", "old", "happy", "walk")) == 1.0
+    assert case_restyles(("fine", "arm_raise", 30.0, "left")) == case_restyles(("part", "bye", "right")) == 0.0
 
 
 def test_training_fits_masks():
     g = torch.Generator().manual_seed(0)
     text = torch.nn.functional.normalize(torch.randn(3, 384, generator=g), dim=-1)
     masks = np.stack([kp.part_mask("left_arm"), kp.part_mask("lower_body"), np.ones(kp.NUM_KEYPOINTS, np.float32)])
-    timing = np.array([[0.0], [0.0], [1.0]], np.float32)          # the third changes timing
-    targets = torch.from_numpy(np.concatenate([masks, timing], axis=1))
+    restyles = np.array([[0.0], [0.0], [1.0]], np.float32)          # the third restyles
+    targets = torch.from_numpy(np.concatenate([masks, restyles], axis=1))
     model = train_part_predictor(text, targets, steps=300, batch=3, config=PartPredictorConfig(hidden=32))
     p = model.probabilities(text)
-    np.testing.assert_array_equal(moves_from_probabilities(p[:, :TIMING]), masks)
-    np.testing.assert_array_equal(p[:, TIMING] > 0.5, timing[:, 0] > 0.5)
+    np.testing.assert_array_equal(moves_from_probabilities(p[:, :RESTYLE]), masks)
+    np.testing.assert_array_equal(p[:, RESTYLE] > 0.5, restyles[:, 0] > 0.5)
 
 
 @pytest.fixture(scope="module")
@@ -95,12 +95,13 @@ def shipped():
     return model, TextEncoder()
 
 
-def test_instructions_that_change_timing_are_read(shipped):
-    timing = instruction_timing(*shipped, ["do it slower", "speed it up", "walk faster", "half the speed"])
-    assert timing.min() == 1.0
-    others = instruction_timing(*shipped, ["raise the right hand higher", "walk like an old man", "swing the arms less",
-                                           "crouch lower", "kick higher", "walk energetically"])
-    assert others.max() == 0.0
+def test_styles_and_speeds_are_read_as_restyling(shipped):
+    restyles = instruction_restyles(*shipped, ["do it slower", "speed it up", "walk faster", "half the speed",
+                                               "walk like an old man", "do it in a feminine way", "move as if exhausted"])
+    assert restyles.min() == 1.0
+    scaled = instruction_restyles(*shipped, ["raise the right hand higher", "swing the arms less", "crouch lower",
+                                             "kick higher", "look to the right", "wave hello with the right hand"])
+    assert scaled.max() == 0.0
 
 
 def _moves(shipped, text):

@@ -4,7 +4,7 @@
     python scripts/train_parts.py --cache cache/refit_data
 
 Targets: ``training.parts.part_targets`` (the masks the training samples carry, and whether
-the instruction changes timing). A tenth of the strings is held out first and the errors on
+the instruction restyles the whole motion). A tenth of the strings is held out first and the errors on
 them printed; then the model is trained again on every string, scored on phrasings written
 by hand (``training.parts.PARAPHRASES``) and written (fp16 safetensors) to --out. About a
 minute on 2 cores.
@@ -22,7 +22,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.parts import (PARTS_PATH, TIMING, instruction_moves, instruction_timing,  # noqa: E402
+from refit_addon.core.parts import (PARTS_PATH, RESTYLE, instruction_moves, instruction_restyles,  # noqa: E402
                                     moves_from_probabilities, save_part_predictor)
 from refit_addon.core.text import TextEncoder  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
@@ -31,10 +31,10 @@ from refit_addon.training.parts import PARAPHRASES, paraphrase_scores, part_targ
 
 def errors(model, embeddings: torch.Tensor, targets: np.ndarray) -> tuple[float, float, float]:
     """(mean absolute error per keypoint, share of strings with a keypoint off by more than 0.5,
-    share of strings whose timing is read wrong)."""
+    share of strings read wrong as restyling or not)."""
     p = model.probabilities(embeddings)
-    off = np.abs(moves_from_probabilities(p[:, :TIMING]) - targets[:, :TIMING])
-    return float(off.mean()), float((off > 0.5).any(1).mean()), float(((p[:, TIMING] > 0.5) != (targets[:, TIMING] > 0.5)).mean())
+    off = np.abs(moves_from_probabilities(p[:, :RESTYLE]) - targets[:, :RESTYLE])
+    return float(off.mean()), float((off > 0.5).any(1).mean()), float(((p[:, RESTYLE] > 0.5) != (targets[:, RESTYLE] > 0.5)).mean())
 
 
 def main(argv=None) -> int:
@@ -46,27 +46,29 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     cache = MotionCache.load(args.cache)
-    strings, targets = part_targets(cache)
+    strings, targets, weights = part_targets(cache)
     encoder = TextEncoder(cache_path=args.cache / "text_embeddings.npz")
     embeddings = torch.from_numpy(encoder.encode(strings))
     held = np.random.default_rng(args.seed).permutation(len(strings))[: len(strings) // 10]
     train = np.setdiff1d(np.arange(len(strings)), held)
-    check = train_part_predictor(embeddings[train], torch.from_numpy(targets[train]), args.steps, seed=args.seed)
-    (t_mae, t_wrong, t_timing), (h_mae, h_wrong, h_timing) = errors(check, embeddings[train], targets[train]), \
+    check = train_part_predictor(embeddings[train], torch.from_numpy(targets[train]), torch.from_numpy(weights[train]),
+                                 args.steps, seed=args.seed)
+    (t_mae, t_wrong, t_restyle), (h_mae, h_wrong, h_restyle) = errors(check, embeddings[train], targets[train]), \
         errors(check, embeddings[held], targets[held])
-    print(f"{len(strings)} instructions ({int(targets[:, TIMING].sum())} change timing); trained on 90%: error per "
-          f"keypoint {t_mae:.4f}, strings with a keypoint off by > 0.5: {t_wrong:.2%}, timing read wrong: "
-          f"{t_timing:.2%}; held-out 10%: {h_mae:.4f}, {h_wrong:.2%}, {h_timing:.2%}")
-    model = train_part_predictor(embeddings, torch.from_numpy(targets), args.steps, seed=args.seed)
+    print(f"{len(strings)} instructions ({int(targets[:, RESTYLE].sum())} restyle); trained on 90%: error per "
+          f"keypoint {t_mae:.4f}, strings with a keypoint off by > 0.5: {t_wrong:.2%}, restyling read wrong: "
+          f"{t_restyle:.2%}; held-out 10%: {h_mae:.4f}, {h_wrong:.2%}, {h_restyle:.2%}")
+    model = train_part_predictor(embeddings, torch.from_numpy(targets), torch.from_numpy(weights), args.steps,
+                                 seed=args.seed)
     texts = [text for text, _ in PARAPHRASES]
     full, leak = paraphrase_scores(instruction_moves(model, encoder, texts))
-    timing = instruction_timing(model, encoder, texts)
+    restyles = instruction_restyles(model, encoder, texts)
     print(f"{len(PARAPHRASES)} phrasings written by hand (training.parts.PARAPHRASES): the named part moves "
           f"fully in {full:.0%}; {leak:.0%} of the edit reaches the other keypoints on average; read as "
-          f"changing timing: " + ", ".join(f"'{t}' {v:.2f}" for t, v in zip(texts, timing) if v > 0.01))
+          f"restyling: " + ", ".join(f"'{t}' {v:.2f}" for t, v in zip(texts, restyles) if v > 0.01))
     save_part_predictor(args.out, model, TextEncoder.ENCODER_ID,
                         {"instructions": len(strings), "steps": args.steps, "held_out_error": h_mae,
-                         "held_out_wrong_share": h_wrong, "held_out_timing_wrong_share": h_timing,
+                         "held_out_wrong_share": h_wrong, "held_out_restyle_wrong_share": h_restyle,
                          "paraphrases_fully_moved": full,
                          "paraphrases_leak": leak})
     print(f"wrote {args.out}")

@@ -17,8 +17,8 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
-   ``model.GuidedDenoiser``; at most 1 for an instruction that changes timing, read by the
-   part predictor: ``TIMING_GUIDANCE``), noise without a travel part (``model.pose_noise``),
+   ``model.GuidedDenoiser``; at most 1 for an instruction that restyles the whole motion, a
+   style or a speed, as the part predictor reads it: ``RESTYLE_GUIDANCE``), noise without a travel part (``model.pose_noise``),
    and in the final 20 steps the body-part coordinator's gradient pushes the sample away from
    "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
@@ -48,7 +48,7 @@ from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .model import (BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
-from .parts import PARTS_PATH, describe_moves, hold_parts, instruction_moves, instruction_timing, load_part_predictor
+from .parts import PARTS_PATH, describe_moves, hold_parts, instruction_moves, instruction_restyles, load_part_predictor
 from .text import TextEncoder
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
@@ -59,12 +59,14 @@ COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appen
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
 PATH_GAP_M = 0.1                         # a range ending further off the source's path is reported
-# The most guidance an instruction that changes timing gets ("do it slower"). Guidance scales
-# the change linearly, which suits a raised arm, but a slowed walk's change is a shift in
-# phase, and scaling it blends phases: feet slide and sink. Val split, DDIM, speed triplets:
-# success 40% at w = 3, 80% at w = 1 (every other kind but arm swing and head turn is as good
-# or better at 1 too, and arm swing falls from 85% to 20%, so the rest keep w).
-TIMING_GUIDANCE = 1.0
+# The most guidance an instruction that restyles the whole motion gets ("walk like an old man",
+# "do it slower"). Guidance scales the change linearly, which suits a raised arm, but three
+# times the difference between two styles is not a style, and scaled, a slowed walk's change
+# (a shift in phase) blends phases: feet slide and sink. Val split, DDIM, w = 3 -> 1: speed
+# success 40 -> 80% (n=20); style (n=40) Edit -1.99 +- 0.96 cm per triplet, E2T R@1 41 -> 53%,
+# skate 5.3 -> 3.7%. The quantities fine-grained instructions scale need w: arm swing success
+# falls from 85% to 20% at 1 (body-part swaps keep w too: Keep +0.82 +- 0.72 cm at 1, n=40).
+RESTYLE_GUIDANCE = 1.0
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 # Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps. Sampled windows carry
 # frame-to-frame noise and a step where each window meets the next (measured, DDIM, test split:
@@ -235,9 +237,9 @@ class Editor:
         embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
         everything = np.ones((len(texts), kp.NUM_KEYPOINTS))
         moves = dict(zip(texts, instruction_moves(self.parts, self.text, texts) if keep_other_parts else everything))
-        timing = instruction_timing(self.parts, self.text, texts)
-        guidance_of = {t: guidance + r * (min(guidance, TIMING_GUIDANCE) - guidance)
-                       for t, r in zip(texts, timing)}
+        restyles = instruction_restyles(self.parts, self.text, texts)
+        guidance_of = {t: guidance + r * (min(guidance, RESTYLE_GUIDANCE) - guidance)
+                       for t, r in zip(texts, restyles)}
         moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
         generator = torch.Generator().manual_seed(seed)
         sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))

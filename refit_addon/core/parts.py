@@ -1,5 +1,5 @@
-"""Which body parts an instruction moves (and whether it changes timing), and holding the
-others on the source.
+"""Which body parts an instruction moves (and whether it restyles the whole motion), and
+holding the others on the source.
 
 "Raise the right hand higher" names the right arm: the rest of the body should stay as it
 was, exactly, not 1-2 cm off where the network happened to drift (measured before this
@@ -16,10 +16,12 @@ module: 1.34 cm on the joints outside the edited part, fine-grained test split; 
 - ``hold_parts``: the edited keypoints rebuilt bone by bone down the skeleton, each bone
   from the edit where its keypoint moves and from the source where it does not.
 
-The predictor has one more output: whether the instruction changes timing ("walk slower",
-"much faster"), read by ``instruction_timing``. Classifier-free guidance extrapolates the
-change linearly, which scales a raised arm but turns a time-warp into a blend of phases
-(feet sliding, through the floor), so the engine guides those at most at 1 (engine.py).
+The predictor has one more output: whether the instruction restyles the whole motion, a
+style ("walk like an old man") or its speed ("do it slower"), rather than scaling one
+quantity ("raise the right hand higher"); ``instruction_restyles`` reads it. Classifier-free
+guidance extrapolates the change linearly: that scales a raised arm, but three times the
+difference between two styles, or between two phases of a slowed walk, is neither (feet
+slide and sink), so the engine guides those at most at 1 (engine.py).
 """
 
 from __future__ import annotations
@@ -50,8 +52,8 @@ HELD, MOVED = 0.05, 0.5
 #: "move like a robot" (0.67), which it read as "both legs", and "limp on the left leg"
 #: (0.51) are unlike anything it was trained on.
 UNFAMILIAR, FAMILIAR = 0.7, 0.85
-#: The output that says the instruction changes timing, after the 28 keypoints'.
-TIMING = kp.NUM_KEYPOINTS
+#: The output that says the instruction restyles the whole motion, after the 28 keypoints'.
+RESTYLE = kp.NUM_KEYPOINTS
 
 
 @dataclass
@@ -64,7 +66,7 @@ class PartPredictorConfig:
 
 class PartPredictor(nn.Module):
     """Sentence vectors (B, text_dim) -> logits (B, 29): that the edit moves each keypoint,
-    then that it changes timing (``TIMING``).
+    then that it restyles the whole motion (``RESTYLE``).
 
     The vectors are standardized per dimension first (statistics of the training
     instructions): "left" and "right" move a sentence vector only a little, and the
@@ -77,7 +79,7 @@ class PartPredictor(nn.Module):
         self.register_buffer("text_std", torch.ones(config.text_dim))
         self.register_buffer("known", torch.zeros(config.known, config.text_dim))   # unit vectors
         self.net = nn.Sequential(nn.Linear(config.text_dim, config.hidden), nn.GELU(), nn.Dropout(config.dropout),
-                                 nn.Linear(config.hidden, TIMING + 1))
+                                 nn.Linear(config.hidden, RESTYLE + 1))
 
     def set_text_statistics(self, text: torch.Tensor) -> None:
         self.text_mean.copy_(text.mean(0))
@@ -88,7 +90,7 @@ class PartPredictor(nn.Module):
 
     @torch.no_grad()
     def probabilities(self, text: torch.Tensor) -> np.ndarray:
-        """(B, 29): per keypoint, then ``TIMING``."""
+        """(B, 29): per keypoint, then ``RESTYLE``."""
         return torch.sigmoid(self(text.float())).double().numpy()
 
     @torch.no_grad()
@@ -110,7 +112,7 @@ def _read(predictor: PartPredictor, encoder: TextEncoder, texts: list[str]) -> t
     vectors = torch.from_numpy(encoder.encode(list(texts) + mirrored))
     p = predictor.probabilities(vectors)
     p, p_mirror = p[:len(texts)], p[len(texts):]
-    p_mirror = np.concatenate([p_mirror[:, :TIMING][:, kp.MIRROR_PERMUTATION], p_mirror[:, TIMING:]], axis=1)
+    p_mirror = np.concatenate([p_mirror[:, :RESTYLE][:, kp.MIRROR_PERMUTATION], p_mirror[:, RESTYLE:]], axis=1)
     trust = np.clip((predictor.familiarity(vectors[:len(texts)]) - UNFAMILIAR) / (FAMILIAR - UNFAMILIAR), 0.0, 1.0)
     return 0.5 * (p + p_mirror), trust
 
@@ -124,17 +126,17 @@ def instruction_moves(predictor: PartPredictor, encoder: TextEncoder, texts: lis
     the network held most of the left arm and moved the right). An instruction unlike the
     training ones (``familiarity`` under FAMILIAR) is held less, down to not at all."""
     p, trust = _read(predictor, encoder, texts)
-    return 1.0 - trust[:, None] * (1.0 - moves_from_probabilities(p[:, :TIMING]))
+    return 1.0 - trust[:, None] * (1.0 - moves_from_probabilities(p[:, :RESTYLE]))
 
 
-def instruction_timing(predictor: PartPredictor, encoder: TextEncoder, texts: list[str]) -> np.ndarray:
-    """(N,) in [0, 1]: how surely each instruction changes timing, 1 from probability 0.75 up
+def instruction_restyles(predictor: PartPredictor, encoder: TextEncoder, texts: list[str]) -> np.ndarray:
+    """(N,) in [0, 1]: how surely each instruction restyles the motion, 1 from probability 0.75 up
     and 0 at 0.25 and below. Not discounted for unfamiliar text, unlike the part hold: the
     instructions a user writes name a motion ("walk slower" is 0.75 alike to "walk", 0.70 to
     "move faster"), which a reading of "move slower" without it would miss, and a wrong
     reading only guides an edit less, where a wrong hold loses it."""
     p, _ = _read(predictor, encoder, texts)
-    return np.clip((p[:, TIMING] - 0.25) / 0.5, 0.0, 1.0)
+    return np.clip((p[:, RESTYLE] - 0.25) / 0.5, 0.0, 1.0)
 
 
 def save_part_predictor(path: str | Path, model: PartPredictor, text_encoder: str, extra: dict | None = None) -> None:

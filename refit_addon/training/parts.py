@@ -9,8 +9,8 @@ arm action its arm, or with MotionCutMix's 30% the whole upper body
 (``cutmix.donor_parts``); a fine-grained adjustment its part (``adjustments.edit_mask``:
 speed, crouch and stance move everything). "No change" instructions move nothing and carry
 no mask, so they are left out. Mirrored strings get the mirrored mask, as mirrored samples do.
-The 29th target (``core.parts.TIMING``) is 1 for an instruction that changes timing: the
-fine-grained speed adjustment's.
+The 29th target (``core.parts.RESTYLE``) is 1 for an instruction that restyles the whole
+motion: a style's, or the fine-grained speed adjustment's.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from ..core import keypoints as kp
-from ..core.parts import TIMING, PartPredictor, PartPredictorConfig
+from ..core.parts import RESTYLE, PartPredictor, PartPredictorConfig
 from ..core.text import mirror_text
 from . import adjustments, cutmix
 from .instructions import instructions_for
@@ -68,26 +68,45 @@ def case_mask(case: tuple) -> np.ndarray | None:
     return None
 
 
-def case_timing(case: tuple) -> float:
-    """1 for a case whose instructions change timing, else 0."""
-    return float(case[0] == "fine" and case[1] == "speed")
+#: How a case's instructions change the motion: they restyle it (a style, a speed) or scale
+#: one quantity (a fine-grained adjustment, a body part's action). Each group weighs alike in
+#: training the restyle output, so the 18 speed strings count as much as 14,007 style ones.
+RESTYLE_GROUPS = ("speed", "style", "scaled")
 
 
-def part_targets(cache: MotionCache) -> tuple[list[str], np.ndarray]:
-    """Every instruction the cache's samples carry a mask for, and its targets (N, 29): that
-    mask, then ``case_timing``."""
+def case_group(case: tuple) -> str:
+    if case[0] == "fine" and case[1] == "speed":
+        return "speed"
+    return "style" if case[0] == "style" else "scaled"
+
+
+def case_restyles(case: tuple) -> float:
+    """1 for a case whose instructions restyle the whole motion (a style, a speed), else 0."""
+    return float(case_group(case) != "scaled")
+
+
+def part_targets(cache: MotionCache) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Every instruction the cache's samples carry a mask for, its targets (N, 29) (that mask,
+    then ``case_restyles``) and its weight (N,) for the restyle output (``RESTYLE_GROUPS``; a
+    string several groups produce goes with the first)."""
     union: dict[str, np.ndarray] = {}
+    group: dict[str, int] = {}
     for case in sorted(instruction_cases(cache.clips, cache.pairs, cache.segments)):
         mask = case_mask(case)
         if mask is None:
             continue
-        mask = np.append(mask, case_timing(case)).astype(np.float32)
+        mask = np.append(mask, case_restyles(case)).astype(np.float32)
+        g = RESTYLE_GROUPS.index(case_group(case))
         for text in instructions_for(case):
-            mirrored = np.append(mask[:TIMING][kp.MIRROR_PERMUTATION], mask[TIMING])
+            mirrored = np.append(mask[:RESTYLE][kp.MIRROR_PERMUTATION], mask[RESTYLE])
             for string, m in ((text, mask), (mirror_text(text), mirrored)):
                 union[string] = np.maximum(union.get(string, m), m)
+                group[string] = min(group.get(string, g), g)
     strings = sorted(union)
-    return strings, np.stack([union[s] for s in strings]).astype(np.float32)
+    groups = np.array([group[s] for s in strings])
+    counts = np.bincount(groups, minlength=len(RESTYLE_GROUPS))
+    weights = len(strings) / (np.count_nonzero(counts) * counts[groups])
+    return strings, np.stack([union[s] for s in strings]).astype(np.float32), weights.astype(np.float32)
 
 
 def covering_subset(embeddings: torch.Tensor, similarity: float = 0.9, chunk: int = 2048) -> torch.Tensor:
@@ -106,12 +125,13 @@ def covering_subset(embeddings: torch.Tensor, similarity: float = 0.9, chunk: in
     return torch.tensor(kept)
 
 
-def train_part_predictor(embeddings: torch.Tensor, targets: torch.Tensor, steps: int = 2000, batch: int = 512,
-                         lr: float = 1e-3, seed: int = 0,
+def train_part_predictor(embeddings: torch.Tensor, targets: torch.Tensor, restyle_weights: torch.Tensor | None = None,
+                         steps: int = 2000, batch: int = 512, lr: float = 1e-3, seed: int = 0,
                          config: PartPredictorConfig = PartPredictorConfig()) -> PartPredictor:
     """Fit sentence vectors (N, D) to targets (N, 29): binary cross-entropy on the soft
-    targets, minibatches, AdamW. Keeps a covering subset of the vectors as the known
-    instructions. Returns the model in eval mode."""
+    targets (the restyle output's weighed per string by ``restyle_weights``, default 1),
+    minibatches, AdamW. Keeps a covering subset of the vectors as the known instructions.
+    Returns the model in eval mode."""
     generator = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     known = embeddings[covering_subset(embeddings)]
@@ -119,15 +139,14 @@ def train_part_predictor(embeddings: torch.Tensor, targets: torch.Tensor, steps:
     model.known.copy_(known)
     model.set_text_statistics(embeddings)
     optimizer = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-2)
-    # Few instructions change timing (18 of 14,714): their positives weigh as much as the rest.
-    positives = targets[:, TIMING].sum().clamp(min=1)
-    pos_weight = torch.ones(targets.shape[1])
-    pos_weight[TIMING] = ((len(targets) - positives) / positives).clamp(min=1)
+    column = torch.ones(len(targets), targets.shape[1])
+    if restyle_weights is not None:
+        column[:, RESTYLE] = restyle_weights
     model.train()
     for _ in range(steps):
         rows = torch.randint(len(embeddings), (batch,), generator=generator)
         loss = torch.nn.functional.binary_cross_entropy_with_logits(model(embeddings[rows]), targets[rows],
-                                                                    pos_weight=pos_weight)
+                                                                    weight=column[rows])
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
