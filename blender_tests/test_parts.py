@@ -11,7 +11,7 @@ from refit_addon.core.parts import (RESTYLE, UNFAMILIAR, PartPredictorConfig, ho
 from refit_addon.core.procedural import walk_keypoints
 from refit_addon.core.canonical import blender_to_model
 from refit_addon.core.text import TextEncoder, mirror_text
-from refit_addon.training.parts import case_mask, case_restyles, covering_subset, train_part_predictor
+from refit_addon.training.parts import case_group, case_mask, covering_subset, train_part_predictor
 
 
 @pytest.fixture(scope="module")
@@ -72,8 +72,9 @@ def test_case_masks_are_the_samples_masks():
     assert wave[kp.KEYPOINT_INDEX["neck"]] == pytest.approx(0.3)
     assert wave[kp.part_mask("lower_body") > 0].max() == 0.0
     assert case_mask(("fine", "speed", 0.5, "")).min() == 1.0
-    assert case_restyles(("fine", "speed", 0.5, "")) == case_restyles(("style", "old", "happy", "walk")) == 1.0
-    assert case_restyles(("fine", "arm_raise", 30.0, "left")) == case_restyles(("part", "bye", "right")) == 0.0
+    assert case_group(("fine", "speed", 0.5, "")) == "speed"
+    assert case_group(("style", "old", "happy", "walk")) == "style"
+    assert case_group(("fine", "arm_raise", 30.0, "left")) == case_group(("part", "bye", "right")) == "scaled"
 
 
 def test_training_fits_masks():
@@ -97,7 +98,8 @@ def shipped():
 
 def test_styles_and_speeds_are_read_as_restyling(shipped):
     restyles = instruction_restyles(*shipped, ["do it slower", "speed it up", "walk faster", "half the speed",
-                                               "walk like an old man", "do it in a feminine way", "move as if exhausted"])
+                                               "walk like an old man", "do it in a feminine way",
+                                               "move as if exhausted"])
     assert restyles.min() == 1.0
     scaled = instruction_restyles(*shipped, ["raise the right hand higher", "swing the arms less", "crouch lower",
                                              "kick higher", "look to the right", "wave hello with the right hand"])

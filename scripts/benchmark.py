@@ -13,7 +13,8 @@ fresh subprocess, for each sampler (ddpm: 100 steps per window, the default; ddi
   (torch allocates outside Python's heap, so tracemalloc would not see it), and the
   process's peak, load included;
 - pose fit: the edited 300 frames fitted on the ReFit body (initializer + 120 Adam steps,
-  feet held above the source's floor), as the add-on does after every edit; "frames/s with pose fit" = 100 / (edit + fit).
+  feet held above the source's floor), as the add-on does after every edit; "frames/s with
+  pose fit" = 100 / (edit + fit).
 
 On cores another job keeps busy, 2 threads can be many times slower than 1 (measured: 55x
 for ddpm beside a training run), so that row takes minutes; that is the finding, not a bug.

@@ -34,7 +34,8 @@ def errors(model, embeddings: torch.Tensor, targets: np.ndarray) -> tuple[float,
     share of strings read wrong as restyling or not)."""
     p = model.probabilities(embeddings)
     off = np.abs(moves_from_probabilities(p[:, :RESTYLE]) - targets[:, :RESTYLE])
-    return float(off.mean()), float((off > 0.5).any(1).mean()), float(((p[:, RESTYLE] > 0.5) != (targets[:, RESTYLE] > 0.5)).mean())
+    misread = (p[:, RESTYLE] > 0.5) != (targets[:, RESTYLE] > 0.5)
+    return float(off.mean()), float((off > 0.5).any(1).mean()), float(misread.mean())
 
 
 def main(argv=None) -> int:

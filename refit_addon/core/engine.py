@@ -18,9 +18,9 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
    ``model.GuidedDenoiser``; at most 1 for an instruction that restyles the whole motion, a
-   style or a speed, as the part predictor reads it: ``RESTYLE_GUIDANCE``), noise without a travel part (``model.pose_noise``),
-   and in the final 20 steps the body-part coordinator's gradient pushes the sample away from
-   "spatially composed" (lambda = 1).
+   style or a speed, as the part predictor reads it: ``RESTYLE_GUIDANCE``), noise without a
+   travel part (``model.pose_noise``), and in the final 20 steps the body-part coordinator's
+   gradient pushes the sample away from "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic), then back to the input's frame rate; frames outside every range are the
    source, exactly; inside, the edit fades in and out over a few frames where a range meets

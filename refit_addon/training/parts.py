@@ -75,19 +75,15 @@ RESTYLE_GROUPS = ("speed", "style", "scaled")
 
 
 def case_group(case: tuple) -> str:
+    """The ``RESTYLE_GROUPS`` entry of a case; its instructions restyle unless "scaled"."""
     if case[0] == "fine" and case[1] == "speed":
         return "speed"
     return "style" if case[0] == "style" else "scaled"
 
 
-def case_restyles(case: tuple) -> float:
-    """1 for a case whose instructions restyle the whole motion (a style, a speed), else 0."""
-    return float(case_group(case) != "scaled")
-
-
 def part_targets(cache: MotionCache) -> tuple[list[str], np.ndarray, np.ndarray]:
     """Every instruction the cache's samples carry a mask for, its targets (N, 29) (that mask,
-    then ``case_restyles``) and its weight (N,) for the restyle output (``RESTYLE_GROUPS``; a
+    then 1 if it restyles) and its weight (N,) for the restyle output (``RESTYLE_GROUPS``; a
     string several groups produce goes with the first)."""
     union: dict[str, np.ndarray] = {}
     group: dict[str, int] = {}
@@ -95,8 +91,9 @@ def part_targets(cache: MotionCache) -> tuple[list[str], np.ndarray, np.ndarray]
         mask = case_mask(case)
         if mask is None:
             continue
-        mask = np.append(mask, case_restyles(case)).astype(np.float32)
-        g = RESTYLE_GROUPS.index(case_group(case))
+        group_name = case_group(case)
+        mask = np.append(mask, float(group_name != "scaled")).astype(np.float32)
+        g = RESTYLE_GROUPS.index(group_name)
         for text in instructions_for(case):
             mirrored = np.append(mask[:RESTYLE][kp.MIRROR_PERMUTATION], mask[RESTYLE])
             for string, m in ((text, mask), (mirror_text(text), mirrored)):

@@ -72,8 +72,7 @@ class WindowSampler:
     ``task_weights`` share the samples MotionCutMix leaves (1 - ``mcm_ratio``) between
     style, fine and keep; ``kind_weights`` (default 1 each) share the fine samples between
     the adjustment kinds, to train the kinds a model follows worst more often.
-    ``normalize=False`` returns canonical model-space metres (for
-    fitting the stats).
+    ``normalize=False`` returns canonical model-space metres (for fitting the stats).
     """
 
     def __init__(self, cache: MotionCache, split: str = "train", window: int = 16, mcm_ratio: float = 0.3,
