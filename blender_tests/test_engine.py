@@ -59,12 +59,24 @@ def test_the_editor_says_which_parts_an_instruction_moves(editor):
     assert editor.moved_parts("walk like an old man") == "the whole body"
 
 
-def test_an_instruction_that_restyles_is_guided_at_most_at_1(editor, walk):
+def test_an_instruction_that_restyles_gets_a_third_of_the_guidance(editor, walk, monkeypatch):
     """Guidance scales a change linearly, which suits a raised arm but not a style or a speed:
-    those (as the part predictor reads them) sample the same at w = 3 as at w = 1."""
-    for text, same in (("do it slower", True), ("walk like an old man", True), ("raise the right arm", False)):
-        strong, plain = (editor.edit(walk, 30.0, [(0, 89, text)], sampler="ddim", guidance=w) for w in (3.0, 1.0))
-        assert np.array_equal(strong, plain) == same, text
+    those (as the part predictor reads them) are sampled at w / 3, the rest at w."""
+    import refit_addon.core.engine as engine
+
+    used = []
+
+    class Recording(engine.GuidedDenoiser):
+        def __init__(self, *args):
+            super().__init__(*args)
+            used.append(self.guidance)
+
+    monkeypatch.setattr(engine, "GuidedDenoiser", Recording)
+    for text, w, expected in (("do it slower", 3.0, 1.0), ("walk like an old man", 6.0, 2.0),
+                              ("raise the right arm", 3.0, 3.0)):
+        used.clear()
+        editor.edit(walk, 30.0, [(0, 89, text)], sampler="ddim", guidance=w)
+        assert used and np.allclose(used, expected), (text, used)
 
 
 def test_same_seed_same_result_and_seeds_differ(editor, walk):

@@ -17,8 +17,9 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
-   ``model.GuidedDenoiser``; at most 1 for an instruction that restyles the whole motion, a
-   style or a speed, as the part predictor reads it: ``RESTYLE_GUIDANCE``), noise without a
+   ``model.GuidedDenoiser``; a third of w, 1 at the default, for an instruction that
+   restyles the whole motion, a style or a speed, as the part predictor reads it:
+   ``RESTYLE_SHARE``), noise without a
    travel part (``model.pose_noise``), and in the final 20 steps the body-part coordinator's
    gradient pushes the sample away from "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
@@ -59,14 +60,15 @@ COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appen
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
 PATH_GAP_M = 0.1                         # a range ending further off the source's path is reported
-# The most guidance an instruction that restyles the whole motion gets ("walk like an old man",
-# "do it slower"). Guidance scales the change linearly, which suits a raised arm, but three
+# The share of the guidance an instruction that restyles the whole motion gets ("walk like an
+# old man", "do it slower"): 1 at the default w = 3, and a user who asks for more guidance
+# still gets more. Guidance scales the change linearly, which suits a raised arm, but three
 # times the difference between two styles is not a style, and scaled, a slowed walk's change
 # (a shift in phase) blends phases: feet slide and sink. Val split, DDIM, w = 3 -> 1: speed
 # success 40 -> 80% (n=20); style (n=40) Edit -1.99 +- 0.96 cm per triplet, E2T R@1 41 -> 53%,
 # skate 5.3 -> 3.7%. The quantities fine-grained instructions scale need w: arm swing success
 # falls from 85% to 20% at 1 (body-part swaps keep w too: Keep +0.82 +- 0.72 cm at 1, n=40).
-RESTYLE_GUIDANCE = 1.0
+RESTYLE_SHARE = 1.0 / 3.0
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 # Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps. Sampled windows carry
 # frame-to-frame noise and a step where each window meets the next (measured, DDIM, test split:
@@ -238,8 +240,7 @@ class Editor:
         everything = np.ones((len(texts), kp.NUM_KEYPOINTS))
         moves = dict(zip(texts, instruction_moves(self.parts, self.text, texts) if keep_other_parts else everything))
         restyles = instruction_restyles(self.parts, self.text, texts)
-        guidance_of = {t: guidance + r * (min(guidance, RESTYLE_GUIDANCE) - guidance)
-                       for t, r in zip(texts, restyles)}
+        guidance_of = {t: guidance * ((1.0 - r) + r * RESTYLE_SHARE) for t, r in zip(texts, restyles)}
         moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
         generator = torch.Generator().manual_seed(seed)
         sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))

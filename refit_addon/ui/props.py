@@ -69,7 +69,7 @@ class RefitSceneSettings(PropertyGroup):
     guidance: FloatProperty(name="Guidance", default=3.0, min=0.0, soft_max=8.0,
                             description="How strongly the motion follows the instruction "
                                         "(classifier-free guidance scale; a style or a speed, like "
-                                        "'walk like an old man' or 'do it slower', uses at most 1)")
+                                        "'walk like an old man' or 'do it slower', gets a third of it)")
     seed: IntProperty(name="Seed", default=0, min=0, description="Random seed: another seed, another take")
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
     foot_lock: BoolProperty(name="Foot Lock", default=True,
