@@ -6,8 +6,8 @@ import torch
 
 from refit_addon.core import keypoints as kp
 from refit_addon.core.canonical import yaw_matrix
-from refit_addon.core.parts import (RESTYLE, UNFAMILIAR, PartPredictorConfig, hold_parts, instruction_moves,
-                                    instruction_restyles, load_part_predictor, moves_from_probabilities)
+from refit_addon.core.parts import (RESTYLE, UNFAMILIAR, PartPredictorConfig, hold_parts, load_part_predictor,
+                                    moves_from_probabilities, read_instructions)
 from refit_addon.core.procedural import walk_keypoints
 from refit_addon.core.canonical import blender_to_model
 from refit_addon.core.text import TextEncoder, mirror_text
@@ -97,23 +97,23 @@ def shipped():
 
 
 def test_styles_and_speeds_are_read_as_restyling(shipped):
-    restyles = instruction_restyles(*shipped, ["do it slower", "speed it up", "walk faster", "half the speed",
+    _, restyles = read_instructions(*shipped, ["do it slower", "speed it up", "walk faster", "half the speed",
                                                "walk like an old man", "do it in a feminine way",
                                                "move as if exhausted"])
     assert restyles.min() == 1.0
-    scaled = instruction_restyles(*shipped, ["raise the right hand higher", "swing the arms less", "crouch lower",
+    _, scaled = read_instructions(*shipped, ["raise the right hand higher", "swing the arms less", "crouch lower",
                                              "kick higher", "look to the right", "wave hello with the right hand"])
     assert scaled.max() == 0.0
 
 
 def _moves(shipped, text):
-    return instruction_moves(*shipped, [text])[0]
+    return read_instructions(*shipped, [text])[0][0]
 
 
 def test_mirrored_instructions_hold_mirrored_parts(shipped):
     texts = ["raise the left arm", "Raise the LEFT hand higher", "wave with the right hand", "bend forward"]
-    moves = instruction_moves(*shipped, texts)
-    mirrored = instruction_moves(*shipped, [mirror_text(t.lower()) for t in texts])
+    moves, _ = read_instructions(*shipped, texts)
+    mirrored, _ = read_instructions(*shipped, [mirror_text(t.lower()) for t in texts])
     np.testing.assert_allclose(mirrored, moves[:, kp.MIRROR_PERMUTATION], atol=1e-6)   # batch padding: 1e-7
     forward = moves[3]
     np.testing.assert_allclose(forward, forward[kp.MIRROR_PERMUTATION], atol=1e-12)   # no side: both alike

@@ -22,7 +22,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.parts import (PARTS_PATH, RESTYLE, instruction_moves, instruction_restyles,  # noqa: E402
+from refit_addon.core.parts import (PARTS_PATH, RESTYLE, read_instructions,  # noqa: E402
                                     moves_from_probabilities, save_part_predictor)
 from refit_addon.core.text import TextEncoder  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
@@ -62,8 +62,8 @@ def main(argv=None) -> int:
     model = train_part_predictor(embeddings, torch.from_numpy(targets), torch.from_numpy(weights), args.steps,
                                  seed=args.seed)
     texts = [text for text, _ in PARAPHRASES]
-    full, leak = paraphrase_scores(instruction_moves(model, encoder, texts))
-    restyles = instruction_restyles(model, encoder, texts)
+    moves, restyles = read_instructions(model, encoder, texts)
+    full, leak = paraphrase_scores(moves)
     print(f"{len(PARAPHRASES)} phrasings written by hand (training.parts.PARAPHRASES): the named part moves "
           f"fully in {full:.0%}; {leak:.0%} of the edit reaches the other keypoints on average; read as "
           f"restyling: " + ", ".join(f"'{t}' {v:.2f}" for t, v in zip(texts, restyles) if v > 0.01))

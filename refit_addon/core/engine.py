@@ -49,7 +49,7 @@ from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .model import (BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
-from .parts import PARTS_PATH, describe_moves, hold_parts, instruction_moves, instruction_restyles, load_part_predictor
+from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor, read_instructions
 from .text import TextEncoder
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
@@ -213,7 +213,7 @@ class Editor:
     def moved_parts(self, text: str) -> str:
         """The body parts ``text`` names, as ``keep_other_parts`` reads them ("the right arm")."""
         with self._lock, torch.no_grad():
-            return describe_moves(instruction_moves(self.parts, self.text, [text])[0])
+            return describe_moves(read_instructions(self.parts, self.text, [text])[0][0])
 
     def edit(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
              guidance: float = 3.0, foot_lock: bool = True, keep_other_parts: bool = True,
@@ -237,9 +237,8 @@ class Editor:
         runs = _runs(edits, fps, len(source10))
         texts = sorted({t for run in runs for *_, t in run.texts})
         embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
-        everything = np.ones((len(texts), kp.NUM_KEYPOINTS))
-        moves = dict(zip(texts, instruction_moves(self.parts, self.text, texts) if keep_other_parts else everything))
-        restyles = instruction_restyles(self.parts, self.text, texts)
+        moves, restyles = read_instructions(self.parts, self.text, texts)
+        moves = dict(zip(texts, moves if keep_other_parts else np.ones_like(moves)))
         guidance_of = {t: guidance * ((1.0 - r) + r * RESTYLE_SHARE) for t, r in zip(texts, restyles)}
         moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
         generator = torch.Generator().manual_seed(seed)

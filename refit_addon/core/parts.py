@@ -10,7 +10,7 @@ module: 1.34 cm on the joints outside the edited part, fine-grained test split; 
   probability that the edit moves it, trained on the training instructions and the masks
   of the samples they came with (``training/parts.py``); a style names the whole body,
   an arm gesture the arm (and 30% of the time the upper body), "walk slower" everything;
-- ``instruction_moves``: its reading of an instruction averaged with that of the mirrored
+- ``read_instructions``: its reading of an instruction averaged with that of the mirrored
   instruction, mirrored back, mapped to how much of the edit each keypoint takes, and held
   less the less the instruction is like any it was trained on (``familiarity``);
 - ``hold_parts``: the edited keypoints rebuilt bone by bone down the skeleton, each bone
@@ -18,7 +18,7 @@ module: 1.34 cm on the joints outside the edited part, fine-grained test split; 
 
 The predictor has one more output: whether the instruction restyles the whole motion, a
 style ("walk like an old man") or its speed ("do it slower"), rather than scaling one
-quantity ("raise the right hand higher"); ``instruction_restyles`` reads it. Classifier-free
+quantity ("raise the right hand higher"); ``read_instructions`` reads it too. Classifier-free
 guidance extrapolates the change linearly: that scales a raised arm, but three times the
 difference between two styles, or between two phases of a slowed walk, is neither (feet
 slide and sink), so the engine guides those at a third of w, 1 at the default (engine.py).
@@ -105,38 +105,31 @@ def moves_from_probabilities(p: np.ndarray) -> np.ndarray:
     return np.clip((np.asarray(p) - HELD) / (MOVED - HELD), 0.0, 1.0)
 
 
-def _read(predictor: PartPredictor, encoder: TextEncoder, texts: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 29) probabilities averaged with the mirrored instruction's (mirrored back), and (N,)
-    how far the predictor is trusted on each text (0 unfamiliar .. 1 familiar)."""
-    mirrored = [mirror_text(t.lower()) for t in texts]
-    vectors = torch.from_numpy(encoder.encode(list(texts) + mirrored))
-    p = predictor.probabilities(vectors)
-    p, p_mirror = p[:len(texts)], p[len(texts):]
-    p_mirror = np.concatenate([p_mirror[:, :RESTYLE][:, kp.MIRROR_PERMUTATION], p_mirror[:, RESTYLE:]], axis=1)
-    trust = np.clip((predictor.familiarity(vectors[:len(texts)]) - UNFAMILIAR) / (FAMILIAR - UNFAMILIAR), 0.0, 1.0)
-    return 0.5 * (p + p_mirror), trust
-
-
-def instruction_moves(predictor: PartPredictor, encoder: TextEncoder, texts: list[str]) -> np.ndarray:
-    """(N, 28) how much of the edit each keypoint takes, per instruction.
+def read_instructions(predictor: PartPredictor, encoder: TextEncoder,
+                      texts: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Per instruction, (N, 28) how much of the edit each keypoint takes and (N,) in [0, 1] how
+    surely it restyles the motion, from one reading.
 
     The probabilities are averaged with the mirror image of the mirrored instruction's: the
     training set holds every instruction with its mirror, so this is what the data says, and
     it makes an instruction without a side ("bend forward") treat both sides alike (alone,
     the network held most of the left arm and moved the right). An instruction unlike the
-    training ones (``familiarity`` under FAMILIAR) is held less, down to not at all."""
-    p, trust = _read(predictor, encoder, texts)
-    return 1.0 - trust[:, None] * (1.0 - moves_from_probabilities(p[:, :RESTYLE]))
+    training ones (``familiarity`` under FAMILIAR) is held less, down to not at all.
 
-
-def instruction_restyles(predictor: PartPredictor, encoder: TextEncoder, texts: list[str]) -> np.ndarray:
-    """(N,) in [0, 1]: how surely each instruction restyles the motion, 1 from probability 0.75 up
-    and 0 at 0.25 and below. Not discounted for unfamiliar text, unlike the part hold: the
-    instructions a user writes name a motion ("walk slower" is 0.75 alike to "walk", 0.70 to
-    "move faster"), which a reading of "move slower" without it would miss, and a wrong
-    reading only guides an edit less, where a wrong hold loses it."""
-    p, _ = _read(predictor, encoder, texts)
-    return np.clip((p[:, RESTYLE] - 0.25) / 0.5, 0.0, 1.0)
+    Restyling is 1 from probability 0.75 up and 0 at 0.25 and below, and not discounted for
+    unfamiliar text, unlike the hold: the instructions a user writes name a motion ("walk
+    slower" is 0.75 alike to "walk", 0.70 to "move faster"), which a reading of "move slower"
+    without it would miss, and a wrong reading only guides an edit less, where a wrong hold
+    loses it."""
+    mirrored = [mirror_text(t.lower()) for t in texts]
+    vectors = torch.from_numpy(encoder.encode(list(texts) + mirrored))
+    p = predictor.probabilities(vectors)
+    p, p_mirror = p[:len(texts)], p[len(texts):]
+    p_mirror = np.concatenate([p_mirror[:, :RESTYLE][:, kp.MIRROR_PERMUTATION], p_mirror[:, RESTYLE:]], axis=1)
+    p = 0.5 * (p + p_mirror)
+    trust = np.clip((predictor.familiarity(vectors[:len(texts)]) - UNFAMILIAR) / (FAMILIAR - UNFAMILIAR), 0.0, 1.0)
+    moves = 1.0 - trust[:, None] * (1.0 - moves_from_probabilities(p[:, :RESTYLE]))
+    return moves, np.clip((p[:, RESTYLE] - 0.25) / 0.5, 0.0, 1.0)
 
 
 def save_part_predictor(path: str | Path, model: PartPredictor, text_encoder: str, extra: dict | None = None) -> None:
