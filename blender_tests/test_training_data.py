@@ -291,6 +291,10 @@ def test_feasibility_excludes_amounts_that_would_clamp():
     crouch = adjustments.feasible("crouch", joints, np.array([""], dtype=object))[0].numpy()
     amounts = np.array(adjustments.KINDS["crouch"].amounts)
     assert crouch[amounts < 0].all() and not crouch[amounts > 0].all()   # walking legs straighten fully
+    for peak, expected in ((70.0, [True, True]), (145.0, [True, False]), (165.0, [False, False])):
+        kick = body.keypoints(*(torch.from_numpy(x)[None] for x in kicking(40, peak)))
+        assert adjustments.feasible("kick_height", kick, np.array(["left"], dtype=object))[0].tolist() == expected
+        assert adjustments.feasible("kick_height", kick, np.array(["right"], dtype=object))[0].all()
 
 
 def test_kick_peaks_and_donor_segments_find_the_action():

@@ -304,7 +304,8 @@ def _needed_drop(joints: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
 
 def feasible(kind: str, joints: torch.Tensor, side: np.ndarray) -> torch.Tensor:
     """(n, A) which of ``KINDS[kind].amounts`` keep every frame of (n, T, 28, 3) in a range where
-    the edit is exact (no clamped arm, a reachable stance, an arm that swings at all)."""
+    the edit is exact (no clamped arm, a reachable stance, an arm that swings at all, a kick
+    that stays below straight up)."""
     amounts = torch.tensor(KINDS[kind].amounts, dtype=joints.dtype)
     n = joints.shape[0]
     ok = torch.ones(n, len(amounts), dtype=torch.bool)
@@ -318,6 +319,12 @@ def feasible(kind: str, joints: torch.Tensor, side: np.ndarray) -> torch.Tensor:
             else:
                 fits = (_arm_sagittal(joints, s).std(-1, keepdim=True) >= 4.0).expand(n, len(amounts))
             ok &= fits | ~on
+    elif kind == "kick_height":
+        # A leg's forward angle wraps at 180 degrees (straight up); a kick already near it has no
+        # higher to go (training and test sets held kicks at 162-179 degrees asked for +30).
+        for s in ("left", "right"):
+            on = torch.from_numpy(side == s)[:, None]
+            ok &= (_leg_sagittal(joints, s).amax(-1, keepdim=True) + amounts <= 170.0) | ~on
     elif kind in ("lean", "head_turn", "head_pitch"):
         limit = {"lean": 75.0, "head_turn": 85.0, "head_pitch": 70.0}[kind]
         v = series(kind, joints)
