@@ -465,6 +465,10 @@ def test_evaluation_triplets_are_fixed_and_measurable(synthetic_cache):
             assert t.adjustment.achieved(t.source, t.target) == pytest.approx(t.adjustment.measured)
             if t.adjustment.kind != "speed":
                 assert t.adjustment.measured == pytest.approx(t.adjustment.asked, rel=0.05, abs=0.5)
+            if t.adjustment.kind == "kick_height":   # the lifted peak is among the frames an edit changes
+                angle = adjustments.series("kick_height", torch.from_numpy(t.source).double(), t.adjustment.side)
+                assert int(angle.argmax()) >= CONTEXT
+    assert any(t.adjustment and t.adjustment.kind == "kick_height" for t in first)
 
 
 # --- the real cache (only where it has been built) ------------------------------------------------

@@ -111,7 +111,10 @@ def _fine_triplets(sampler: WindowSampler, kind: str, n: int, max_frames: int, n
                 if kind == "speed":  # a faster target needs more source frames than it has
                     length = int(min(length, (lengths[clip] - 1) / max(spec.amounts) + 1))
             joints = body.keypoints(*sampler.frames(np.array([clip]), np.arange(start, start + length)[None]))
-            if adjustments.feasible(kind, joints, np.array([side], dtype=object)).any():
+            # The kick lifts the leg's highest frames; an edit from a clip's first frame keeps its
+            # first CONTEXT frames (an earlier, higher kick there is out of the edit's reach).
+            reachable = kind != "kick_height" or int(adjustments.series(kind, joints[0], side).argmax()) >= CONTEXT
+            if reachable and adjustments.feasible(kind, joints, np.array([side], dtype=object)).any():
                 break
         if kind in ("kick_height", "speed") or i % 2 == 0:
             profile, frames = np.ones(length), (0, length)
