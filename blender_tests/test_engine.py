@@ -13,7 +13,8 @@ from refit_addon.core import keypoints as kp
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.feet import FEET, ground_height, lock_feet
-from refit_addon.core.engine import CHANGE_SMOOTHING, Editor, path_gaps, save_editor, smooth_in_time, validate_edits
+from refit_addon.core.engine import (CHANGE_SMOOTHING, Editor, path_gaps, save_editor, smooth_change, smooth_in_time,
+                                     validate_edits)
 from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
 
@@ -203,6 +204,23 @@ def test_the_change_filter_keeps_slow_motion_and_removes_frame_noise():
     assert np.abs(smooth_in_time(noise, CHANGE_SMOOTHING)[3:-3]).max() < 0.25 * 0.01
     np.testing.assert_array_equal(smooth_in_time(np.zeros((5, 28, 3)), CHANGE_SMOOTHING), 0.0)
     assert CHANGE_SMOOTHING.sum() == pytest.approx(1.0)
+
+
+def test_the_change_filter_keeps_a_sharp_peak():
+    """A kick's lift (a 3-frame peak on one foot) over sampling noise on every joint: the noise
+    is filtered as before, the peak is not rounded off."""
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 0.003, (40, 28, 3))
+    peak = np.zeros((40, 28, 3))
+    peak[19:22, 10, 2] = [0.1, 0.25, 0.1]                                       # the left foot
+    kept = smooth_change(noise + peak)
+    rounded = smooth_in_time(noise + peak, CHANGE_SMOOTHING)
+    assert rounded[20, 10, 2] < 0.15                                            # the filter alone
+    assert kept[20, 10, 2] > 0.2
+    others = np.ones(28, bool)
+    others[10] = False
+    np.testing.assert_allclose(kept[:, others], rounded[:, others], atol=0.003)   # noise: filtered
+    np.testing.assert_array_equal(smooth_change(np.zeros((5, 28, 3))), 0.0)
 
 
 def _sliding_foot(n=40):

@@ -23,9 +23,10 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    travel part (``model.pose_noise``), and in the final 20 steps the body-part coordinator's
    gradient pushes the sample away from "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
-   quadratic), then back to the input's frame rate; frames outside every range are the
-   source, exactly; inside, the edit fades in and out over a few frames where a range meets
-   unedited frames (not at the clip's first or last frame).
+   quadratic; a joint's sharp motion, such as a kick's peak, is kept: ``smooth_change``),
+   then back to the input's frame rate; frames outside every range are the source, exactly;
+   inside, the edit fades in and out over a few frames where a range meets unedited frames
+   (not at the clip's first or last frame).
 5. The body parts an instruction does not name are put back on the source's pose
    (``keep_other_parts``, core/parts.py: a small network reads which keypoints the
    instruction moves), before the change is taken.
@@ -78,6 +79,13 @@ SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fa
 # 8.4-11.1 (body part), 1.9-2.0 to 1.3-1.4 (fine-grained), and no MPJPE got worse; fine-grained
 # success went 55.6 -> 53.3% (DDIM: two of 90 triplets, both kick height, whose peak it rounds).
 CHANGE_SMOOTHING = np.array([-2.0, 3.0, 6.0, 7.0, 6.0, 3.0, -2.0]) / 21.0
+# The filter also takes sharp motion off: a kick's peak (3-5 frames at 10 fps) came out lower,
+# and kick height success fell from 15 of 20 unfiltered to 7 (train split, DDIM). So what it
+# takes off a joint is put back beyond SHARP_FACTOR x that joint's median of it over the changed
+# frames: dense sampling noise stays filtered, a sparse sharp motion passes. At 3, 5, 8 and 12
+# kicks came out 15 of 20; on the val split (DDIM, n=20 a task) 8 left every Edit within 0.005
+# cm of the filter alone and body-part jitter 4.17 -> 4.19 (5: +0.02 cm, 4.42; no filter: 10.12).
+SHARP_FACTOR = 8.0
 
 Edit = tuple[int, int, str]
 Progress = Callable[[float], None]
@@ -277,7 +285,7 @@ class Editor:
             progress(1.0)
         if keep_other_parts:
             out10 = hold_parts(source10, out10, moves10)
-        change10 = smooth_in_time(model_to_blender(out10) - model_to_blender(source10), CHANGE_SMOOTHING)
+        change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))
         weight = edit_weight(len(joints), fps, edits)
         out = self._compose(joints, fps, change10, weight)
         if foot_lock:
@@ -386,6 +394,19 @@ def path_gaps(source: np.ndarray, edited: np.ndarray, fps: float, edits: Sequenc
         if gap >= PATH_GAP_M:
             gaps.append(((first, last, text), gap))
     return gaps
+
+
+def smooth_change(change: np.ndarray) -> np.ndarray:
+    """(T, 28, 3) the edit's change at 10 fps, filtered in time (CHANGE_SMOOTHING), with what
+    the filter took off kept where it is sharp for that joint (SHARP_FACTOR)."""
+    smoothed = smooth_in_time(change, CHANGE_SMOOTHING)
+    changed = np.abs(change).reshape(len(change), -1).max(1) > 0
+    if not changed.any():
+        return smoothed
+    removed = change - smoothed
+    size = np.linalg.norm(removed, axis=-1, keepdims=True)                        # (T, 28, 1)
+    threshold = SHARP_FACTOR * np.median(size[changed], axis=0, keepdims=True)   # (1, 28, 1)
+    return smoothed + removed * np.clip(size - threshold, 0, None) / np.maximum(size, 1e-12)
 
 
 def smooth_in_time(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
