@@ -216,7 +216,7 @@ class BodyPartCoordinator(nn.Module):
 
 # --------------------------------------------------------------------------- guidance
 
-HORIZONTAL_AXES = [0, 2]  # model space is Y up
+HORIZONTAL = (1.0, 0.0, 1.0)  # the axes a body travels along; model space is Y up
 
 
 def travel_part(x: Tensor) -> Tensor:
@@ -224,9 +224,8 @@ def travel_part(x: Tensor) -> Tensor:
     body goes, as opposed to its pose. Features are per-axis scaled, so it is the joint mean on
     the horizontal axes."""
     joints = x.unflatten(-1, (-1, 3))  # (..., W, J, 3)
-    travel = torch.zeros_like(joints)
-    travel[..., HORIZONTAL_AXES] = joints[..., HORIZONTAL_AXES].mean(dim=-2, keepdim=True)
-    return travel.flatten(-2)
+    travel = joints.mean(dim=-2, keepdim=True) * x.new_tensor(HORIZONTAL)  # (..., W, 1, 3)
+    return travel.expand_as(joints).flatten(-2)
 
 
 def pose_noise(shape: tuple[int, ...], generator: torch.Generator | None = None) -> Tensor:
