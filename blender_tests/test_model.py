@@ -171,7 +171,9 @@ def test_guidance_runs_one_forward_of_twice_the_batch_per_step():
         plain = model(x_t, source, torch.full((3,), 50), torch.full((3,), 0.25), text)
     assert batches == [6, 6, 3] and conditioned == [6, 3]   # the window's condition: computed once
     torch.testing.assert_close(first, again)
+    batches.clear()
     torch.testing.assert_close(GuidedDenoiser(model, source, 0.25, text, torch.zeros(384), 1.0)(x_t, 50), plain)
+    assert batches == [3]   # w = 1 is the conditional branch: the unconditional one is not run
 
 
 # ------------------------------------------------------------------------ schedulers

@@ -3,9 +3,11 @@
     python scripts/benchmark.py --weights refit_addon/weights/refit_editor.safetensors [--out bench.md]
 
 The clip: a 300-frame procedural walk at 30 fps (``procedural.walk_keypoints``) with one edit
-over all of it, i.e. 100 edited frames at the model's 10 fps. Every measurement runs in a
-fresh subprocess, for each sampler (ddpm: 100 steps per window, the default; ddim: 10) at
-1 and 2 torch threads:
+over all of it, i.e. 100 edited frames at the model's 10 fps. Two instructions: a style,
+which the engine guides at 1 (a third of w = 3) and so samples with the conditional branch
+alone, and a pose edit, guided at 3 (both branches, twice the network's work). Every
+measurement runs in a fresh subprocess, for each instruction and sampler (ddpm: 100 steps per
+window, the default; ddim: 10) at 1 and 2 torch threads:
 
 - load: ``Editor(weights)`` plus the text encoder's model;
 - edit: the second of two identical edits (the first warms torch up); frames/s = 100 / s;
@@ -45,7 +47,7 @@ sys.path.insert(0, str(ROOT))
 from refit_addon.core.engine import EDITOR_PATH, SAMPLERS  # noqa: E402
 
 FRAMES, FPS = 300, 30.0
-INSTRUCTION = "walk like an old man"
+INSTRUCTIONS = ("walk like an old man", "raise the right hand higher")   # guided at 1 and at 3
 PAPER_WINDOW_S = {"sampling": 0.474, "coordinator": 0.046, "fit": 0.126}   # per 16-frame window
 PAPER_FPS = 24.76                                                          # 16 / their sum
 GOALS = {"ddpm": 25.0, "ddim": 100.0}   # edited frames/s; the default sampler and the fast one
@@ -78,7 +80,7 @@ def machine_reference() -> str:
             f"runs at {gflops:.0f} GFLOP/s on one thread.")
 
 
-def measure(weights: Path, sampler: str, threads: int) -> dict:
+def measure(weights: Path, sampler: str, threads: int, instruction: str) -> dict:
     """One measurement (see the module docstring); run in a fresh process."""
     import torch
 
@@ -91,7 +93,7 @@ def measure(weights: Path, sampler: str, threads: int) -> dict:
 
     torch.set_num_threads(threads)
     joints = walk_keypoints(FRAMES, FPS)
-    edits = [(0, FRAMES - 1, INSTRUCTION)]
+    edits = [(0, FRAMES - 1, instruction)]
     start = time.perf_counter()
     editor = Editor(weights)
     model_s = time.perf_counter() - start
@@ -109,30 +111,31 @@ def measure(weights: Path, sampler: str, threads: int) -> dict:
     start = time.perf_counter()
     fit_pose(rig, edited, initializer=initializer, floor=ground_height(joints))
     fit_s = time.perf_counter() - start
-    return {"sampler": sampler, "threads": threads, "frames10": len(resample(joints, FPS, MODEL_FPS)),
+    return {"sampler": sampler, "threads": threads, "instruction": instruction, "frames10": len(resample(joints, FPS, MODEL_FPS)),
             "load_s": load_s, "model_load_s": model_s, "first_edit_s": first_s, "edit_s": edit_s, "fit_s": fit_s,
             "edit_peak_mib": peak - before, "process_peak_mib": _rss_mib()}
 
 
 def table(rows: list[dict], frames10: int) -> str:
-    lines = ["| Sampler | Threads | Load s (model + text) | First edit s | Edit s | Frames/s | Frames/s with pose fit | "
+    lines = ["| Instruction | Sampler | Threads | Load s (model + text) | First edit s | Edit s | Frames/s | Frames/s with pose fit | "
              "Pose fit s | Edit peak MiB | Process peak MiB |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['sampler']} ({SAMPLERS[r['sampler']]} steps) | {r['threads']} | {r['load_s']:.1f} "
+        lines.append(f"| {r['instruction']} | {r['sampler']} ({SAMPLERS[r['sampler']]} steps) | {r['threads']} | {r['load_s']:.1f} "
                      f"({r['model_load_s']:.1f} + {r['load_s'] - r['model_load_s']:.1f}) | "
                      f"{r['first_edit_s']:.2f} | {r['edit_s']:.2f} | {frames10 / r['edit_s']:.1f} | "
                      f"{frames10 / (r['edit_s'] + r['fit_s']):.1f} | {r['fit_s']:.2f} | "
                      f"{r['edit_peak_mib']:.0f} | {r['process_peak_mib']:.0f} |")
     sample_s = PAPER_WINDOW_S["sampling"] + PAPER_WINDOW_S["coordinator"]
-    lines.append(f"| paper: RTX 3090 (Table A4) | — | — | — | {sample_s:.3f} / 16 frames | {16 / sample_s:.1f} | "
+    lines.append(f"| paper: RTX 3090 (Table A4) | — | — | — | — | {sample_s:.3f} / 16 frames | {16 / sample_s:.1f} | "
                  f"{PAPER_FPS} | {PAPER_WINDOW_S['fit']} / 16 frames | — | — |")
     verdicts = []
     for sampler, goal in GOALS.items():
-        mine = [frames10 / r["edit_s"] for r in rows if r["sampler"] == sampler]
-        if mine:
-            verdicts.append(f"{sampler}: {max(mine):.1f} frames/s (goal >= {goal:g}) "
-                            f"{'met' if max(mine) >= goal else 'NOT met'}")
+        for instruction in dict.fromkeys(r["instruction"] for r in rows):
+            mine = [frames10 / r["edit_s"] for r in rows if r["sampler"] == sampler and r["instruction"] == instruction]
+            if mine:   # the best thread count
+                verdicts.append(f"{sampler}, '{instruction}': {max(mine):.1f} frames/s (goal >= {goal:g}) "
+                                f"{'met' if max(mine) >= goal else 'NOT met'}")
     peak, load = max(r["process_peak_mib"] for r in rows), min(r["load_s"] for r in rows)
     verdicts.append(f"peak {peak:.0f} MiB (goal <= {PEAK_GOAL_MIB}) {'met' if peak <= PEAK_GOAL_MIB else 'NOT met'}")
     verdicts.append(f"load {load:.1f} s (goal <= {LOAD_GOAL_S:g}) {'met' if load <= LOAD_GOAL_S else 'NOT met'}")
@@ -144,24 +147,26 @@ def main(argv=None) -> int:
     ap.add_argument("--weights", type=Path, default=EDITOR_PATH, help="editing checkpoint")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--sampler", nargs="+", default=list(SAMPLERS), choices=list(SAMPLERS))
+    ap.add_argument("--instruction", nargs="+", default=list(INSTRUCTIONS), help="one edit each, over the clip")
     ap.add_argument("--out", type=Path, default=None, help="also write the table here (markdown)")
-    ap.add_argument("--child", nargs=2, metavar=("SAMPLER", "THREADS"), help=argparse.SUPPRESS)
+    ap.add_argument("--child", nargs=3, metavar=("SAMPLER", "THREADS", "INSTRUCTION"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(measure(args.weights, args.child[0], int(args.child[1]))))
+        print(json.dumps(measure(args.weights, args.child[0], int(args.child[1]), args.child[2])))
         return 0
 
     reference = machine_reference()
     print(reference, flush=True)
     rows = []
-    for threads in args.threads:
-        for sampler in args.sampler:
-            proc = subprocess.run([sys.executable, __file__, "--weights", str(args.weights), "--child", sampler,
-                                   str(threads)], capture_output=True, text=True)
-            if proc.returncode:
-                raise SystemExit(f"the {sampler} / {threads}-thread measurement failed:\n{proc.stderr[-3000:]}")
-            rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-            print(f"  {sampler}, {threads} thread(s): {rows[-1]['edit_s']:.2f} s", flush=True)
+    for instruction in args.instruction:
+        for threads in args.threads:
+            for sampler in args.sampler:
+                proc = subprocess.run([sys.executable, __file__, "--weights", str(args.weights), "--child", sampler,
+                                       str(threads), instruction], capture_output=True, text=True)
+                if proc.returncode:
+                    raise SystemExit(f"the {sampler} / {threads}-thread measurement failed:\n{proc.stderr[-3000:]}")
+                rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+                print(f"  '{instruction}', {sampler}, {threads} thread(s): {rows[-1]['edit_s']:.2f} s", flush=True)
     frames10 = rows[0]["frames10"]
     text = (f"{reference}\n\nCheckpoint {args.weights}; {FRAMES}-frame walk at {FPS:g} fps, one edit over the "
             f"whole clip = {frames10} edited frames at 10 fps.\n\n" + table(rows, frames10))

@@ -240,7 +240,7 @@ def pose_noise(shape: tuple[int, ...], generator: torch.Generator | None = None)
 
 class GuidedDenoiser:
     """Classifier-free guidance (Ho & Salimans 2022) for one window: u + w (c - u), in ONE
-    batched forward per step.
+    batched forward per step (of the conditional branch alone at w = 1).
 
     Only the text differs between the branches (null text = zeros, as in training's 10%
     text dropout); source motion and progress condition both (REFERENCE §3). w = 0 gives the
@@ -261,12 +261,18 @@ class GuidedDenoiser:
         null_emb = null_emb.to(text_emb).expand(B, -1) if null_emb.dim() == 1 else null_emb  # (B, 384)
         self.model = model
         self.guidance = guidance
-        self.condition = model.condition(torch.cat([source, source]), torch.cat([progress, progress]),
-                                         torch.cat([text_emb, null_emb]))
+        # w = 1 is the conditional prediction itself (u + 1 (c - u), travel included): one
+        # branch, half the work. It is what a style or a speed gets at the default w = 3.
+        self.branches = 1 if guidance == 1.0 else 2
+        texts = text_emb if self.branches == 1 else torch.cat([text_emb, null_emb])
+        self.condition = model.condition(torch.cat([source] * self.branches), torch.cat([progress] * self.branches),
+                                         texts)
 
     def __call__(self, x_t: Tensor, t: Tensor | int) -> Tensor:
         B = x_t.shape[0]
         t = _per_sample(t, B, torch.long, x_t.device)  # (B,)
+        if self.branches == 1:
+            return self.model.denoise(x_t, t, self.condition)
         out = self.model.denoise(torch.cat([x_t, x_t]), torch.cat([t, t]), self.condition)  # (2B, W, 84)
         cond, uncond = out.chunk(2)  # (B, W, 84) each
         change = cond - uncond
