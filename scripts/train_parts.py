@@ -4,10 +4,10 @@
     python scripts/train_parts.py --cache cache/refit_data
 
 Targets: ``training.parts.part_targets`` (the masks the training samples carry, and whether
-the instruction restyles the whole motion). A tenth of the strings is held out first and the errors on
-them printed; then the model is trained again on every string, scored on phrasings written
-by hand (``training.parts.PARAPHRASES``) and written (fp16 safetensors) to --out. About a
-minute on 2 cores.
+the instruction restyles the whole motion). A tenth of the strings is held out first and the
+errors on them printed; then the model is trained again on every string, scored on phrasings
+written by hand (``training.parts.PARAPHRASES``) and written (fp16 safetensors) to --out.
+About a minute on 2 cores.
 """
 
 from __future__ import annotations

@@ -19,9 +19,9 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
    ``model.GuidedDenoiser``; a third of w, 1 at the default, for an instruction that
    restyles the whole motion, a style or a speed, as the part predictor reads it:
-   ``RESTYLE_SHARE``), noise without a
-   travel part (``model.pose_noise``), and in the final 20 steps the body-part coordinator's
-   gradient pushes the sample away from "spatially composed" (lambda = 1).
+   ``RESTYLE_SHARE``), noise without a travel part (``model.pose_noise``), and in the final
+   20 steps the body-part coordinator's gradient pushes the sample away from "spatially
+   composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic; a joint's sharp motion, such as a kick's peak, is kept: ``smooth_change``),
    then back to the input's frame rate; frames outside every range are the source, exactly;

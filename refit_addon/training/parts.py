@@ -94,8 +94,8 @@ def part_targets(cache: MotionCache) -> tuple[list[str], np.ndarray, np.ndarray]
         group_name = case_group(case)
         mask = np.append(mask, float(group_name != "scaled")).astype(np.float32)
         g = RESTYLE_GROUPS.index(group_name)
+        mirrored = np.append(mask[:RESTYLE][kp.MIRROR_PERMUTATION], mask[RESTYLE])
         for text in instructions_for(case):
-            mirrored = np.append(mask[:RESTYLE][kp.MIRROR_PERMUTATION], mask[RESTYLE])
             for string, m in ((text, mask), (mirror_text(text), mirrored)):
                 union[string] = np.maximum(union.get(string, m), m)
                 group[string] = min(group.get(string, g), g)
