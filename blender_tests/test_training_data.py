@@ -333,6 +333,20 @@ def test_instructions_have_many_paraphrases_and_name_the_amount():
     assert "lean forward a bit" in small and "lean forward by 10 degrees" in small
 
 
+def test_an_adjustment_instruction_asks_for_one_amount():
+    # "make the arm swing smaller" once served 0.5 and 0.25: no edit could meet both
+    amounts: dict[tuple[str, str], set[float]] = {}
+    for _, kind, amount, side in instructions.fine_cases():
+        for text in instructions.instructions_for(("fine", kind, amount, side)):
+            amounts.setdefault((kind, text), set()).add(amount)
+    assert all(len(a) == 1 for a in amounts.values()), [k for k, a in amounts.items() if len(a) > 1]
+    assert amounts[("arm_swing", "make the arm swing smaller")] == {0.5}       # the smaller of two
+    assert amounts[("arm_swing", "swing the arms a lot less")] == {0.25}
+    assert amounts[("stance", "use a wider stance")] == {0.1}
+    spec = adjustments.KINDS["arm_swing"]
+    left = instructions.adjustment_instructions("arm_swing", 0.5, "left", spec.amounts, spec.unit)
+    assert left and all("left" in t for t in left)                              # names its arm
+
 def test_mirrored_batches_mirror_keypoints_words_and_masks(synthetic_cache):
     plain = WindowSampler(synthetic_cache, normalize=False, seed=5, mirror_share=0.0).sample(48)
     flipped = WindowSampler(synthetic_cache, normalize=False, seed=5, mirror_share=1.0).sample(48)

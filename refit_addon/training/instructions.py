@@ -210,17 +210,42 @@ _SPEED = {1.25: ("do it a bit faster", "speed up a little", "move slightly faste
 
 
 def adjustment_instructions(kind: str, amount: float, side: str, options: tuple[float, ...], unit: str) -> list[str]:
-    """Ways to ask for one fine-grained adjustment (see ``adjustments.KINDS``)."""
+    """Ways to ask for one fine-grained adjustment (see ``adjustments.KINDS``).
+
+    A phrasing that names no amount ("make the arm swing smaller") asks for the direction's
+    default one only (``_is_default``): served to 0.5 and 0.25 alike, its text could not say
+    which a triplet wanted, and the network learned their blend, short of either. Likewise
+    an arm swing phrasing that names no arm asks for both."""
     if kind == "speed":
         return list(_SPEED[amount])
     if kind == "arm_swing":  # amounts are factors: more swing above 1
-        return _expand(_SWING[1 if amount > 1 else -1], arms=(_SWING_ARMS[side],),
-                       **_comparatives(amount - 1, tuple(a - 1 for a in options)))
+        change, changes = amount - 1, tuple(a - 1 for a in options)
+        templates = _sized(_SWING[1 if amount > 1 else -1], _is_default(change, changes))
+        if side != "both":
+            templates = tuple(t for t in templates if "{arms}" in t)
+        return _expand(templates, arms=(_SWING_ARMS[side],), **_comparatives(change, changes))
     direction = 1 if amount > 0 else -1
     slots = dict(amt=_amount_words(amount, options, unit), **_comparatives(amount, options))
     if kind == "arm_raise":
-        return _expand(_ARM_RAISE[direction], arm=(_ARM[side],), hand=(_HAND[side],), **slots)
-    return _expand(_SIMPLE[kind][direction], leg=(_LEG.get(side, "the leg"),), **slots)
+        return _expand(_sized(_ARM_RAISE[direction], _is_default(amount, options)), arm=(_ARM[side],),
+                       hand=(_HAND[side],), **slots)
+    return _expand(_sized(_SIMPLE[kind][direction], _is_default(amount, options)), leg=(_LEG.get(side, "the leg"),),
+                   **slots)
+
+
+_AMOUNT_SLOTS = ("{amt}", "{more}", "{less}", "{higher}", "{lower}", "{wider}", "{taller}")
+
+
+def _sized(templates: tuple[str, ...], default: bool) -> tuple[str, ...]:
+    """The templates that can say this amount: all for the default amount, else those with a slot for it."""
+    return templates if default else tuple(t for t in templates if any(s in t for s in _AMOUNT_SLOTS))
+
+
+def _is_default(amount: float, options: tuple[float, ...]) -> bool:
+    """Whether ``amount`` is what an instruction that names no amount asks for: the middle of
+    its direction's options, or the smaller of two."""
+    sizes = {_size(a, options) for a in options if a * amount > 0}
+    return _size(amount, options) == ("middle" if "middle" in sizes else "small")
 
 
 def _expand(templates, **slots) -> list[str]:
