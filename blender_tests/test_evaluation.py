@@ -1,6 +1,9 @@
 """The benchmark's measuring tools: metrics on motions with known answers, the inpainting
 baseline's masking, the retrieval encoder's contract. Tiny random models, no data needed."""
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -206,3 +209,21 @@ def test_augment_is_the_identity_at_zero_strength_and_info_nce_prefers_matches()
     assert not torch.allclose(augment(windows, g), windows)
     e = torch.nn.functional.normalize(torch.randn(8, 16), dim=-1)
     assert info_nce(e, e, 0.1) < info_nce(e, e.roll(1, dims=0), 0.1)
+
+
+def test_the_coordinator_ablation_row_leaves_the_editor_whole(editor, walk10):
+    spec = importlib.util.spec_from_file_location("evaluate", Path(__file__).parents[1] / "scripts" / "evaluate.py")
+    evaluate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(evaluate)
+    rows = evaluate.methods(editor, ["ddpm"], None, 3.0, no_coordinator=True)
+    triplet = Triplet("body_part", walk10, walk10, "raise the right arm", kp.part_mask("right_arm"), True, ())
+    edits = [(0, 29, triplet.text)]
+    full, ablated = (rows[name](triplet, edits, 0) for name in ("ReFit (ddpm)", "ReFit (ddpm, no coordinator)"))
+    assert editor.coordinator is not None                          # the ablation is a copy
+    assert np.abs(full - ablated).max() > 1e-6                      # the coordinator pushed the full row
+    np.testing.assert_array_equal(ablated[30:], walk10[30:].astype(np.float32))   # outside the edit: the source
+    each = {"edit_cm_each": [1.0, 2.0], "keep_cm_each": [0.0, 0.0]}
+    less = {"edit_cm_each": [0.5, 1.5], "keep_cm_each": [0.0, 0.0]}
+    results = {evaluate.SOURCE: {"fine": each}, "ReFit (ddpm)": {"fine": each},
+               "ReFit (ddpm, no coordinator)": {"fine": less}}
+    assert "ReFit (ddpm, no coordinator) − ReFit (ddpm): -0.50 ± 0.00" in evaluate._differences(results, "fine")

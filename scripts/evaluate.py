@@ -21,6 +21,7 @@ each, embedding and scoring a few seconds. ``--sampler ddim`` skips the slow row
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -56,7 +57,7 @@ SOURCE = "Source unchanged"
 
 
 def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, guidance: float,
-            parts_free: bool = False) -> dict:
+            parts_free: bool = False, no_coordinator: bool = False) -> dict:
     """Method name -> fn(triplet, edits, seed) -> edited (T, 28, 3) at 10 fps."""
     rows = {"Target (real data)": lambda t, edits, seed: t.target, SOURCE: lambda t, edits, seed: t.source}
     if inpaint_sampler:
@@ -67,6 +68,11 @@ def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, gu
             name = f"ReFit ({s})" if hold else f"ReFit ({s}, parts free)"
             rows[name] = lambda t, edits, seed, s=s, hold=hold: editor.edit(
                 t.source, MODEL_FPS, edits, seed=seed, sampler=s, guidance=guidance, keep_other_parts=hold)
+    if no_coordinator:   # the ablation of appendix C.4: the same networks, no push in the last 20 DDPM steps
+        ablated = copy.copy(editor)
+        ablated.coordinator = None
+        rows["ReFit (ddpm, no coordinator)"] = lambda t, edits, seed: ablated.edit(
+            t.source, MODEL_FPS, edits, seed=seed, sampler="ddpm", guidance=guidance)
     return rows
 
 
@@ -89,14 +95,14 @@ def _cell(result: dict, path: tuple, fmt: str, scale: float) -> str:
 
 
 def _differences(results: dict, task: str, measure: str = "edit") -> str:
-    """One line: each edited row's Edit (or Keep) cm minus the baselines' and, for a
-    "parts free" row, minus its held row, per triplet, mean ± s.e.; "" when Keep does not
-    apply (every joint may move)."""
+    """One line: each edited row's Edit (or Keep) cm minus the baselines' and, for an
+    ablation ("parts free", "no coordinator"), minus its full row, per triplet, mean ± s.e.;
+    "" when Keep does not apply (every joint may move)."""
     each = {m: per_task[task][f"{measure}_cm_each"] for m, per_task in results.items()}
     inpainting = [m for m in each if m.startswith("Inpainting")]
     refit = [m for m in each if m.startswith("ReFit")]
     pairs = [(m, SOURCE) for m in inpainting + refit] + [(m, b) for m in refit for b in inpainting]
-    pairs += [(m, m.replace(", parts free", "")) for m in refit if m.endswith("parts free)")]
+    pairs += [(m, m.split(",")[0] + ")") for m in refit if "," in m and m.split(",")[0] + ")" in each]
     cells = []
     for m, b in pairs:
         mean, se = paired_difference(each[m], each[b])
@@ -150,6 +156,8 @@ def main(argv=None) -> int:
                     help="sampler of the inpainting baseline ('none' leaves it out)")
     ap.add_argument("--parts-free", action="store_true",
                     help="also a ReFit row per sampler without the part hold (keep_other_parts=False)")
+    ap.add_argument("--no-coordinator", action="store_true",
+                    help="also a ReFit ddpm row without the body-part coordinator (the only sampler it guides)")
     ap.add_argument("--guidance", type=float, default=3.0)
     ap.add_argument("--batch", type=int, default=32, help="retrieval batch size")
     ap.add_argument("--seed", type=int, default=0, help="triplets and retrieval shuffle")
@@ -172,7 +180,7 @@ def main(argv=None) -> int:
 
     results, timing = {}, {}
     rows = methods(editor, args.sampler, None if args.inpaint_sampler == "none" else args.inpaint_sampler,
-                   args.guidance, args.parts_free)
+                   args.guidance, args.parts_free, args.no_coordinator)
     for name, fn in rows.items():
         edited, timing[name] = run(fn, triplets, name)
         emb = embedder.embed(edited)
