@@ -55,6 +55,16 @@ def test_bandai_bvh_refit(refit, bandai_bvh):
         np.testing.assert_array_equal(new[key][new[key][:, 0] > 60], co[later])
 
 
+def test_the_add_on_edits_with_the_fast_sampler_unless_told(refit, walking_rig, stand_in_engine):
+    import bpy
+
+    refit.api.edit_action(walking_rig, [(30, 44, "raise the right arm")], foot_lock=False)
+    (call,) = stand_in_engine.calls
+    assert call["sampler"] == refit.api.DEFAULT_SAMPLER == "ddim"
+    assert bpy.context.scene.refit.sampler == "ddim"                      # the panel
+    assert bpy.ops.refit.edit_motion.get_rna_type().properties["sampler"].default == "ddim"
+
+
 def test_edits_change_only_their_frames(refit, walking_rig, stand_in_engine):
     obj = walking_rig
     source = obj.animation_data.action

@@ -36,6 +36,12 @@ from .blender.read import ArmatureMotion, sample_motion
 __all__ = ["Edit", "EditJob", "EditResult", "Cancelled", "MissingDependencyError",
            "edit_action", "prepare_edit", "detect_rig", "action_frame_range"]
 
+#: The sampler an edit uses unless told otherwise (the panel's first choice too). The engine's
+#: own default is the paper's 100-step DDPM; on the bundled model the 10-step DDIM is 10x faster
+#: and closer to the held-out targets (test split, per triplet: style -3.8 cm, body part -12.1
+#: cm, fine-grained -0.2 cm; less foot sliding and jitter; refit_addon/weights/README.md).
+DEFAULT_SAMPLER = "ddim"
+
 #: Frames fitted on each side of an edit range, so the fit's smoothing sees context.
 FIT_MARGIN = 8
 #: Adam steps of the pose fit: the paper's 120 after the MLP initializer; from the rest pose
@@ -334,7 +340,7 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
         span = (lo, hi)
     edits = _normalize_edits(edits, span)
     if sampler not in (None, "ddpm", "ddim"):
-        raise ValueError(f"sampler must be 'ddpm' (quality) or 'ddim' (fast), not {sampler!r}")
+        raise ValueError(f"sampler must be 'ddim' (fast, the default) or 'ddpm' (all 100 steps), not {sampler!r}")
     require(edit=bool(edits))
     if edits:
         _engine()
@@ -358,9 +364,7 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
             raise ValueError(f"the character is {1.7 * size:.2f} m tall in scene units; ReFit's engine "
                              "works in metres: scale the rig (a BVH in centimetres imports at scale 0.01) "
                              "or set Scene > Units > Unit Scale")
-    options = {"seed": int(seed)}
-    if sampler is not None:
-        options["sampler"] = sampler
+    options = {"seed": int(seed), "sampler": sampler or DEFAULT_SAMPLER}
     if guidance is not None:
         options["guidance"] = float(guidance)
     options["foot_lock"] = bool(foot_lock)
@@ -383,8 +387,8 @@ def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[s
 
     edits: (first_frame, last_frame, text) in scene frames, inclusive, not overlapping; an
         empty list re-fits the source unchanged.
-    seed, sampler ("ddpm" quality / "ddim" fast), guidance: passed to the editing engine
-        (None: the engine's defaults).
+    seed, sampler, guidance: passed to the editing engine; sampler None is DEFAULT_SAMPLER
+        ("ddim", 10 steps; "ddpm": the paper's 100), guidance None the engine's 3.
     foot_lock: hold planted feet still where the edit would slide them (core/feet.py).
     keep_other_parts: the body parts an instruction does not name keep the source's pose
         ("raise the right hand" leaves the legs and the left arm exactly as they were; core/parts.py).

@@ -7,7 +7,7 @@ over all of it, i.e. 100 edited frames at the model's 10 fps. Two instructions: 
 which the engine guides at 1 (a third of w = 3) and so samples with the conditional branch
 alone, and a pose edit, guided at 3 (both branches, twice the network's work). Every
 measurement runs in a fresh subprocess, for each instruction and sampler (ddpm: 100 steps per
-window, the default; ddim: 10) at 1 and 2 torch threads:
+window, the engine's default; ddim: 10, the add-on's) at 1 and 2 torch threads:
 
 - load: ``Editor(weights)`` plus the text encoder's model;
 - edit: the second of two identical edits (the first warms torch up); frames/s = 100 / s;
@@ -50,7 +50,7 @@ FRAMES, FPS = 300, 30.0
 INSTRUCTIONS = ("walk like an old man", "raise the right hand higher")   # guided at 1 and at 3
 PAPER_WINDOW_S = {"sampling": 0.474, "coordinator": 0.046, "fit": 0.126}   # per 16-frame window
 PAPER_FPS = 24.76                                                          # 16 / their sum
-GOALS = {"ddpm": 25.0, "ddim": 100.0}   # edited frames/s; the default sampler and the fast one
+GOALS = {"ddpm": 25.0, "ddim": 100.0}   # edited frames/s: the engine's default (the paper's DDPM), the fast one (the add-on's default)
 PEAK_GOAL_MIB, LOAD_GOAL_S = 2048, 10.0
 
 

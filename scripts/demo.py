@@ -5,7 +5,7 @@ with time-variant instructions through ``refit_addon.api.edit_action``, then sav
 and a before/after picture and prints a summary:
 
     python scripts/demo.py [--frames 150] [--edit "20:70:raise the right hand higher" ...]
-                           [--out demo_out] [--seed 0] [--sampler ddpm|ddim] [--weights FILE]
+                           [--out demo_out] [--seed 0] [--sampler ddim|ddpm] [--weights FILE]
 
 The default edits are set on the 150-frame walk and scale with --frames; --edit replaces
 them. Without the editing model's weights (refit_addon/weights/refit_editor.safetensors, or
@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="FIRST:LAST:TEXT", help="an instruction over frames FIRST..LAST (repeatable)")
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="folder for the .blend and the .png")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--sampler", choices=("ddpm", "ddim"), help="ddpm: 100 steps (default), ddim: 10 steps, about 10x faster")
+    p.add_argument("--sampler", choices=("ddim", "ddpm"), help="ddim: 10 steps (default), ddpm: the paper's 100, about 10x slower")
     p.add_argument("--weights", type=Path, help="editing model to use instead of the shipped one")
     return p
 

@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="BVH units to metres on import, and back on export (default 0.01: centimetres)")
     p.add_argument("--frame-range", type=parse_range, metavar="FIRST:LAST", help="frames to work on")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--sampler", choices=("ddpm", "ddim"), help="ddpm: 100 steps (default), ddim: 10 steps, about 10x faster")
+    p.add_argument("--sampler", choices=("ddim", "ddpm"), help="ddim: 10 steps (default), ddpm: the paper's 100, about 10x slower")
     p.add_argument("--guidance", type=float, help="classifier-free guidance scale (engine default 3)")
     p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false",
                    help="let the edit move planted feet (by default they are held still)")

@@ -95,7 +95,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
 
     seed: IntProperty(name="Seed", default=0, min=0)
     guidance: FloatProperty(name="Guidance", default=3.0, min=0.0)
-    sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
+    sampler: EnumProperty(name="Sampler", items=SAMPLERS, default=SAMPLERS[0][0])
     foot_lock: BoolProperty(name="Foot Lock", default=True)
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=True)
     refit_only: BoolProperty(name="Re-fit Only", default=False,

@@ -8,10 +8,11 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        PointerProperty, StringProperty)
 from bpy.types import PropertyGroup
 
-SAMPLERS = (
-    ('ddpm', "Full", "All 100 diffusion steps per window (DDPM), as in the paper: about 10x slower than Fast"),
-    ('ddim', "Fast", "10 denoising steps per window (DDIM): about 10x faster, and on the bundled model as "
-                     "close to held-out targets as Full"),
+SAMPLERS = (  # the first is the default (api.DEFAULT_SAMPLER)
+    ('ddim', "Fast", "10 denoising steps per window (DDIM): about 10x faster than Full and, on the bundled "
+                     "model, closer to held-out targets, with smoother motion and less foot sliding"),
+    ('ddpm', "Full", "All 100 diffusion steps per window (DDPM) with the body-part coordinator, as in the "
+                     "paper: about 10x slower, and each seed varies more"),
 )
 
 
@@ -71,7 +72,7 @@ class RefitSceneSettings(PropertyGroup):
                                         "(classifier-free guidance scale; a style or a speed, like "
                                         "'walk like an old man' or 'do it slower', gets a third of it)")
     seed: IntProperty(name="Seed", default=0, min=0, description="Random seed: another seed, another take")
-    sampler: EnumProperty(name="Sampler", items=SAMPLERS, default='ddpm')
+    sampler: EnumProperty(name="Sampler", items=SAMPLERS, default=SAMPLERS[0][0])
     foot_lock: BoolProperty(name="Foot Lock", default=True,
                             description="Keep planted feet where they are put down: no sliding from the edit")
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=True,
