@@ -7,7 +7,8 @@ Triplets: ``evaluation.evaluation_triplets`` (style, body part, fine-grained per
 kind, and "keep" = an instruction to change nothing), n of each, seeded. Each is edited
 over the frames its target changes (``metrics.edit_range``) with its instruction. Rows:
 the ground truth ("Target", the table's "Real Data"), the source unchanged, the inpainting
-baseline of appendix C.2 on the same network (``inpainting``), and ReFit with each sampler.
+baseline of appendix C.2 on the same network (``inpainting``), and ReFit with each sampler
+(``--parts-free`` and ``--no-coordinator`` add ablations, each paired with its full row).
 Metrics are ``metrics.score``'s (see refit_addon/training/metrics.py); the embedding for
 retrieval and FID is the retrieval encoder (scripts/train_retrieval.py). Writes eval.md
 (tables) and eval.json (numbers, per-kind success, run times) to --out and prints the tables.
