@@ -103,7 +103,8 @@ def _differences(results: dict, task: str, measure: str = "edit") -> str:
     inpainting = [m for m in each if m.startswith("Inpainting")]
     refit = [m for m in each if m.startswith("ReFit")]
     pairs = [(m, SOURCE) for m in inpainting + refit] + [(m, b) for m in refit for b in inpainting]
-    pairs += [(m, m.split(",")[0] + ")") for m in refit if "," in m and m.split(",")[0] + ")" in each]
+    full = {m: m.split(",")[0] + ")" for m in refit if "," in m}          # "ReFit (ddpm, x)" -> "ReFit (ddpm)"
+    pairs += [(m, b) for m, b in full.items() if b in each]
     cells = []
     for m, b in pairs:
         mean, se = paired_difference(each[m], each[b])

@@ -219,18 +219,18 @@ def adjustment_instructions(kind: str, amount: float, side: str, options: tuple[
     if kind == "speed":
         return list(_SPEED[amount])
     if kind == "arm_swing":  # amounts are factors: more swing above 1
-        change, changes = amount - 1, tuple(a - 1 for a in options)
-        templates = _sized(_SWING[1 if amount > 1 else -1], _is_default(change, changes))
+        amount, options = amount - 1, tuple(a - 1 for a in options)
+        templates = _SWING[1 if amount > 0 else -1]
         if side != "both":
             templates = tuple(t for t in templates if "{arms}" in t)
-        return _expand(templates, arms=(_SWING_ARMS[side],), **_comparatives(change, changes))
-    direction = 1 if amount > 0 else -1
-    slots = dict(amt=_amount_words(amount, options, unit), **_comparatives(amount, options))
-    if kind == "arm_raise":
-        return _expand(_sized(_ARM_RAISE[direction], _is_default(amount, options)), arm=(_ARM[side],),
-                       hand=(_HAND[side],), **slots)
-    return _expand(_sized(_SIMPLE[kind][direction], _is_default(amount, options)), leg=(_LEG.get(side, "the leg"),),
-                   **slots)
+        slots = dict(arms=(_SWING_ARMS[side],))
+    elif kind == "arm_raise":
+        templates = _ARM_RAISE[1 if amount > 0 else -1]
+        slots = dict(amt=_amount_words(amount, options, unit), arm=(_ARM[side],), hand=(_HAND[side],))
+    else:
+        templates = _SIMPLE[kind][1 if amount > 0 else -1]
+        slots = dict(amt=_amount_words(amount, options, unit), leg=(_LEG.get(side, "the leg"),))
+    return _expand(_sized(templates, _is_default(amount, options)), **slots, **_comparatives(amount, options))
 
 
 _AMOUNT_SLOTS = ("{amt}", "{more}", "{less}", "{higher}", "{lower}", "{wider}", "{taller}")
