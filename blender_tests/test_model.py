@@ -17,7 +17,9 @@ import torch
 
 from refit_addon.core.diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from refit_addon.core.model import (
+    Block,
     BodyPartCoordinator,
+    Dense,
     DenoiserConfig,
     GuidedDenoiser,
     MotionDenoiser,
@@ -87,6 +89,34 @@ def test_every_condition_reaches_the_output():
         changed[i] = (inputs[i] + 7) % 100 if name == "t" else inputs[i] + 0.3
         diff = (model(*changed) - base).abs().max()
         assert diff > 1e-4, f"changing {name} does not change the output"
+
+
+def test_block_is_the_pytorch_pre_norm_encoder_layer():
+    """Block and Dense are nn.TransformerEncoderLayer(norm_first, gelu) and nn.Linear written
+    out (weights transposed): the same function in eval; dropout acts in training."""
+    torch.manual_seed(0)
+    block = Block(64, 4, 128, dropout=0.1)
+    layer = torch.nn.TransformerEncoderLayer(64, 4, 128, 0.1, activation="gelu", batch_first=True, norm_first=True)
+    with torch.no_grad():
+        for mine, theirs in ((block.qkv, (layer.self_attn.in_proj_weight, layer.self_attn.in_proj_bias)),
+                             (block.proj, (layer.self_attn.out_proj.weight, layer.self_attn.out_proj.bias)),
+                             (block.ffn_in, (layer.linear1.weight, layer.linear1.bias)),
+                             (block.ffn_out, (layer.linear2.weight, layer.linear2.bias))):
+            mine.weight.copy_(theirs[0].t())
+            mine.bias.copy_(theirs[1])
+        block.norm1.load_state_dict(layer.norm1.state_dict())
+        block.norm2.load_state_dict(layer.norm2.state_dict())
+    x = torch.randn(3, 17, 64)
+    block.eval(), layer.eval()
+    with torch.inference_mode():
+        torch.testing.assert_close(block(x), layer(x), atol=1e-5, rtol=1e-5)
+    dense, linear = Dense(64, 9), torch.nn.Linear(64, 9)
+    with torch.no_grad():
+        linear.weight.copy_(dense.weight.t())
+        linear.bias.copy_(dense.bias)
+    torch.testing.assert_close(dense(x), linear(x))
+    block.train()
+    assert not torch.equal(block(x), block(x))   # dropout is on in training
 
 
 def test_coordinator_gives_one_logit_per_window_and_a_gradient():

@@ -92,6 +92,27 @@ def sinusoidal_embedding(x: Tensor, dim: int, max_period: float = 10000.0) -> Te
     return emb
 
 
+class Dense(nn.Module):
+    """y = x @ weight + bias with ``weight`` stored (in, out), the transpose of nn.Linear's.
+
+    A sampling step multiplies 17-34 rows at a time, and there the layout rules: on the
+    project's 2-core machine (MKL, one thread), 17 rows through the 512 -> 128 feed-forward
+    output took 37 us with the weight stored (in, out) against 192 us for nn.Linear's (out, in),
+    and 14 against 45 us for the 128 -> 84 output layer. A training batch (thousands of rows)
+    runs as fast either way. Initialized as nn.Linear is.
+    """
+
+    def __init__(self, n_in: int, n_out: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(n_in)
+        self.weight = nn.Parameter(torch.empty(n_in, n_out).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(n_out).uniform_(-bound, bound))
+
+    def forward(self, x: Tensor) -> Tensor:
+        y = torch.addmm(self.bias, x.reshape(-1, x.shape[-1]), self.weight)
+        return y.view(*x.shape[:-1], y.shape[-1])
+
+
 class ScalarEmbedding(nn.Module):
     """A scalar per sample -> (B, d): sinusoid(scale * s) -> Linear-SiLU-Linear (authors' form).
 
@@ -103,10 +124,41 @@ class ScalarEmbedding(nn.Module):
         super().__init__()
         self.d_model = d_model
         self.scale = scale
-        self.mlp = nn.Sequential(nn.Linear(d_model, d_model), nn.SiLU(), nn.Linear(d_model, d_model))
+        self.mlp = nn.Sequential(Dense(d_model, d_model), nn.SiLU(), Dense(d_model, d_model))
 
     def forward(self, s: Tensor) -> Tensor:
         return self.mlp(sinusoidal_embedding(s * self.scale, self.d_model))  # (B, d)
+
+
+class Block(nn.Module):
+    """Pre-norm Transformer block: x + attention(norm(x)), then x + MLP(norm(x)), GELU.
+
+    The function of nn.TransformerEncoderLayer(norm_first=True, activation="gelu"), with dropout
+    in the same three places, written out on ``Dense`` layers: a sampling step's forward took
+    about a fifth less time than through the PyTorch layer's fused inference path (the weights'
+    model card gives the figures).
+    """
+
+    def __init__(self, d_model: int, n_heads: int, ffn: int, dropout: float):
+        super().__init__()
+        self.n_heads = n_heads
+        self.dropout = dropout
+        self.norm1 = nn.LayerNorm(d_model)
+        self.qkv = Dense(d_model, 3 * d_model)
+        self.proj = Dense(d_model, d_model)
+        self.norm2 = nn.LayerNorm(d_model)
+        self.ffn_in = Dense(d_model, ffn)
+        self.ffn_out = Dense(ffn, d_model)
+
+    def forward(self, x: Tensor) -> Tensor:
+        B, N, d = x.shape
+        q, k, v = self.qkv(self.norm1(x)).view(B, N, 3, self.n_heads, d // self.n_heads).permute(2, 0, 3, 1, 4)
+        attended = nn.functional.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
+        x = x + self._drop(self.proj(attended.transpose(1, 2).reshape(B, N, d)))  # attended: (B, H, N, d/H)
+        return x + self._drop(self.ffn_out(self._drop(nn.functional.gelu(self.ffn_in(self.norm2(x))))))
+
+    def _drop(self, x: Tensor) -> Tensor:
+        return nn.functional.dropout(x, self.dropout) if self.training else x
 
 
 class Backbone(nn.Module):
@@ -118,27 +170,18 @@ class Backbone(nn.Module):
         d = config.d_model
         # position 0 is the condition token, 1..max_frames the frames
         self.pos = nn.Parameter(torch.randn(1, config.max_frames + 1, d) * 0.02)
-        layer = nn.TransformerEncoderLayer(
-            d,
-            config.n_heads,
-            config.ffn,
-            config.dropout,
-            activation="gelu",  # the string (not a module) keeps PyTorch's fused inference path
-            batch_first=True,
-            norm_first=True,
-        )
-        # pre-norm blocks leave the residual stream unnormalised: one LayerNorm at the end.
-        # (nested tensors only serve padding masks, and warn with norm_first)
-        self.encoder = nn.TransformerEncoder(
-            layer, config.n_layers, norm=nn.LayerNorm(d), enable_nested_tensor=False
-        )
+        self.blocks = nn.ModuleList(Block(d, config.n_heads, config.ffn, config.dropout)
+                                    for _ in range(config.n_layers))
+        self.norm = nn.LayerNorm(d)  # pre-norm blocks leave the residual stream unnormalised
 
     def forward(self, cond: Tensor, frames: Tensor) -> Tensor:
         B, W, d = frames.shape  # cond: (B, d)
         if W > self.config.max_frames:
             raise ValueError(f"window of {W} frames, the model takes at most {self.config.max_frames}")
         h = torch.cat([cond[:, None], frames], dim=1) + self.pos[:, : W + 1]  # (B, 1+W, d)
-        return self.encoder(h)  # (B, 1+W, d)
+        for block in self.blocks:
+            h = block(h)
+        return self.norm(h)  # (B, 1+W, d)
 
 
 # ----------------------------------------------------------------------------- models
@@ -151,15 +194,15 @@ class MotionDenoiser(nn.Module):
         super().__init__()
         self.config = config
         d, f = config.d_model, config.n_features
-        self.motion_in = nn.Linear(f, d)  # the noisy motion x_t
-        self.source_in = nn.Linear(f, d)  # the original motion being edited
-        self.text_in = nn.Linear(config.text_dim, d)
+        self.motion_in = Dense(f, d)  # the noisy motion x_t
+        self.source_in = Dense(f, d)  # the original motion being edited
+        self.text_in = Dense(config.text_dim, d)
         self.register_buffer("text_mean", torch.zeros(config.text_dim))
         self.register_buffer("text_std", torch.ones(config.text_dim))
         self.progress_emb = ScalarEmbedding(d, scale=1000.0)
         self.step_emb = ScalarEmbedding(d)
         self.backbone = Backbone(config)
-        self.out = nn.Linear(d, f)
+        self.out = Dense(d, f)
 
     def forward(
         self, x_t: Tensor, source: Tensor, t: Tensor, progress: Tensor, text_emb: Tensor
@@ -202,10 +245,10 @@ class BodyPartCoordinator(nn.Module):
         super().__init__()
         self.config = config
         d = config.d_model
-        self.motion_in = nn.Linear(config.n_features, d)
+        self.motion_in = Dense(config.n_features, d)
         self.step_emb = ScalarEmbedding(d)
         self.backbone = Backbone(config)
-        self.head = nn.Sequential(nn.Linear(d, d), nn.GELU(), nn.Linear(d, 1))
+        self.head = nn.Sequential(Dense(d, d), nn.GELU(), Dense(d, 1))
 
     def forward(self, x: Tensor, t: Tensor) -> Tensor:
         # x: (B, W, 84); t: (B,) long
