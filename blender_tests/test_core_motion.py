@@ -301,3 +301,21 @@ def test_fit_rejects_bad_targets():
     bad[2, 3, 1] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         fit_pose(rig, bad)
+
+
+def test_the_fits_adam_is_torchs():
+    """posefit's Adam (written out to spare torch.optim's 2 s import) takes torch.optim.Adam's steps."""
+    from refit_addon.core.posefit import _Adam
+
+    target = torch.randn(5, 6, generator=torch.Generator().manual_seed(0))
+    start = torch.randn(5, 6, generator=torch.Generator().manual_seed(1))
+    mine, theirs = start.clone().requires_grad_(True), start.clone().requires_grad_(True)
+    ours, reference = _Adam([mine], lr=0.2), torch.optim.Adam([theirs], lr=0.2)
+    for _ in range(60):
+        (mine - target).pow(4).sum().backward()
+        ours.step()
+        reference.zero_grad()
+        (theirs - target).pow(4).sum().backward()
+        reference.step()
+    torch.testing.assert_close(mine, theirs, rtol=0, atol=1e-6)
+    assert (mine - target).pow(4).sum() < 0.01 * (start - target).pow(4).sum()   # and it minimises

@@ -196,6 +196,33 @@ def initial_deltas(rig: KeypointRig, targets: torch.Tensor, initializer: PoseIni
     return d_refit.to(targets.dtype)[:, cols] @ align
 
 
+class _Adam:
+    """Adam (Kingma & Ba 2015) as torch.optim.Adam computes it (defaults, no weight decay).
+
+    Written out because torch.optim imports torch._dynamo when an optimizer is first built:
+    2.3 s on the project's machine, paid by the first edit of every Blender session and by
+    every file a batch run opens, for a fit that itself takes 1-2 s.
+    """
+
+    def __init__(self, params: list[torch.Tensor], lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.params, self.lr, self.betas, self.eps = params, lr, betas, eps
+        self.m = [torch.zeros_like(p) for p in params]
+        self.v = [torch.zeros_like(p) for p in params]
+        self.t = 0
+
+    @torch.no_grad()
+    def step(self) -> None:
+        self.t += 1
+        b1, b2 = self.betas
+        step_size = self.lr / (1 - b1 ** self.t)
+        v_correction = (1 - b2 ** self.t) ** 0.5
+        for p, m, v in zip(self.params, self.m, self.v):
+            m.lerp_(p.grad, 1 - b1)
+            v.mul_(b2).addcmul_(p.grad, p.grad, value=1 - b2)
+            p.addcdiv_(m, (v.sqrt() / v_correction).add_(self.eps), value=-step_size)
+            p.grad = None
+
+
 def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: torch.Tensor,
             steps: int, lr: float, smoothness: float,
             floor: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -206,9 +233,8 @@ def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: to
     """
     param = matrix_to_rotation_6d(base).clone().requires_grad_(True)
     root = root.clone().requires_grad_(True)
-    optimizer = torch.optim.Adam([param, root], lr=lr)
+    optimizer = _Adam([param, root], lr=lr)
     for _ in range(steps):
-        optimizer.zero_grad(set_to_none=True)
         fitted = rig.keypoints_from_deltas(rotation_6d_to_matrix(param), root)   # (T, 28, 3)
         residual = fitted - target
         loss = residual.square().sum(-1).mean()
@@ -269,14 +295,22 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
         good = torch.nonzero(worst <= limit).flatten()
         if len(bad) == 0:
             break
-        inits = [deltas[bad]]
+        # Both starts in one batch (the retry has no temporal term, so frames are independent):
+        # a few frames' steps cost the same as twice as many.
+        starts = [deltas[bad]]
         if len(good):
-            inits.append(deltas[good[(bad[:, None] - good[None, :]).abs().argmin(dim=1)]])
-        for init in inits:
-            d2, r2, e2 = _refine(rig, target[bad], init, root[bad], 2 * steps, lr, 0.0, floor)
-            better = e2.max(dim=1).values < error[bad].max(dim=1).values
-            idx = bad[better]
-            deltas[idx], root[idx], error[idx] = d2[better], r2[better], e2[better]
+            starts.append(deltas[good[(bad[:, None] - good[None, :]).abs().argmin(dim=1)]])
+        n = len(starts)
+        d2, r2, e2 = _refine(rig, target[bad].repeat(n, 1, 1), torch.cat(starts), root[bad].repeat(n, 1),
+                             2 * steps, lr, 0.0, floor)
+        e2_worst = e2.max(dim=1).values.view(n, -1)                 # (starts, bad)
+        best = e2_worst.argmin(dim=0)                               # (bad,) the better start
+        pick = best * len(bad) + torch.arange(len(bad))
+        better = e2_worst.min(dim=0).values < error[bad].max(dim=1).values
+        if not better.any():
+            break                 # another round would start from the same places again
+        idx, pick = bad[better], pick[better]
+        deltas[idx], root[idx], error[idx] = d2[pick], r2[pick], e2[pick]
     with torch.no_grad():
         fitted = rig.keypoints_from_deltas(deltas, root)
     return PoseFit(rig, deltas.double().numpy(), root.double().numpy(), fitted.numpy(),
