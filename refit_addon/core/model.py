@@ -208,18 +208,19 @@ class MotionDenoiser(nn.Module):
         self, x_t: Tensor, source: Tensor, t: Tensor, progress: Tensor, text_emb: Tensor
     ) -> Tensor:
         # x_t, source: (B, W, 84); t: (B,) long; progress: (B,) in [0, 1); text_emb: (B, 384)
-        return self.denoise(x_t, t, self.condition(source, progress, text_emb))
+        return self.denoise(x_t, self.step_emb(t), self.condition(source, progress, text_emb))
 
     def condition(self, source: Tensor, progress: Tensor, text_emb: Tensor) -> tuple[Tensor, Tensor]:
         """What stays fixed over a window's sampling steps: the source frames' features
         (B, W, d) and the text + progress part of the condition token (B, d)."""
         return self.source_in(source), self.text_in(self.standardize_text(text_emb)) + self.progress_emb(progress)
 
-    def denoise(self, x_t: Tensor, t: Tensor, condition: tuple[Tensor, Tensor]) -> Tensor:
-        """One step's prediction given ``condition(source, progress, text_emb)``."""
+    def denoise(self, x_t: Tensor, step: Tensor, condition: tuple[Tensor, Tensor]) -> Tensor:
+        """One step's prediction given ``condition(source, progress, text_emb)`` and the step's
+        token ``step = step_emb(t)`` (B, d)."""
         source_frames, cond = condition
         frames = self.motion_in(x_t) + source_frames  # (B, W, d), learned sum
-        h = self.backbone(cond + self.step_emb(t), frames)  # (B, 1+W, d)
+        h = self.backbone(cond + step, frames)  # (B, 1+W, d)
         return self.out(h[:, 1:])  # (B, W, 84), condition token dropped
 
     def standardize_text(self, text_emb: Tensor) -> Tensor:
@@ -290,7 +291,7 @@ class GuidedDenoiser:
     unconditional output, w = 1 the conditional one, the paper uses w = 3. progress may be a
     scalar for the whole batch. A call returns whatever the model predicts (x0 or epsilon).
     The two branches' conditions are computed here, once per window, not at every step
-    (``MotionDenoiser.condition``).
+    (``MotionDenoiser.condition``), and so are the step tokens (``step_tokens``).
 
     Where the body goes is not extrapolated: the travel part of (c - u) (``travel_part``) is
     guided at min(w, 1). Extrapolating it 3x turned "walk like an old man" (40% shorter steps
@@ -310,17 +311,27 @@ class GuidedDenoiser:
         texts = text_emb if self.branches == 1 else torch.cat([text_emb, null_emb])
         self.condition = model.condition(torch.cat([source] * self.branches), torch.cat([progress] * self.branches),
                                          texts)
+        self._steps: Tensor | None = None
 
     def __call__(self, x_t: Tensor, t: Tensor | int) -> Tensor:
         B = x_t.shape[0]
-        t = _per_sample(t, B, torch.long, x_t.device)  # (B,)
+        step = self.step_tokens(_per_sample(t, B, torch.long, x_t.device))  # (B, d)
         if self.branches == 1:
-            return self.model.denoise(x_t, t, self.condition)
-        out = self.model.denoise(torch.cat([x_t, x_t]), torch.cat([t, t]), self.condition)  # (2B, W, 84)
+            return self.model.denoise(x_t, step, self.condition)
+        out = self.model.denoise(torch.cat([x_t, x_t]), torch.cat([step, step]), self.condition)  # (2B, W, 84)
         cond, uncond = out.chunk(2)  # (B, W, 84) each
         change = cond - uncond
         travel = travel_part(change)
         return uncond + self.guidance * (change - travel) + min(self.guidance, 1.0) * travel
+
+    def step_tokens(self, t: Tensor) -> Tensor:
+        """(B,) steps -> (B, d) ``step_emb(t)``, from a table of every step up to the noisiest
+        asked for, made in one batch: a window's sampling goes through them all, and all 100
+        took 0.3-1.3 ms where each step's own 2 rows took 0.3-0.5 (a step's forward: 4-6 ms)."""
+        need = int(t.max()) + 1
+        if self._steps is None or len(self._steps) < need:
+            self._steps = self.model.step_emb(torch.arange(need, device=t.device))
+        return self._steps[t]
 
 
 def _per_sample(value: Tensor | float | int, B: int, dtype: torch.dtype, device) -> Tensor:
