@@ -35,6 +35,35 @@ def walk():
     return walk_keypoints(90, fps=30.0).astype(np.float32)
 
 
+def test_weights_of_another_network_are_refused_clearly(tmp_path):
+    """A file whose tensors do not fit the network its config describes (say, an earlier
+    ReFit's layer names) is a ValueError that says so, not PyTorch's state-dict dump."""
+    from refit_addon.core.model import load_checkpoint, save_checkpoint
+
+    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    good = tmp_path / "good.safetensors"
+    save_editor(good, MotionDenoiser(cfg), None, stats, SchedulerConfig(), window=16, context=2, fp16=False)
+    states, meta = load_checkpoint(good)
+    renamed = {k.replace("backbone.blocks.", "backbone.encoder.layers."): v for k, v in states["denoiser"].items()}
+    bad = tmp_path / "bad.safetensors"
+    save_checkpoint(bad, {"denoiser": _StateOnly(renamed)}, meta["config"],
+                    {k: v for k, v in meta.items() if k not in ("format", "modules", "config", "dtype")})
+    with pytest.raises(ValueError, match="another network"):
+        Editor(bad)
+
+
+class _StateOnly(torch.nn.Module):
+    """A module whose state dict is the given one (to write a checkpoint of arbitrary names)."""
+
+    def __init__(self, state):
+        super().__init__()
+        self._state = state
+
+    def state_dict(self, *args, **kwargs):
+        return dict(self._state)
+
+
 def test_frames_outside_the_ranges_are_the_source(editor, walk):
     out = editor.edit(walk, 30.0, [(20, 50, "raise the right hand"), (51, 70, "walk like an old man")],
                       sampler="ddim")

@@ -200,12 +200,14 @@ class Editor:
         if "text_mean" not in denoiser_state:   # written before text standardization: identity
             denoiser_state = {**denoiser_state, "text_mean": self.denoiser.text_mean,
                               "text_std": self.denoiser.text_std}
-        self.denoiser.load_state_dict(denoiser_state)
+        self.coordinator = BodyPartCoordinator(DenoiserConfig(**cfg["coordinator"])) if "coordinator" in states else None
+        for module, name, state in ((self.denoiser, "denoiser", denoiser_state),
+                                    (self.coordinator, "coordinator", states.get("coordinator"))):
+            if module is not None:
+                _check_fits(module, state, f"{path}'s {name}")
+                module.load_state_dict(state)
         self.denoiser.eval()
-        self.coordinator = None
-        if "coordinator" in states:
-            self.coordinator = BodyPartCoordinator(DenoiserConfig(**cfg["coordinator"]))
-            self.coordinator.load_state_dict(states["coordinator"])
+        if self.coordinator is not None:
             self.coordinator.eval().requires_grad_(False)
         self.denoiser.requires_grad_(False)
         self.parts, parts_meta = load_part_predictor(parts_path)
@@ -356,6 +358,20 @@ class Editor:
         inside = weight > 0
         out[inside] = (1 - weight[inside, None, None]) * joints[inside] + weight[inside, None, None] * edited[inside]
         return out
+
+
+def _check_fits(module: torch.nn.Module, state: dict, what: str) -> None:
+    """ValueError, in words, when ``state`` is not ``module``'s (names or shapes of another
+    network, such as an earlier ReFit's layers), instead of PyTorch's dump of every key."""
+    expected = module.state_dict()
+    problems = [(f"{len(keys)} {kind}, e.g. {keys[0]}") for kind, keys in (
+        ("missing", [k for k in expected if k not in state]),
+        ("unknown", [k for k in state if k not in expected]),
+        ("of another shape", [k for k in expected if k in state and state[k].shape != expected[k].shape])) if keys]
+    if problems:
+        raise ValueError(f"{what} holds weights of another network than this version of ReFit runs "
+                         f"(tensors {'; '.join(problems)}); use the weights that came with it, or train "
+                         "with this version's scripts/train.py")
 
 
 def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
