@@ -129,6 +129,7 @@ def test_score_of_the_unchanged_source(walk10):
     assert out["E2S"]["R@1"] == 100.0 and np.isnan(out["success"])
     assert out["pose_cm"] == pytest.approx(out["edit_cm"], rel=1e-5)   # the pelvis is where it was
     assert out["edit_cm_each"] == pytest.approx([10.0 / arm.sum()] * 3, rel=1e-5)
+    assert out["pose_cm_each"] == pytest.approx(out["edit_cm_each"], rel=1e-5)
 
 
 def test_paired_difference_sees_a_small_gain_that_the_spread_of_means_hides():

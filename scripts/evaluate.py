@@ -96,7 +96,7 @@ def _cell(result: dict, path: tuple, fmt: str, scale: float) -> str:
 
 
 def _differences(results: dict, task: str, measure: str = "edit") -> str:
-    """One line: each edited row's Edit (or Keep) cm minus the baselines' and, for an
+    """One line: each edited row's Edit (or Pose, or Keep) cm minus the baselines' and, for an
     ablation ("parts free", "no coordinator"), minus its full row, per triplet, mean ± s.e.;
     "" when Keep does not apply (every joint may move)."""
     each = {m: per_task[task][f"{measure}_cm_each"] for m, per_task in results.items()}
@@ -127,7 +127,7 @@ def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str
                   "|---|" + "---:|" * len(COLUMNS)]
         for method, per_task in results.items():
             lines.append(f"| {method} | " + " | ".join(_cell(per_task[task], *c[1:]) for c in COLUMNS) + " |")
-        lines += ["", _differences(results, task), ""]
+        lines += ["", _differences(results, task), "", _differences(results, task, "pose"), ""]
         keep = _differences(results, task, "keep")
         lines += [keep, ""] if keep else []
     kinds = sorted({k for per_task in results.values() for k in per_task.get("fine", {}).get("success_by_kind", {})})

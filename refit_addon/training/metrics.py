@@ -185,6 +185,7 @@ def score(triplets: list[Triplet], edited: list[np.ndarray], embeddings: dict[st
         out[key] = float(values.mean() * (100 if key == "success" else 1)) if len(values) else float("nan")
     out["success_by_kind"] = {k: float(np.mean(v) * 100) for k, v in sorted(kinds.items())}
     out["edit_cm_each"] = [float(v) for v in rows["edit_cm"]]
+    out["pose_cm_each"] = [float(v) for v in rows["pose_cm"]]
     out["keep_cm_each"] = [float(v) for v in rows["keep_cm"]]   # NaN where every joint may move
     e, s, g = embeddings["edited"], embeddings["source"], embeddings["target"]
     out["fid"] = frechet_distance(e, g)
