@@ -206,10 +206,7 @@ class Editor:
             if module is not None:
                 _check_fits(module, state, f"{path}'s {name}")
                 module.load_state_dict(state)
-        self.denoiser.eval()
-        if self.coordinator is not None:
-            self.coordinator.eval().requires_grad_(False)
-        self.denoiser.requires_grad_(False)
+                module.eval().requires_grad_(False)
         self.parts, parts_meta = load_part_predictor(parts_path)
         for file, info in ((path, meta), (parts_path, parts_meta)):
             if info.get("text_encoder") != TextEncoder.ENCODER_ID:
