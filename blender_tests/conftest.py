@@ -184,12 +184,18 @@ class StandInEngine:
     def default_editor(self, path=None):
         return self
 
-    def edit(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
-             keep_other_parts=True, progress=None):
+    def edit_motion(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
+                    keep_other_parts=True, progress=None):
+        """What the real engine's ``edit_motion`` returns: the right arm moved, nothing faded."""
         if progress is not None:
             progress(0.5)
-        return self.edit_keypoints(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
-                                   foot_lock=foot_lock, keep_other_parts=keep_other_parts)
+        out = self.edit_keypoints(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
+                                  foot_lock=foot_lock, keep_other_parts=keep_other_parts)
+        weight = np.zeros(len(joints))
+        for first, last, _text in edits:
+            weight[first:last + 1] = 1.0
+        moves = weight[:, None] * self.kp.part_mask("right_arm")[None]
+        return types.SimpleNamespace(joints=out, moves=moves, weight=weight, unfaded=out)
 
     def moved_parts(self, text):
         return "the right arm"      # what this stand-in moves, whatever the text

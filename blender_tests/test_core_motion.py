@@ -152,15 +152,6 @@ def test_user_rig_map_is_validated():
         rig_map_from_dict("custom", partial, bones)
 
 
-def test_fit_starts_from_a_known_pose_where_it_is_closer():
-    targets, g = _refit_targets(n_frames=20, seed=4)
-    rig = refit_keypoint_rig()
-    exact = fit_pose(rig, targets, initial=g, steps=0, retry_cm=None)  # rest rotations are identity
-    assert exact.error.max() < 1e-5
-    with pytest.raises(ValueError, match="initial must be"):
-        fit_pose(rig, targets, initial=g[:, :5])
-
-
 def _bandai_like_skeleton():
     """A Bandai-named skeleton (no spine2, no fingers, no eyes) in a non-T rest: arms down."""
     rest = refit_rest_keypoints()

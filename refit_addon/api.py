@@ -44,9 +44,6 @@ DEFAULT_SAMPLER = "ddim"
 
 #: Frames fitted on each side of an edit range, so the fit's smoothing sees context.
 FIT_MARGIN = 8
-#: Adam steps of the pose fit: the paper's 120 after the MLP initializer; from the rest pose
-#: (no initializer weights) 120 leave ~2 cm of error on a walk, 400 reach ~0.2 cm.
-FIT_STEPS = {True: 120, False: 400}
 #: Plausible body sizes relative to the ReFit body (about 1.7 m) for the engine, which works in metres.
 BODY_SIZE_RANGE = (0.3, 2.5)
 
@@ -146,13 +143,6 @@ def detect_rig(obj, bone_map=None):
     return rig_map_from_dict("Custom", bone_map, names)
 
 
-def _load_initializer():
-    """The pose initializer MLP when its weights ship, else None (the fit starts from rest)."""
-    from .core.posefit import INITIALIZER_PATH, load_initializer
-
-    return load_initializer() if INITIALIZER_PATH.exists() else None
-
-
 def _engine():
     """The editing engine module; MissingDependencyError when it or its packages are absent."""
     try:
@@ -246,10 +236,14 @@ class EditJob:
     def solve(self) -> None:
         """Engine (if there are edits) and pose fit. Safe to run on a worker thread."""
         from .core.feet import ground_height
-        from .core.posefit import fit_pose
+        from .core.keypoints import KEYPOINT_INDEX
+        from .core.posefit import SourcePose, fade_to_source, fit_pose
+        from .core.threads import single_threaded_torch
 
         targets = self.keypoints
         written = self.edit_mask() if self.edits else np.ones(len(self.frames), dtype=bool)
+        moves = np.ones(targets.shape[:2])          # a re-fit fits every bone
+        fade = np.ones(len(targets))
         if self.edits:
             self._step(0.02, "Loading the editing model")
             editor = _editor(_engine(), self.weights)
@@ -257,14 +251,15 @@ class EditJob:
             start = time.perf_counter()
             f0 = int(self.frames[0])
             spans = [(e.first - f0, e.last - f0, e.text) for e in self.edits]
-            edited = editor.edit((targets * self.unit_scale).astype(np.float32), self.fps, spans,
-                                 progress=lambda done: self._step(0.1 + 0.5 * done, "Editing the motion"),
-                                 **self.engine_options)
-            targets = np.asarray(edited, dtype=np.float64) / self.unit_scale
-            if targets.shape != self.keypoints.shape:
+            edited = editor.edit_motion((targets * self.unit_scale).astype(np.float32), self.fps, spans,
+                                        progress=lambda done: self._step(0.1 + 0.5 * done, "Editing the motion"),
+                                        **self.engine_options)
+            targets = np.asarray(edited.unfaded, dtype=np.float64) / self.unit_scale
+            moves, fade = np.asarray(edited.moves), np.asarray(edited.weight)
+            if targets.shape != self.keypoints.shape or moves.shape != targets.shape[:2]:
                 raise RuntimeError(f"the engine returned keypoints of shape {targets.shape}, "
                                    f"expected {self.keypoints.shape}")
-            self.warnings = _path_warnings(self.keypoints * self.unit_scale, edited, self.fps, spans, f0)
+            self.warnings = _path_warnings(self.keypoints * self.unit_scale, edited.joints, self.fps, spans, f0)
             if self.engine_options.get("keep_other_parts", True):
                 self.notes = _part_notes(editor, self.edits)
             self.timings["engine_s"] = time.perf_counter() - start
@@ -274,24 +269,23 @@ class EditJob:
         for i in np.flatnonzero(written):
             near[max(0, i - FIT_MARGIN):i + FIT_MARGIN + 1] = True
         fit_frames = np.flatnonzero(near)
-        initializer = _load_initializer()
-        # The source pose starts the fit wherever it is closer than the initializer's guess.
+        # The fit starts from the source and keeps the bones of every part the edit left alone.
         index = {b: i for i, b in enumerate(self.motion.bone_names)}
         sel = [index[b] for b in self.rig.bone_names]
         world_rotations = self.motion.world_rotations()[:, sel]
-        source_deltas = world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2)
-        from .core.threads import single_threaded_torch
-
+        root = self.motion.world_heads()[:, sel[0]].copy()
+        joint_keypoints = [KEYPOINT_INDEX[n] for n in self.rig.joint_names]
+        source = SourcePose(world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2),
+                            root[fit_frames], moves[fit_frames][:, joint_keypoints] == 0)
         with single_threaded_torch():   # the feet stay above the lowest the source's feet go
-            fit = fit_pose(self.rig, targets[fit_frames], initializer=initializer, initial=source_deltas,
-                           steps=FIT_STEPS[initializer is not None], floor=ground_height(self.keypoints))
+            fit = fit_pose(self.rig, targets[fit_frames], source=source, floor=ground_height(self.keypoints))
+        deltas, fit_root = fade_to_source(self.rig, fit.deltas, fit.root, source, fade[fit_frames])
         self.timings["fit_s"] = time.perf_counter() - start
         self._step(0.95, "Writing keys")
 
         # Frames the fit did not cover keep the source pose (they are not written anyway).
-        root = self.motion.world_heads()[:, sel[0]].copy()
-        world_rotations[fit_frames] = fit.world_rotations
-        root[fit_frames] = fit.root
+        world_rotations[fit_frames] = deltas @ self.rig.rest_rotations
+        root[fit_frames] = fit_root
         on_written = written[fit_frames]
         error_cm = fit.error[on_written] * self.unit_scale * 100.0
         self._solved = (world_rotations, root, written, float(error_cm.mean()), float(error_cm.max()))

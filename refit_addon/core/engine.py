@@ -31,6 +31,12 @@ How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
    (``keep_other_parts``, core/parts.py: a small network reads which keypoints the
    instruction moves), before the change is taken.
 6. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
+
+The engine works relative to the clip's own floor: it lifts the clip so its feet stand
+where the training clips' do (``feet.standing_lift``) and lowers the result again, so the
+same motion on a stage, a staircase or a rig whose floor is not Z = 0 gets the same edit.
+Besides the keypoints it says how much of the edit each keypoint took on each frame
+(``EditedMotion.moves``): the pose fit keeps the bones of the parts at 0 as they were.
 """
 
 from __future__ import annotations
@@ -45,7 +51,7 @@ import torch
 
 from . import keypoints as kp
 from .canonical import NormalizationStats, blender_to_model, canonicalize_segment, model_to_blender, resample
-from .feet import ground_height, lock_feet
+from .feet import FEET, ground_height, lock_feet, standing_lift
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .model import (BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
@@ -89,6 +95,17 @@ SHARP_FACTOR = 8.0
 
 Edit = tuple[int, int, str]
 Progress = Callable[[float], None]
+
+
+@dataclass(frozen=True)
+class EditedMotion:
+    """An edit's keypoints and, per frame and keypoint, how much of the edit it took."""
+
+    joints: np.ndarray      # (T, 28, 3) float32, Blender world, faded in and out at the range ends
+    moves: np.ndarray       # (T, 28) in [0, 1]: 0 = the source's own pose (held or unedited)
+    weight: np.ndarray      # (T,) the fade: how much of the edit each frame gets
+    unfaded: np.ndarray     # (T, 28, 3) the whole edit on every frame of a range (weight > 0)
+
 
 
 class EditCancelled(Exception):
@@ -222,10 +239,15 @@ class Editor:
         with self._lock, torch.no_grad():
             return describe_moves(read_instructions(self.parts, self.text, [text])[0][0])
 
-    def edit(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
-             guidance: float = 3.0, foot_lock: bool = True, keep_other_parts: bool = True,
-             progress: Progress | None = None) -> np.ndarray:
-        """See `edit_keypoints`. ``progress(fraction)`` may raise EditCancelled to stop."""
+    def edit(self, joints, fps: float, edits: Sequence, **options) -> np.ndarray:
+        """See `edit_keypoints`; the keypoints of ``edit_motion``."""
+        return self.edit_motion(joints, fps, edits, **options).joints
+
+    def edit_motion(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
+                    guidance: float = 3.0, foot_lock: bool = True, keep_other_parts: bool = True,
+                    progress: Progress | None = None) -> EditedMotion:
+        """The edited keypoints and what each keypoint took of the edit. ``progress(fraction)``
+        may raise EditCancelled to stop."""
         joints = validate_joints(joints, fps)
         edits = validate_edits(len(joints), edits)
         if sampler not in SAMPLERS:
@@ -233,10 +255,15 @@ class Editor:
         if not np.isfinite(guidance) or guidance < 0:
             raise ValueError(f"guidance must be a number >= 0, got {guidance}")
         if not edits:
-            return joints.astype(np.float32)
+            still = joints.astype(np.float32)
+            return EditedMotion(still, np.zeros(joints.shape[:2]), np.zeros(len(joints)), still)
+        lift = np.array([0.0, 0.0, standing_lift(joints)])
         with self._lock, torch.no_grad(), single_threaded_torch():
-            return self._edit(joints, float(fps), edits, int(seed), sampler, float(guidance), bool(foot_lock),
-                              bool(keep_other_parts), progress)
+            unfaded, moves, weight = self._edit(joints + lift, float(fps), edits, int(seed), sampler,
+                                                float(guidance), bool(foot_lock), bool(keep_other_parts), progress)
+        unfaded = unfaded - lift
+        faded = joints + weight[:, None, None] * (unfaded - joints)
+        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32))
 
     def _edit(self, joints, fps, edits, seed, sampler, guidance, foot_lock, keep_other_parts, progress):
         source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
@@ -286,10 +313,14 @@ class Editor:
             out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))
         weight = edit_weight(len(joints), fps, edits)
-        out = self._compose(joints, fps, change10, weight)
-        if foot_lock:
-            out = lock_feet(out, ground_height(joints), fps, weight)
-        return out.astype(np.float32)
+        out = joints + self._upsampled(change10, len(joints), fps)
+        out[weight == 0] = joints[weight == 0]
+        moves = self._upsampled(_moved_keypoints(moves10, len(CHANGE_SMOOTHING) // 2), len(joints), fps)
+        moves = moves * (weight > 0)[:, None]
+        if foot_lock:   # a held foot is the source's own: only feet that moved are locked
+            balls = [ball for ball, _ in FEET]
+            out = lock_feet(out, ground_height(joints), fps, moves[:, balls])
+        return out, moves, weight
 
     def _window_inputs(self, out10, source10, a):
         """The window at frame a: the source (model space, W frames), its normalized canonical
@@ -340,21 +371,16 @@ class Editor:
         return m.grad
 
     @staticmethod
-    def _compose(joints, fps, change10, weight) -> np.ndarray:
-        """Back to the input's frames: the source where ``weight`` is 0, the faded edit inside.
+    def _upsampled(x10: np.ndarray, n: int, fps: float) -> np.ndarray:
+        """(n, ...) the 10 fps ``x10`` linearly interpolated at the input's ``n`` frames.
 
-        The edit's change (edited - source at 10 fps) is interpolated and added to the input,
+        The edit's change (edited - source) is carried over this way and added to the input,
         so frames between the model's keep the source's own detail at any frame rate."""
-        n = len(joints)
         t = np.arange(n) * MODEL_FPS / fps
-        k0 = np.minimum(np.floor(t).astype(int), len(change10) - 1)
-        k1 = np.minimum(k0 + 1, len(change10) - 1)
-        frac = (t - k0)[:, None, None]
-        edited = joints + (1 - frac) * change10[k0] + frac * change10[k1]
-        out = joints.copy()
-        inside = weight > 0
-        out[inside] = (1 - weight[inside, None, None]) * joints[inside] + weight[inside, None, None] * edited[inside]
-        return out
+        k0 = np.minimum(np.floor(t).astype(int), len(x10) - 1)
+        k1 = np.minimum(k0 + 1, len(x10) - 1)
+        frac = (t - k0).reshape((n,) + (1,) * (x10.ndim - 1))
+        return (1 - frac) * x10[k0] + frac * x10[k1]
 
 
 def _check_fits(module: torch.nn.Module, state: dict, what: str) -> None:
@@ -427,6 +453,17 @@ def smooth_in_time(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
     r = len(weights) // 2
     padded = np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)])
     return sum(w * padded[i:i + len(x)] for i, w in enumerate(weights))
+
+
+def _moved_keypoints(moves10: np.ndarray, radius: int) -> np.ndarray:
+    """(T10, 28) what each keypoint took of the edit, spread over ``radius`` frames either
+    side (as far as smoothing carries a change in time), the legs moving where the pelvis
+    does (they hang off it, so their bones must follow the edit to keep planted feet)."""
+    padded = np.concatenate([np.repeat(moves10[:1], radius, 0), moves10, np.repeat(moves10[-1:], radius, 0)])
+    out = np.max([padded[i:i + len(moves10)] for i in range(2 * radius + 1)], axis=0)
+    legs = np.flatnonzero(kp.part_mask("left_leg") + kp.part_mask("right_leg"))
+    out[:, legs] = np.maximum(out[:, legs], out[:, :1])
+    return out
 
 
 def _merged(edits: list[Edit]) -> list[Edit]:

@@ -20,10 +20,14 @@ from __future__ import annotations
 import numpy as np
 
 from . import keypoints as kp
+from .skeleton import refit_rest_keypoints
 
 #: (ball, ankle) keypoints of each foot.
 FEET = ((kp.KEYPOINT_INDEX["left_foot"], kp.KEYPOINT_INDEX["left_ankle"]),
         (kp.KEYPOINT_INDEX["right_foot"], kp.KEYPOINT_INDEX["right_ankle"]))
+#: The keypoints a clip stands on, and their lowest height on the ReFit body at rest.
+STANDING = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
+REST_FEET_HEIGHT = float(refit_rest_keypoints()[STANDING, 2].min())
 CONTACT_MARGIN = 0.025   # m above the source's lowest ball height (the ReFit body's ball rests ~2.5 cm up)
 MAX_SHIFT = 0.10         # m
 FADE_SECONDS = 0.1
@@ -34,14 +38,22 @@ def ground_height(source: np.ndarray) -> float:
     return float(np.asarray(source)[:, [ball for ball, _ in FEET], 2].min())
 
 
+def standing_lift(joints: np.ndarray) -> float:
+    """How far to raise a clip (metres, world Z) so its feet stand where the training clips'
+    do: the lower foot's 10th-percentile height at the ReFit body's rest height."""
+    return REST_FEET_HEIGHT - float(np.percentile(np.asarray(joints)[:, STANDING, 2].min(1), 10))
+
+
 def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray) -> np.ndarray:
-    """(T, 28, 3) with planted feet held still, where ``weight`` (T,) in [0, 1] allows it."""
+    """(T, 28, 3) with planted feet held still, where ``weight`` in [0, 1] allows it: (T,)
+    for both feet, or (T, 2) for the left and the right foot."""
     out = np.array(joints, dtype=np.float64)
     weight = np.asarray(weight, np.float64)
+    weight = np.broadcast_to(weight[:, None] if weight.ndim == 1 else weight, (len(out), len(FEET)))
     fade = max(int(round(FADE_SECONDS * fps)), 1)
-    for ball, ankle in FEET:
-        contact = (out[:, ball, 2] < ground + CONTACT_MARGIN) & (weight > 0)
-        shift = _holding_shift(out[:, ball, :2], contact, fade) * weight[:, None]
+    for (ball, ankle), w in zip(FEET, weight.T):
+        contact = (out[:, ball, 2] < ground + CONTACT_MARGIN) & (w > 0)
+        shift = _holding_shift(out[:, ball, :2], contact, fade) * w[:, None]
         out[:, ball, :2] += shift
         out[:, ankle, :2] += shift
     return out

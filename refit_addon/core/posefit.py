@@ -1,18 +1,24 @@
 """Pose fitting: target keypoints -> a rig's own rotations (appendix B.3, extended to any rig).
 
-Two stages, all frames in one batch:
+Two ways in, all frames in one batch:
 
-1. Initializer: the paper's 3-layer MLP (512 hidden, LayerNorm, ReLU) maps pelvis-centred
-   keypoints to the 22 joints' world delta rotations of the ReFit body. We remove the
-   heading first (the net sees every frame facing -Y) and scale by rig size, so it learns
-   poses, not directions or body sizes. Other rigs reuse it through rest-pose alignment:
-   ``D_rig = D_refit @ A`` with A turning the rig's rest bones onto the ReFit body's.
-2. Adam refinement (120 steps, lr 0.01) of each joint's rotation (6D) and the root
-   position, minimising keypoint error plus a temporal term on the *second difference of
-   the error*: it damps frame-to-frame fit jitter without pulling real accelerations.
-   Given a ``floor`` (the lowest the source's feet go), a one-sided penalty keeps the fitted
-   ankles and balls of the feet from sinking below it: edited keypoints do (a generated leg
-   slightly too long), and fitting them exactly put feet through the floor.
+- **From the source** (``source=``, every edit): the motion the edit started from says what
+  keypoints cannot: a bone's twist about its own axis, and where a bone whose tail is no
+  keypoint points (toes, head top, hands). The fit keeps the local rotation of every joint
+  of a part the instruction does not name exactly (``SourcePose.keep``), starts each other
+  joint from the source's local rotation swung onto the target keypoints (the smallest turn,
+  so the twist stays the source's), and refines with Adam under a prior that holds each
+  free joint near that start. Few steps are needed: the start is already close.
+- **From keypoints alone** (the paper's way): a 3-layer MLP (512 hidden, LayerNorm, ReLU)
+  maps pelvis-centred keypoints to the 22 joints' world delta rotations of the ReFit body
+  (heading removed first, scaled by rig size, so it learns poses, not directions or body
+  sizes); other rigs reuse it through rest-pose alignment, ``D_rig = D_refit @ A``. Then
+  120 Adam steps (lr 0.01), and frames fitted badly are retried.
+
+Both refine each joint's world rotation (6D) and the root position against the keypoint
+error, a temporal term on the *second difference of the error* (it damps frame-to-frame fit
+jitter without pulling real accelerations) and, given a ``floor`` (the lowest the source's
+feet go), a one-sided penalty that keeps the fitted ankles and balls of the feet above it.
 
 Outputs are world rotations per bone; `local_quaternions` turns them into the rig's local
 pose rotations, sign-continuous over time.
@@ -30,14 +36,23 @@ from torch import nn
 
 from . import keypoints as kp
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
-from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d,
-                        rotation_6d_to_matrix, rotation_between)
+from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
+                        rotation_6d_to_matrix, rotation_between, slerp)
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 INITIALIZER_PATH = WEIGHTS_DIR / "pose_initializer.safetensors"
 #: Keypoints the floor holds up, and how much a metre below it costs against a metre of error.
 FLOOR_KEYPOINTS = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
 FLOOR_WEIGHT = 100.0
+#: Adam steps and rate from the source (the start is close: Adam's normalized steps at a larger
+#: rate wander off an optimum by millimetres) and the weight of the prior that holds each
+#: free joint near its start, in squared metres of keypoint error per unit of squared
+#: Frobenius distance (a rotation of 10 degrees costs about what 1 mm of error does).
+SOURCE_STEPS = 40
+SOURCE_LR = 0.003
+SOURCE_PRIOR = 0.03
+#: A bone swung further than this from the source starts from its own previous frame instead.
+FAR_SWING = np.radians(150.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -183,6 +198,126 @@ class PoseFit:
         return make_sign_continuous(matrix_to_quaternion(local), axis=0)
 
 
+@dataclass(frozen=True)
+class SourcePose:
+    """The motion an edit started from, on a KeypointRig's fit joints."""
+
+    deltas: np.ndarray      # (T, J, 3, 3) world deltas of the source
+    root: np.ndarray        # (T, 3) the source's pelvis position
+    keep: np.ndarray        # (T, J) bool: keep this joint's local rotation (joint 0: and the root position)
+
+
+def _driven(rig: KeypointRig) -> list[tuple[np.ndarray, np.ndarray, list[int]]]:
+    """Per fit joint: the rest vectors its rotation turns (to child joints and rigid keypoints),
+    the keypoints at their ends, and the child joints."""
+    out = []
+    keypoint_of = [kp.KEYPOINT_INDEX[n] for n in rig.joint_names]
+    for j in range(rig.num_joints):
+        children = [c for c in range(rig.num_joints) if rig.parents[c] == j]
+        rigid = [k for k in np.flatnonzero(rig.carrier == j)]
+        vectors = [rig.rest_positions[c] - rig.rest_positions[j] for c in children] + [rig.offsets[k] for k in rigid]
+        ends = [keypoint_of[c] for c in children] + rigid
+        out.append((np.array(vectors).reshape(-1, 3), np.array(ends, dtype=int), children))
+    return out
+
+
+def _turn_onto(a: np.ndarray, b: np.ndarray, spread: bool) -> np.ndarray:
+    """(T, 3, 3) the rotation taking vectors a (T, n, 3) onto b: the best fit in least squares
+    (Kabsch) when they ``spread`` out to several child joints (hips and spine; neck and
+    collars), else the smallest turn of their mean. A hand's index and ring keypoints lie a
+    few centimetres apart, and edited ones are too noisy to say its twist."""
+    if not spread:
+        return rotation_between(a.mean(1), b.mean(1))
+    u, _, vt = np.linalg.svd(np.swapaxes(a, -1, -2) @ b)            # a^T b = sum_k a_k b_k^T
+    d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
+    fix = np.ones(u.shape[:-1])
+    fix[:, -1] = d
+    return np.swapaxes(vt, -1, -2) @ (fix[..., None] * np.swapaxes(u, -1, -2))
+
+
+def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> tuple[np.ndarray, np.ndarray]:
+    """(T, J, 3, 3) starting deltas and (T, 3) root: the source's local rotations carried down
+    the new pose, each free joint swung to point its bones the way the target keypoints do.
+
+    Directions come from the targets alone (child keypoint - the joint's keypoint), not from
+    where the joint lands: edited limbs are often a few centimetres shorter or longer than
+    the rig's, and aiming a hand from an overshooting wrist turned it backwards."""
+    keep = np.asarray(source.keep, bool)
+    src = np.asarray(source.deltas, np.float64)
+    root = np.where(keep[:, :1], source.root, targets[:, 0])
+    deltas = np.empty_like(src)
+    for j, (vectors, ends, children) in enumerate(_driven(rig)):
+        p = rig.parents[j]
+        carried = src[:, j] if p < 0 else deltas[:, p] @ np.swapaxes(src[:, p], -1, -2) @ src[:, j]
+        if len(ends):
+            spread = len(children) > 1
+            a = np.einsum("tab,nb->tna", carried, vectors)
+            b = targets[:, ends] - targets[:, None, kp.KEYPOINT_INDEX[rig.joint_names[j]]]
+            swung = _turn_onto(a, b, spread) @ carried
+            carried = np.where(keep[:, j, None, None], carried, swung)
+            if not spread:   # a turn near 180 degrees has no stable axis: go on from the frame before
+                far = _angle(a.mean(1), b.mean(1)) > FAR_SWING
+                for t in np.flatnonzero(far[1:] & ~keep[1:, j]) + 1:
+                    before = carried[t - 1] if p < 0 else deltas[t, p] @ deltas[t - 1, p].T @ carried[t - 1]
+                    carried[t] = _turn_onto((before @ vectors.T).T[None], b[t:t + 1], False)[0] @ before
+        deltas[:, j] = carried
+    return deltas, root
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    cos = (a * b).sum(-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)).clip(1e-12)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def fade_to_source(rig: KeypointRig, deltas: np.ndarray, root: np.ndarray, source: SourcePose,
+                   weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, J, 3, 3) deltas and (T, 3) root that take ``weight`` (T,) of the way from the
+    source to a fitted pose, in local rotations (slerp) and root position.
+
+    An edit fades in and out at its range ends in rotations, not keypoints: a raised arm
+    blended with a hanging one in positions passes the wrist through the elbow, and the
+    forearm turned 160 degrees in one frame."""
+    w = np.asarray(weight, np.float64)[:, None]
+    src = np.asarray(source.deltas, np.float64)
+    out = np.empty_like(src)
+    for j, p in enumerate(rig.parents):
+        local_src = src[:, j] if p < 0 else np.swapaxes(src[:, p], -1, -2) @ src[:, j]
+        local_fit = deltas[:, j] if p < 0 else np.swapaxes(deltas[:, p], -1, -2) @ deltas[:, j]
+        q = slerp(matrix_to_quaternion(local_src), matrix_to_quaternion(local_fit), w)
+        local = quaternion_to_matrix(q)
+        out[:, j] = local if p < 0 else out[:, p] @ local
+    return out, (1 - w) * np.asarray(source.root) + w * root
+
+
+def _fit_from_source(rig: KeypointRig, target: torch.Tensor, source: SourcePose, steps: int, lr: float,
+                     smoothness: float, floor: float | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Adam from ``source_start``: kept joints composed from their parent and the source's
+    local rotation at every step, free ones in 6D under ``SOURCE_PRIOR``; -> deltas, root, error."""
+    start, start_root = source_start(rig, target.double().numpy(), source)
+    start = torch.from_numpy(start).float()
+    keep = torch.from_numpy(np.asarray(source.keep, bool))
+    src = torch.as_tensor(np.asarray(source.deltas), dtype=torch.float32)
+    parents = rig.parents
+    relative = {j: src[:, parents[j]].transpose(-1, -2) @ src[:, j]
+                for j in range(1, rig.num_joints) if keep[:, j].any()}
+    kept_root = torch.as_tensor(np.asarray(source.root), dtype=torch.float32)
+    free = (~keep).float()
+
+    def pose(param, root):
+        deltas = list(rotation_6d_to_matrix(param).unbind(1))
+        deltas[0] = torch.where(keep[:, 0, None, None], src[:, 0], deltas[0])
+        for j, rel in relative.items():
+            deltas[j] = torch.where(keep[:, j, None, None], deltas[parents[j]] @ rel, deltas[j])
+        return torch.stack(deltas, 1), torch.where(keep[:, :1], kept_root, root)
+
+    def prior(deltas):
+        return SOURCE_PRIOR * ((deltas - start).square().sum((-1, -2)) * free).sum(-1).mean()
+
+    deltas, root = _adam_fit(rig, target, matrix_to_rotation_6d(start), torch.from_numpy(start_root).float(),
+                             pose, prior, steps, lr, smoothness, floor)
+    return deltas, root, (rig.keypoints_from_deltas(deltas, root) - target).norm(dim=-1)
+
+
 def initial_deltas(rig: KeypointRig, targets: torch.Tensor, initializer: PoseInitializer | None) -> torch.Tensor:
     """(T, J, 3, 3) starting deltas: the MLP through rest alignment, or the rest pose if None."""
     t = targets.shape[0]
@@ -223,19 +358,19 @@ class _Adam:
             p.grad = None
 
 
-def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: torch.Tensor,
-            steps: int, lr: float, smoothness: float,
-            floor: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Adam on each joint's world delta (6D, Zhou et al. 2019) and on the root; -> deltas, root, error.
+def _adam_fit(rig: KeypointRig, target: torch.Tensor, param: torch.Tensor, root: torch.Tensor, pose, prior,
+              steps: int, lr: float, smoothness: float, floor: float | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Adam on 6D rotations (Zhou et al. 2019) and the root; ``pose(param, root)`` -> deltas, root.
 
     The 6D parametrization is continuous and its Gram-Schmidt is elementwise, which on a CPU
     costs far less than composing a correction rotation with batched 3x3 products.
     """
-    param = matrix_to_rotation_6d(base).clone().requires_grad_(True)
+    param = param.clone().requires_grad_(True)
     root = root.clone().requires_grad_(True)
     optimizer = _Adam([param, root], lr=lr)
     for _ in range(steps):
-        fitted = rig.keypoints_from_deltas(rotation_6d_to_matrix(param), root)   # (T, 28, 3)
+        deltas, placed = pose(param, root)
+        fitted = rig.keypoints_from_deltas(deltas, placed)              # (T, 28, 3)
         residual = fitted - target
         loss = residual.square().sum(-1).mean()
         if floor is not None:   # per frame, in the units of one keypoint's squared error
@@ -244,29 +379,43 @@ def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: to
         if smoothness and target.shape[0] > 2:
             jerk = residual[2:] - 2 * residual[1:-1] + residual[:-2]
             loss = loss + smoothness * jerk.square().sum(-1).mean()
+        if prior is not None:
+            loss = loss + prior(deltas)
         loss.backward()
         optimizer.step()
     with torch.no_grad():
-        deltas = rotation_6d_to_matrix(param)
+        return pose(param, root)
+
+
+def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: torch.Tensor,
+            steps: int, lr: float, smoothness: float,
+            floor: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Adam on each joint's world delta and on the root from ``base``; -> deltas, root, error."""
+    deltas, root = _adam_fit(rig, target, matrix_to_rotation_6d(base), root,
+                             lambda param, r: (rotation_6d_to_matrix(param), r), None, steps, lr, smoothness, floor)
+    with torch.no_grad():
         error = (rig.keypoints_from_deltas(deltas, root) - target).norm(dim=-1)
-    return deltas, root.detach(), error
+    return deltas, root, error
 
 
 def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitializer | None = None,
-             initial: np.ndarray | None = None, steps: int = 120, lr: float = 0.01, smoothness: float = 1.0,
+             source: SourcePose | None = None, steps: int | None = None, lr: float | None = None,
+             smoothness: float = 1.0,
              retry_cm: float | None = 3.0, floor: float | None = None) -> PoseFit:
     """Fit rig rotations and root position to target keypoints (T, 28, 3), Blender world, metres.
 
-    ``initial`` (T, J, 3, 3): world deltas of a known nearby pose (the source motion, when
-    re-fitting an edit); each frame starts from it or from the initializer, whichever is closer.
+    ``source``: the motion an edit started from. The fit then keeps its kept joints exactly,
+    starts every other joint from it (``source_start``) and stays near that start, in
+    ``steps`` (default SOURCE_STEPS) Adam steps; ``initializer`` and ``retry_cm`` are unused.
 
-    Frames still off by more than ``retry_cm`` after the batch fit, and by more than twice the
-    clip's median frame (an initializer guess in the wrong basin, e.g. a ballet kick unlike any
-    training pose), are fitted again with twice the steps, from where they are and from the
-    nearest good frame's solution; the best is kept. Where most frames are off, the targets are
-    out of the rig's reach (an edit that stretched a limb), not in a wrong basin: retrying them
-    all took a 300-frame edited walk from 1.7 to 12.3 s for 2.28 -> 2.17 cm. ``retry_cm=None``
-    turns retries off (the plain batch fit).
+    Without it, each frame starts from the ``initializer`` (the rest pose if None) and takes
+    ``steps`` (default 120). Frames still off by more than ``retry_cm`` after the batch fit,
+    and by more than twice the clip's median frame (an initializer guess in the wrong basin,
+    e.g. a ballet kick unlike any training pose), are fitted again with twice the steps, from
+    where they are and from the nearest good frame's solution; the best is kept. Where most
+    frames are off, the targets are out of the rig's reach (an edit that stretched a limb),
+    not in a wrong basin, and retrying them all costs several times the fit for little.
+    ``retry_cm=None`` turns retries off (the plain batch fit).
 
     ``floor``: a height (metres, world Z) the fitted ankles and balls of the feet are held
     above, e.g. ``feet.ground_height`` of the source; ``error`` stays the plain distance.
@@ -277,16 +426,16 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
         raise ValueError(f"targets must be (frames, 28, 3), got {tuple(target.shape)}")
     if not torch.isfinite(target).all():
         raise ValueError("targets contain NaN or infinite values")
+    if source is not None:
+        shapes = (np.shape(source.deltas), np.shape(source.root), np.shape(source.keep))
+        expected = ((len(target), rig.num_joints, 3, 3), (len(target), 3), (len(target), rig.num_joints))
+        if shapes != expected:
+            raise ValueError(f"the source pose must be deltas, root, keep of shapes {expected}, got {shapes}")
+        deltas, root, error = _fit_from_source(rig, target, source, SOURCE_STEPS if steps is None else steps,
+                                               SOURCE_LR if lr is None else lr, smoothness, floor)
+        return _result(rig, deltas, root, error, start)
+    steps, lr = 120 if steps is None else steps, 0.01 if lr is None else lr
     base = initial_deltas(rig, target, initializer).float()
-    if initial is not None:
-        known = torch.as_tensor(np.asarray(initial), dtype=torch.float32)
-        if known.shape != base.shape:
-            raise ValueError(f"initial must be (frames, {rig.num_joints}, 3, 3), got {tuple(known.shape)}")
-        with torch.no_grad():
-            def start_error(d):
-                return (rig.keypoints_from_deltas(d, target[:, 0]) - target).norm(dim=-1).mean(-1)
-            closer = start_error(known) < start_error(base)
-        base = torch.where(closer[:, None, None, None], known, base)
     deltas, root, error = _refine(rig, target, base, target[:, 0], steps, lr, smoothness, floor)
     for _ in range(2 if retry_cm else 0):
         worst = error.max(dim=1).values
@@ -311,6 +460,10 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
             break                 # another round would start from the same places again
         idx, pick = bad[better], pick[better]
         deltas[idx], root[idx], error[idx] = d2[pick], r2[pick], e2[pick]
+    return _result(rig, deltas, root, error, start)
+
+
+def _result(rig: KeypointRig, deltas: torch.Tensor, root: torch.Tensor, error: torch.Tensor, start: float) -> PoseFit:
     with torch.no_grad():
         fitted = rig.keypoints_from_deltas(deltas, root)
     return PoseFit(rig, deltas.double().numpy(), root.double().numpy(), fitted.numpy(),

@@ -32,6 +32,7 @@ from ..core import keypoints as kp
 from ..core.bvh import BvhMotion
 from ..core.canonical import NormalizationStats, resample, resample_quaternions
 from ..core.datasets import BANDAI, DATASETS, ClipInfo, iter_clips
+from ..core.feet import standing_lift
 from ..core.posefit import retarget_to_refit
 from ..core.rigmaps import KeypointRig
 from ..core.rotations import make_sign_continuous, matrix_to_quaternion, quaternion_to_matrix
@@ -41,7 +42,6 @@ from . import adjustments, alignment, body, cutmix, instructions
 FPS = adjustments.FPS
 FORMAT_VERSION = 1
 STYLE_PARTNERS = 3  # target takes drawn per source take and other style
-_FEET = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,6 @@ def _leg_length(rig: KeypointRig) -> float:
 
 
 _REFIT_LEG = _leg_length(body.REFIT)
-_REST_FEET_HEIGHT = float(body.REFIT.rest_keypoints()[_FEET, 2].min())
 
 
 def clip_on_refit(motion: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
@@ -149,7 +148,7 @@ def clip_on_refit(motion: BvhMotion) -> tuple[np.ndarray, np.ndarray]:
     pelvis = resample(pos[:, motion.skeleton.index(rig.bone_names[0])], motion.fps, FPS)
     root = pelvis * (_REFIT_LEG / _leg_length(rig))
     joints = body.keypoints(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
-    root[:, 2] += _REST_FEET_HEIGHT - np.percentile(joints[:, _FEET, 2].min(1), 10)
+    root[:, 2] += standing_lift(joints)
     return deltas, root
 
 

@@ -1,0 +1,172 @@
+"""The pose fit from the source and the engine's floor, measured in rig space (no bpy).
+
+An edit is right when the bones are: parts the instruction does not name keep their local
+rotations, a bone's twist and the direction of a bone whose tail is no keypoint follow the
+source, nothing flips, and the same motion at any height gets the same edit.
+"""
+
+import numpy as np
+import pytest
+
+from refit_addon.core import keypoints as kp
+from refit_addon.core import rigspace
+from refit_addon.core.posefit import SourcePose, fade_to_source, fit_pose, source_start
+from refit_addon.core.procedural import walk, walk_keypoints
+from refit_addon.core.rigmaps import refit_keypoint_rig
+from refit_addon.core.rotations import axis_angle_to_matrix
+from refit_addon.core.skeleton import forward_kinematics, refit_body
+
+RIG = refit_keypoint_rig()          # rest rotations are identity: world deltas are world rotations
+JOINT_KEYPOINTS = [kp.KEYPOINT_INDEX[n] for n in RIG.joint_names]
+
+
+def _source(n_frames=40, seed=0):
+    """A walk whose feet and wrists are turned about their own bones (what no keypoint shows)."""
+    skel = refit_body()
+    local, root = walk(n_frames)
+    rng = np.random.default_rng(seed)
+    for name in ("L_Foot", "R_Foot", "L_Wrist", "R_Wrist"):
+        local[:, skel.index(name)] = local[:, skel.index(name)] @ axis_angle_to_matrix(
+            rng.normal(0, 0.5, 3))[None]
+    g, p = forward_kinematics(skel, local, root)
+    return RIG.keypoints_from_world(g, p, skel.names), g, p[:, 0]
+
+
+def _raise_right_arm(joints, angle=1.0):
+    """The right arm's keypoints swung up about the shoulder (a raise the network might make)."""
+    out = joints.copy()
+    arm = [kp.KEYPOINT_INDEX[n] for n in ("right_elbow", "right_wrist", "right_index1", "right_ring1")]
+    pivot = joints[:, kp.KEYPOINT_INDEX["right_shoulder"], None]
+    turn = axis_angle_to_matrix(np.array([0.0, -angle, 0.0]))     # about -Y: the right arm (-X) goes up
+    out[:, arm] = pivot + (joints[:, arm] - pivot) @ turn.T
+    return out
+
+
+def _local(deltas):
+    parents = RIG.parents.clip(min=0)
+    return np.where((RIG.parents < 0)[:, None, None], deltas, np.swapaxes(deltas[:, parents], -1, -2) @ deltas)
+
+
+def test_the_fit_from_the_source_starts_on_the_source():
+    targets, g, root = _source()
+    source = SourcePose(g, root, np.zeros(g.shape[:2], bool))
+    start, start_root = source_start(RIG, targets, source)
+    assert rigspace.angle_deg(start, g).max() < 1e-3
+    fit = fit_pose(RIG, targets, source=source)
+    assert fit.error.max() < 0.002
+    with pytest.raises(ValueError, match="source pose must be"):
+        fit_pose(RIG, targets, source=SourcePose(g[:, :5], root, source.keep))
+
+
+def test_kept_parts_keep_their_local_rotations_and_the_edited_arm_follows():
+    targets, g, root = _source()
+    raised = _raise_right_arm(targets)
+    keep = np.tile(kp.part_mask("right_arm")[JOINT_KEYPOINTS] == 0, (len(g), 1))
+    fit = fit_pose(RIG, raised, source=SourcePose(g, root, keep))
+    angle = rigspace.angle_deg(_local(fit.deltas), _local(g))               # (T, J)
+    assert angle[keep].max() < 0.05, f"a kept bone turned {angle[keep].max():.3f} degrees"
+    assert np.abs(fit.root - root).max() < 1e-5
+    wrist = kp.KEYPOINT_INDEX["right_wrist"]
+    assert np.linalg.norm(fit.keypoints[:, wrist] - raised[:, wrist], axis=-1).max() < 0.02
+    assert angle[~keep].max() > 30                                          # the arm did go up
+
+
+def test_bones_no_keypoint_pins_keep_the_sources_turn():
+    """Toes (no keypoint past the ball) and the hands' twist stay the source's when the arm is
+    raised and every joint is free to move; the MLP start left them anywhere."""
+    targets, g, root = _source(seed=3)
+    raised = _raise_right_arm(targets)
+    fit = fit_pose(RIG, raised, source=SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    local, src = _local(fit.deltas), _local(g)
+    for name in ("left_foot", "right_foot"):
+        j = RIG.joint_names.index(name)
+        assert rigspace.angle_deg(local[:, j], src[:, j]).max() < 1.0, name
+    j = RIG.joint_names.index("right_wrist")
+    axis = RIG.rest_positions[j] - RIG.rest_positions[RIG.parents[j]]
+    twist = rigspace.twist_deg(np.swapaxes(src[:, j], -1, -2) @ local[:, j], np.tile(axis / np.linalg.norm(axis), (len(g), 1)))
+    assert twist.max() < 5.0
+    assert rigspace.flips(src, local, np.ones(len(g), bool)).sum() == 0
+
+
+def test_an_arm_swung_past_180_degrees_does_not_flip():
+    """From hanging to overhead the smallest turn has no stable axis; steps stay smooth."""
+    targets, g, root = _source(n_frames=60)
+    ramp = np.linspace(0.0, 3.0, len(g))            # radians: past straight up
+    raised = np.stack([_raise_right_arm(targets[t:t + 1], a)[0] for t, a in enumerate(ramp)])
+    fit = fit_pose(RIG, raised, source=SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    steps = rigspace.step_deg(_local(fit.deltas))
+    assert steps.max() < 45, f"a bone turned {steps.max():.0f} degrees in one frame"
+
+
+def test_a_fade_turns_bones_from_the_source_to_the_fit():
+    targets, g, root = _source()
+    source = SourcePose(g, root, np.zeros(g.shape[:2], bool))
+    fit = fit_pose(RIG, _raise_right_arm(targets), source=source)
+    weight = np.linspace(0.0, 1.0, len(g))
+    deltas, faded_root = fade_to_source(RIG, fit.deltas, fit.root, source, weight)
+    assert rigspace.angle_deg(deltas[0], g[0]).max() < 1e-4
+    assert rigspace.angle_deg(deltas[-1], fit.deltas[-1]).max() < 0.1      # float32 fit, float64 blend
+    np.testing.assert_allclose(faded_root[[0, -1]], [root[0], fit.root[-1]], atol=1e-9)
+    shoulder = RIG.joint_names.index("right_shoulder")
+    turned = rigspace.angle_deg(_local(deltas)[:, shoulder], _local(g)[:, shoulder])
+    assert np.all(np.diff(turned) > -1e-6)          # monotone: no pass through another pose
+
+
+def test_rig_space_measures():
+    rest = np.tile(np.eye(3), (5, 1, 1, 1))
+    turned = axis_angle_to_matrix(np.array([[0.0, np.radians(30), 0.0]]))[None].repeat(5, 0)
+    assert rigspace.angle_deg(rest, turned).round(6).tolist() == [[30.0]] * 5
+    assert rigspace.twist_deg(turned[:, 0], np.array([0.0, 1.0, 0.0])).round(6).tolist() == [30.0] * 5
+    assert rigspace.twist_deg(turned[:, 0], np.array([1.0, 0.0, 0.0])).max() < 1e-9
+    flipped = turned.copy()
+    flipped[2] = axis_angle_to_matrix(np.array([[np.pi, 0.0, 0.0]]))
+    assert rigspace.flips(rest, flipped, np.ones(5, bool)).tolist() == [2]    # into it and out of it
+    feet = np.zeros((20, 1, 3))
+    feet[:, 0, 0] = np.arange(20) * 0.05             # 1.5 m/s at 30 fps, on the ground
+    assert rigspace.foot_sliding(feet, 30.0, 0.0) == 1.0
+    feet[:, 0, 2] = 0.2                              # in the air
+    assert rigspace.foot_sliding(feet, 30.0, 0.0) == 0.0
+
+
+@pytest.fixture(scope="module")
+def editor(tmp_path_factory):
+    """A tiny random editing model (the floor is the engine's business, not the model's)."""
+    import torch
+
+    from refit_addon.core.canonical import NormalizationStats
+    from refit_addon.core.diffusion import SchedulerConfig
+    from refit_addon.core.engine import Editor, save_editor
+    from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
+
+    torch.manual_seed(0)
+    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    path = tmp_path_factory.mktemp("editor") / "tiny.safetensors"
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    save_editor(path, MotionDenoiser(cfg), BodyPartCoordinator(cfg), stats, SchedulerConfig(),
+                window=16, context=2, fp16=False)
+    return Editor(path)
+
+
+@pytest.mark.parametrize("height", [10.0, 0.5, -0.5, -3.0])
+def test_the_engine_edits_relative_to_the_clips_floor(editor, height):
+    """The same walk on a stage or under the floor gets the same edit, shifted."""
+    joints = walk_keypoints(60, fps=30.0).astype(np.float32)
+    edits = [(10, 50, "raise the right hand higher")]
+    here = editor.edit_motion(joints, 30.0, edits, sampler="ddim")
+    up = np.array([0.0, 0.0, height], np.float32)
+    there = editor.edit_motion(joints + up, 30.0, edits, sampler="ddim")
+    assert np.abs(there.joints - up - here.joints).max() < 0.01
+    np.testing.assert_array_equal(there.moves, here.moves)
+
+
+def test_the_engine_says_which_keypoints_took_the_edit(editor):
+    joints = walk_keypoints(60, fps=30.0).astype(np.float32)
+    out = editor.edit_motion(joints, 30.0, [(10, 50, "raise the right hand higher")], sampler="ddim")
+    assert out.moves.shape == (60, 28) and out.weight.shape == (60,)
+    assert np.all(out.moves[:10] == 0) and np.all(out.moves[51:] == 0) and np.all(out.weight[:10] == 0)
+    i = kp.KEYPOINT_INDEX
+    assert np.all(out.moves[20:40, i["right_wrist"]] == 1)
+    assert np.all(out.moves[:, i["left_knee"]] == 0)
+    held = out.moves == 0
+    np.testing.assert_array_equal(out.unfaded[held], joints[held])
+    np.testing.assert_allclose(out.joints, joints + out.weight[:, None, None] * (out.unfaded - joints), atol=1e-5)
