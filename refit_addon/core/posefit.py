@@ -384,7 +384,8 @@ def _adam_fit(rig: KeypointRig, target: torch.Tensor, param: torch.Tensor, root:
         loss.backward()
         optimizer.step()
     with torch.no_grad():
-        return pose(param, root)
+        deltas, placed = pose(param, root)
+    return deltas.detach(), placed.detach()
 
 
 def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: torch.Tensor,

@@ -1,0 +1,89 @@
+"""Edits are right in the bones: measured on the rig, with the shipped model, through the add-on.
+
+Parts the instruction does not name keep their local rotations (within 0.5 degrees), edited
+bones do not flip (no frame step beyond the source's largest there plus 45 degrees), and a
+planted foot stays planted (sliding on the rig's foot and toe bones at most the source's plus
+2 points). scripts/benchmark_rigspace.py reports the same measures on six rigs.
+"""
+
+from importlib import import_module
+
+import numpy as np
+import pytest
+
+from conftest import import_bvh
+
+
+def _measure(refit, obj, source, result, edits):
+    """Per edit: kept-bone angle, flips, sliding before/after (core/rigspace.py)."""
+    rigspace = import_module(refit.package.__name__ + ".core.rigspace")
+    kp = import_module(refit.package.__name__ + ".core.keypoints")
+    rigmaps = import_module(refit.package.__name__ + ".core.rigmaps")
+    engine = import_module(refit.package.__name__ + ".core.engine")
+    parts = import_module(refit.package.__name__ + ".core.parts")
+    editor = engine.default_editor()
+    rig_map = rigmaps.detect_rig_map([b.name for b in obj.pose.bones])
+    start, end = (int(round(f)) for f in source.frame_range)
+    frames = np.arange(start, end + 1)
+    src = refit.read.sample_motion(obj, frames, action=source)
+    new = refit.read.sample_motion(obj, frames, action=result)
+    keys = [k for k in rig_map.bones if k in kp.KEYPOINT_NAMES[:kp.NUM_BODY_JOINTS]]
+    sel = [src.bone_names.index(rig_map.bones[k]) for k in keys]
+    local_src = rigspace.basis_rotations(src.pose_matrices, src.rest_matrices, src.parents)[:, sel]
+    local_new = rigspace.basis_rotations(new.pose_matrices, new.rest_matrices, new.parents)[:, sel]
+    edited = np.zeros(len(frames), bool)
+    kept = np.zeros((len(frames), len(keys)), bool)
+    for first, last, text in edits:
+        inside = (frames >= first) & (frames <= last)
+        edited |= inside
+        moves = parts.read_instructions(editor.parts, editor.text, [text])[0][0]
+        kept[inside] = [moves[kp.KEYPOINT_INDEX[k]] == 0 for k in keys]
+    feet = [src.bone_names.index(rig_map.bones[k]) for k in ("left_ankle", "right_ankle", "left_foot", "right_foot")
+            if k in rig_map.bones]
+    return rigspace.rig_space_report(local_src, local_new, np.tile([0.0, 1.0, 0.0], (len(keys), 1)), kept, edited,
+                                     src.world_heads()[:, feet], new.world_heads()[:, feet], 30.0), kept
+
+
+def test_an_arm_edit_keeps_every_other_bone_on_the_refit_body(refit, walking_rig):
+    source = walking_rig.animation_data.action
+    edits = [(10, 40, "raise the right hand higher")]
+    result = refit.api.edit_action(walking_rig, edits)
+    report, kept = _measure(refit, walking_rig, source, result.action, edits)
+    assert kept.any(axis=0).sum() >= 14                   # legs, spine, neck, head: the instruction names the arm
+    assert report.kept_max_deg < 0.5, report.row()
+    assert report.flips == 0, report.row()
+    assert report.twist_max_deg < 20, report.row()
+    assert report.sliding_result <= report.sliding_source + 0.02, report.row()
+
+
+@pytest.mark.parametrize("text", ["raise the right hand higher", "walk like an old man"])
+def test_edits_on_a_bandai_bvh_are_right_in_the_bones(refit, bandai_bvh, text):
+    obj = import_bvh(bandai_bvh)
+    source = obj.animation_data.action
+    edits = [(20, 80, text)]
+    result = refit.api.edit_action(obj, edits, frame_range=(1, 120))
+    report, _ = _measure(refit, obj, source, result.action, edits)
+    assert report.kept_max_deg < 0.5, report.row()
+    assert report.flips == 0, report.row()
+    assert report.twist_max_deg < 30, report.row()
+    if text.startswith("raise"):
+        assert report.sliding_result <= report.sliding_source + 0.02, report.row()
+
+
+def test_the_same_motion_lifted_or_under_a_moved_parent_gets_the_same_edit(refit, walking_rig):
+    """The engine edits relative to the clip's floor: an armature on a stage, or parented to
+    a moved object, gets the edit it gets at Z = 0, moved with it (keypoints within 1 cm)."""
+    import bpy
+
+    from conftest import world_keypoints
+
+    edits = [(10, 40, "raise the right hand higher")]
+    source = walking_rig.animation_data.action
+    here = world_keypoints(refit, walking_rig, refit.api.edit_action(walking_rig, edits, action=source).action)
+    stage = bpy.data.objects.new("Stage", None)
+    bpy.context.scene.collection.objects.link(stage)
+    stage.location = (2.0, -1.0, 0.5)
+    walking_rig.parent = stage
+    bpy.context.view_layer.update()
+    there = world_keypoints(refit, walking_rig, refit.api.edit_action(walking_rig, edits, action=source).action)
+    assert np.abs(there - np.array([2.0, -1.0, 0.5]) - here).max() < 0.01
