@@ -78,6 +78,26 @@ def refit(extension_zip) -> types.SimpleNamespace:
     return types.SimpleNamespace(package=pkg, module_name=EXTENSION_MODULE, **mods)
 
 
+@pytest.fixture(scope="session")
+def tiny_editor(tmp_path_factory):
+    """A tiny randomly initialised editing model in the shipped checkpoint format: the real
+    sampling code on a model whose quality does not matter (scripts/evaluate.py measures that)."""
+    import torch
+
+    from refit_addon.core.canonical import NormalizationStats
+    from refit_addon.core.diffusion import SchedulerConfig
+    from refit_addon.core.engine import Editor, save_editor
+    from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
+
+    torch.manual_seed(0)
+    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    path = tmp_path_factory.mktemp("editor") / "tiny.safetensors"
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    save_editor(path, MotionDenoiser(cfg), BodyPartCoordinator(cfg), stats, SchedulerConfig(),
+                window=16, context=2, fp16=False)
+    return Editor(path)
+
+
 # ---------------------------------------------------------------------------------------------
 # Test rigs
 

@@ -15,33 +15,18 @@ from conftest import import_bvh
 
 
 def _measure(refit, obj, source, result, edits):
-    """Per edit: kept-bone angle, flips, sliding before/after (core/rigspace.py)."""
-    rigspace = import_module(refit.package.__name__ + ".core.rigspace")
-    kp = import_module(refit.package.__name__ + ".core.keypoints")
-    rigmaps = import_module(refit.package.__name__ + ".core.rigmaps")
+    """The rig-space report (blender/measure.py) and which mapped body bones were kept."""
+    measure = import_module(refit.package.__name__ + ".blender.measure")
     engine = import_module(refit.package.__name__ + ".core.engine")
     parts = import_module(refit.package.__name__ + ".core.parts")
+    kp = import_module(refit.package.__name__ + ".core.keypoints")
     editor = engine.default_editor()
-    rig_map = rigmaps.detect_rig_map([b.name for b in obj.pose.bones])
-    start, end = (int(round(f)) for f in source.frame_range)
-    frames = np.arange(start, end + 1)
-    src = refit.read.sample_motion(obj, frames, action=source)
-    new = refit.read.sample_motion(obj, frames, action=result)
-    keys = [k for k in rig_map.bones if k in kp.KEYPOINT_NAMES[:kp.NUM_BODY_JOINTS]]
-    sel = [src.bone_names.index(rig_map.bones[k]) for k in keys]
-    local_src = rigspace.basis_rotations(src.pose_matrices, src.rest_matrices, src.parents)[:, sel]
-    local_new = rigspace.basis_rotations(new.pose_matrices, new.rest_matrices, new.parents)[:, sel]
-    edited = np.zeros(len(frames), bool)
-    kept = np.zeros((len(frames), len(keys)), bool)
-    for first, last, text in edits:
-        inside = (frames >= first) & (frames <= last)
-        edited |= inside
-        moves = parts.read_instructions(editor.parts, editor.text, [text])[0][0]
-        kept[inside] = [moves[kp.KEYPOINT_INDEX[k]] == 0 for k in keys]
-    feet = [src.bone_names.index(rig_map.bones[k]) for k in ("left_ankle", "right_ankle", "left_foot", "right_foot")
-            if k in rig_map.bones]
-    return rigspace.rig_space_report(local_src, local_new, np.tile([0.0, 1.0, 0.0], (len(keys), 1)), kept, edited,
-                                     src.world_heads()[:, feet], new.world_heads()[:, feet], 30.0), kept
+
+    def moves_of(text):
+        return parts.read_instructions(editor.parts, editor.text, [text])[0][0]
+
+    kept = [moves_of(text)[kp.KEYPOINT_INDEX[k]] == 0 for _, _, text in edits[:1] for k in kp.KEYPOINT_NAMES[:22]]
+    return measure.edit_in_bones(obj, source, result, edits, moves_of), np.array(kept)
 
 
 def test_an_arm_edit_keeps_every_other_bone_on_the_refit_body(refit, walking_rig):
@@ -49,7 +34,7 @@ def test_an_arm_edit_keeps_every_other_bone_on_the_refit_body(refit, walking_rig
     edits = [(10, 40, "raise the right hand higher")]
     result = refit.api.edit_action(walking_rig, edits)
     report, kept = _measure(refit, walking_rig, source, result.action, edits)
-    assert kept.any(axis=0).sum() >= 14                   # legs, spine, neck, head: the instruction names the arm
+    assert kept.sum() >= 14                   # legs, spine, neck, head: the instruction names the arm
     assert report.kept_max_deg < 0.5, report.row()
     assert report.flips == 0, report.row()
     assert report.twist_max_deg < 20, report.row()

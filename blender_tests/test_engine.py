@@ -20,14 +20,8 @@ from refit_addon.core.procedural import walk_keypoints
 
 
 @pytest.fixture(scope="module")
-def editor(tmp_path_factory):
-    torch.manual_seed(0)
-    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
-    path = tmp_path_factory.mktemp("editor") / "tiny.safetensors"
-    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
-    save_editor(path, MotionDenoiser(cfg), BodyPartCoordinator(cfg), stats, SchedulerConfig(),
-                window=16, context=2, fp16=False)
-    return Editor(path)
+def editor(tiny_editor):
+    return tiny_editor
 
 
 @pytest.fixture(scope="module")

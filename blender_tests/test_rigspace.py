@@ -129,22 +129,9 @@ def test_rig_space_measures():
 
 
 @pytest.fixture(scope="module")
-def editor(tmp_path_factory):
-    """A tiny random editing model (the floor is the engine's business, not the model's)."""
-    import torch
-
-    from refit_addon.core.canonical import NormalizationStats
-    from refit_addon.core.diffusion import SchedulerConfig
-    from refit_addon.core.engine import Editor, save_editor
-    from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
-
-    torch.manual_seed(0)
-    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
-    path = tmp_path_factory.mktemp("editor") / "tiny.safetensors"
-    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
-    save_editor(path, MotionDenoiser(cfg), BodyPartCoordinator(cfg), stats, SchedulerConfig(),
-                window=16, context=2, fp16=False)
-    return Editor(path)
+def editor(tiny_editor):
+    """A tiny random editing model: the floor is the engine's business, not the model's."""
+    return tiny_editor
 
 
 @pytest.mark.parametrize("height", [10.0, 0.5, -0.5, -3.0])

@@ -102,35 +102,6 @@ def build_rig(name: str, clip: str | None, data: Path, tmp: Path):
     return obj
 
 
-def measure(obj, source, result, edits, rig_map, moves_of):
-    """One edit's RigSpaceReport from the source and result actions on ``obj``."""
-    from refit_addon.blender.read import sample_motion
-    from refit_addon.core import keypoints as kp
-    from refit_addon.core import rigspace
-
-    start, end = (int(round(f)) for f in source.frame_range)
-    frames = np.arange(start, end + 1)
-    src = sample_motion(obj, frames, action=source)
-    new = sample_motion(obj, frames, action=result)
-    bones = [b for k, b in rig_map.bones.items() if k in kp.KEYPOINT_NAMES[:kp.NUM_BODY_JOINTS]]
-    keys = [k for k, b in rig_map.bones.items() if b in bones]
-    sel = [src.bone_names.index(b) for b in bones]
-    local_src = rigspace.basis_rotations(src.pose_matrices, src.rest_matrices, src.parents)[:, sel]
-    local_new = rigspace.basis_rotations(new.pose_matrices, new.rest_matrices, new.parents)[:, sel]
-    edited = np.zeros(len(frames), bool)
-    kept = np.zeros((len(frames), len(bones)), bool)
-    for first, last, text in edits:
-        inside = (frames >= first) & (frames <= last)
-        edited |= inside
-        moves = moves_of(text)
-        kept[inside] = [moves[kp.KEYPOINT_INDEX[k]] == 0 for k in keys]
-    feet = [src.bone_names.index(rig_map.bones[k]) for k in ("left_ankle", "right_ankle", "left_foot", "right_foot")
-            if k in rig_map.bones]
-    axes = np.tile([0.0, 1.0, 0.0], (len(bones), 1))    # a Blender bone's own axis is its local Y
-    return rigspace.rig_space_report(local_src, local_new, axes, kept, edited, src.world_heads()[:, feet],
-                                     new.world_heads()[:, feet], float(obj.users_scene[0].render.fps))
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
@@ -148,7 +119,7 @@ def main(argv=None) -> int:
     from refit_addon import api
     from refit_addon.core import engine
     from refit_addon.core.parts import read_instructions
-    from refit_addon.core.rigmaps import detect_rig_map
+    from refit_addon.blender.measure import edit_in_bones
 
     editor = engine.default_editor()
 
@@ -169,8 +140,7 @@ def main(argv=None) -> int:
             start = time.perf_counter()
             result = api.edit_action(obj, edits, sampler=args.sampler, frame_range=frame_range)
             seconds = time.perf_counter() - start
-            rig_map = detect_rig_map([b.name for b in obj.pose.bones])
-            report = measure(obj, source, result.action, edits, rig_map, moves_of)
+            report = edit_in_bones(obj, source, result.action, edits, moves_of)
             row = {"rig": rig_name, "clip": clip, "edit": edits[0][2], **vars(report),
                    "fit_cm": result.fit_error_cm, "seconds": seconds}
             rows.append(row)
