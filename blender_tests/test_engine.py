@@ -15,7 +15,7 @@ from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.feet import FEET, ground_height, lock_feet
 from refit_addon.core.engine import (CHANGE_SMOOTHING, Editor, path_gaps, save_editor, smooth_change, smooth_in_time,
                                      validate_edits)
-from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
+from refit_addon.core.model import DenoiserConfig, MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
 
 

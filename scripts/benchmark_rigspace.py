@@ -17,7 +17,9 @@ from --data, test-split or held-out takes). Runs on the bpy module:
 
     python scripts/benchmark_rigspace.py [--data ../shared/data] [--sampler ddim] [--json out.json]
 
-``--repo PATH`` measures another checkout's ``refit_addon`` (a baseline) with the same rigs.
+``--repo PATH`` measures another checkout's ``refit_addon`` (a baseline) with the same rigs; one
+older than the measures themselves needs ``core/rigspace.py`` and ``blender/measure.py``
+copied in (they only read, and change nothing the edit does).
 """
 
 from __future__ import annotations
