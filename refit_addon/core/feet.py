@@ -28,8 +28,8 @@ FEET = ((kp.KEYPOINT_INDEX["left_foot"], kp.KEYPOINT_INDEX["left_ankle"]),
 #: The keypoints a clip stands on, and their lowest height on the ReFit body at rest.
 STANDING = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
 REST_FEET_HEIGHT = float(refit_rest_keypoints()[STANDING, 2].min())
-CONTACT_MARGIN = 0.025   # m above the source's lowest ball height (the ReFit body's ball rests ~2.5 cm up)
-MAX_SHIFT = 0.10         # m
+CONTACT_MARGIN = 0.04   # m above the source's lowest ball height (the ReFit body's ball rests ~2.5 cm up)
+MAX_SHIFT = 0.15         # m
 FADE_SECONDS = 0.1
 
 

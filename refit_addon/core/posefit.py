@@ -35,6 +35,7 @@ import torch
 from torch import nn
 
 from . import keypoints as kp
+from .feet import CONTACT_MARGIN, FEET
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
 from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
                         rotation_6d_to_matrix, rotation_between, slerp)
@@ -51,6 +52,9 @@ FLOOR_WEIGHT = 100.0
 SOURCE_STEPS = 40
 SOURCE_LR = 0.003
 SOURCE_PRIOR = 0.03
+#: A planted foot's ankle and ball count this many times another keypoint: fit errors that
+#: change from frame to frame there are what an animator sees as a sliding foot.
+PLANTED_WEIGHT = 10.0
 #: A bone swung further than this from the source starts from its own previous frame instead.
 FAR_SWING = np.radians(150.0)
 
@@ -314,7 +318,7 @@ def _fit_from_source(rig: KeypointRig, target: torch.Tensor, source: SourcePose,
         return SOURCE_PRIOR * ((deltas - start).square().sum((-1, -2)) * free).sum(-1).mean()
 
     deltas, root = _adam_fit(rig, target, matrix_to_rotation_6d(start), torch.from_numpy(start_root).float(),
-                             pose, prior, steps, lr, smoothness, floor)
+                             pose, prior, steps, lr, smoothness, floor, _planted_weight(target, floor))
     return deltas, root, (rig.keypoints_from_deltas(deltas, root) - target).norm(dim=-1)
 
 
@@ -358,9 +362,23 @@ class _Adam:
             p.grad = None
 
 
+def _planted_weight(target: torch.Tensor, floor: float | None) -> torch.Tensor | None:
+    """(T, 28) keypoint weights: PLANTED_WEIGHT on the ankle and ball of a foot whose target
+    ball is on the floor (within feet.CONTACT_MARGIN), 1 elsewhere; None without a floor."""
+    if floor is None:
+        return None
+    weight = torch.ones(target.shape[:2])
+    for ball, ankle in FEET:
+        planted = target[:, ball, 2] < floor + CONTACT_MARGIN
+        weight[planted, ball] = weight[planted, ankle] = PLANTED_WEIGHT
+    return weight
+
+
 def _adam_fit(rig: KeypointRig, target: torch.Tensor, param: torch.Tensor, root: torch.Tensor, pose, prior,
-              steps: int, lr: float, smoothness: float, floor: float | None) -> tuple[torch.Tensor, torch.Tensor]:
+              steps: int, lr: float, smoothness: float, floor: float | None,
+              weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Adam on 6D rotations (Zhou et al. 2019) and the root; ``pose(param, root)`` -> deltas, root.
+    ``weight`` (T, 28): what each keypoint's error counts for (default 1).
 
     The 6D parametrization is continuous and its Gram-Schmidt is elementwise, which on a CPU
     costs far less than composing a correction rotation with batched 3x3 products.
@@ -372,7 +390,7 @@ def _adam_fit(rig: KeypointRig, target: torch.Tensor, param: torch.Tensor, root:
         deltas, placed = pose(param, root)
         fitted = rig.keypoints_from_deltas(deltas, placed)              # (T, 28, 3)
         residual = fitted - target
-        loss = residual.square().sum(-1).mean()
+        loss = (residual.square().sum(-1) if weight is None else residual.square().sum(-1) * weight).mean()
         if floor is not None:   # per frame, in the units of one keypoint's squared error
             below = (floor - fitted[:, FLOOR_KEYPOINTS, 2]).clamp(min=0)
             loss = loss + FLOOR_WEIGHT * below.square().sum(-1).mean() / kp.NUM_KEYPOINTS
