@@ -91,3 +91,29 @@ def test_engine_switches_reach_the_job(monkeypatch):
                                                 "--no-keep-other-parts", "--no-foot-lock"]))
     assert (default.keep_other_parts, default.foot_lock) == (True, True)
     assert (off.keep_other_parts, off.foot_lock) == (False, False)
+
+
+def test_preview_writes_a_contact_sheet_of_the_character(refit, bandai_bvh, tmp_path):
+    """--preview renders the result (a BVH rig without a mesh gets one per bone) beside the
+    source, and leaves nothing of the render behind in the saved file."""
+    import bpy
+    import numpy as np
+
+    sheet, out = tmp_path / "sheet.png", tmp_path / "out.blend"
+    done = _batch("--bvh", bandai_bvh, "--frame-range", "1:60", "--edit", "10:50:raise the right hand higher",
+                  "--preview", sheet, "--save", out)
+    assert done.returncode == 0, done.stderr
+    assert str(sheet) in done.stdout
+    image = bpy.data.images.load(str(sheet))
+    try:
+        assert tuple(image.size) == (4 * 320, 2 * 240)
+        pixels = np.empty(image.size[0] * image.size[1] * 4, dtype=np.float32)
+        image.pixels.foreach_get(pixels)
+        rgb = pixels.reshape(480, 1280, 4)[..., :3]
+        assert (rgb.std(axis=(0, 1)) > 0.02).all()         # something was drawn, not a blank frame
+        top, bottom = rgb[240:], rgb[:240]                  # Blender's rows run bottom first
+        assert np.abs(top - bottom).mean() > 1e-3           # the edit shows
+    finally:
+        bpy.data.images.remove(image)
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    assert not [o.name for o in bpy.data.objects if o.name.startswith("ReFit preview")]

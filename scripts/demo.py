@@ -209,78 +209,6 @@ def plot_before_after(path: Path, frames: np.ndarray, source: np.ndarray, edited
 # ---------------------------------------------------------------------------------------------
 
 
-# ---------------------------------------------------------------------------------------------
-# The skinned character, rendered
-
-
-def render_frames(obj, action, frames, folder: Path, size=(320, 240)) -> list[Path]:
-    """Workbench renders of ``obj``'s skinned body playing ``action`` at ``frames``, a camera
-    at its front left that follows the pelvis; the scene is put back as it was."""
-    import bpy
-    from mathutils import Vector
-
-    scene = bpy.context.scene
-    anim = obj.animation_data
-    previous = anim.action
-    scene.render.engine = 'BLENDER_WORKBENCH'
-    scene.render.resolution_x, scene.render.resolution_y = size
-    scene.render.resolution_percentage = 100
-    scene.display.shading.light = 'STUDIO'
-    scene.display.shading.color_type = 'MATERIAL'
-    camera = bpy.data.objects.new("ReFit preview camera", bpy.data.cameras.new("ReFit preview camera"))
-    scene.collection.objects.link(camera)
-    scene.camera = camera
-    pelvis = obj.pose.bones[obj.pose.bones[0].name]
-    paths = []
-    try:
-        anim.action = action
-        for f in frames:
-            scene.frame_set(int(f))
-            centre = obj.matrix_world @ pelvis.head
-            camera.location = centre + Vector((2.2, -2.6, 0.4))
-            camera.rotation_euler = (centre - camera.location).to_track_quat('-Z', 'Y').to_euler()
-            scene.render.filepath = str(folder / f"{action.name}_{int(f):05d}.png")
-            bpy.ops.render.render(write_still=True)
-            paths.append(Path(scene.render.filepath))
-    finally:
-        anim.action = previous
-        bpy.data.objects.remove(camera)
-    return paths
-
-
-def contact_sheet(path: Path, obj, source, result, edits, per_edit: int = 4) -> None:
-    """Source above result at ``per_edit`` frames of each edit, the instruction over each column group."""
-    import tempfile
-
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.image as mpimg
-    import matplotlib.pyplot as plt
-
-    columns = [(e, int(f)) for e in edits for f in np.linspace(e.first, e.last, per_edit + 2)[1:-1].round()]
-    with tempfile.TemporaryDirectory() as tmp:
-        frames = [f for _, f in columns]
-        rows = [render_frames(obj, action, frames, Path(tmp)) for action in (source, result)]
-        fig, axes = plt.subplots(2, len(columns), figsize=(2.2 * len(columns), 3.8), squeeze=False)
-        fig.subplots_adjust(left=0.03, right=0.995, top=0.86, bottom=0.01, wspace=0.03, hspace=0.04)
-        for r, (label, images) in enumerate(zip(("source", "ReFit"), rows)):
-            for c, ((edit, frame), image) in enumerate(zip(columns, images)):
-                ax = axes[r, c]
-                ax.imshow(mpimg.imread(image))
-                ax.set_xticks([])
-                ax.set_yticks([])
-                if r == 0:
-                    ax.set_title(f"frame {frame}", fontsize=8)
-                if c == 0:
-                    ax.set_ylabel(label, fontsize=9)
-        for edit in edits:
-            cols = [c for c, (e, _) in enumerate(columns) if e == edit]
-            middle = (axes[0, cols[0]].get_position().x0 + axes[0, cols[-1]].get_position().x1) / 2
-            fig.text(middle, 0.95, f"{edit.first}-{edit.last}: \"{edit.text}\"", ha="center", fontsize=9)
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-
-
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -289,7 +217,7 @@ def main(argv=None) -> int:
     import bpy
 
     from refit_addon import api
-    from refit_addon.blender import character
+    from refit_addon.blender import character, preview
     from refit_addon.core import engine
     from refit_addon.core import keypoints as kp
 
@@ -341,7 +269,7 @@ def main(argv=None) -> int:
     sheet = args.out / "refit_demo_sheet.png"
     if result.edits:
         t = time.perf_counter()
-        contact_sheet(sheet, obj, source, result.action, result.edits)
+        preview.contact_sheet(obj, source, result.action, [(e.first, e.last, e.text) for e in result.edits], sheet)
         stage("render", t)
     t = time.perf_counter()
     bpy.context.scene.frame_set(int(frames[0]))

@@ -52,6 +52,7 @@ class Job:
     guidance: float | None = None
     foot_lock: bool = True
     keep_other_parts: bool = True
+    preview: str | None = None
 
 
 def parse_edit(text: str) -> tuple[int, int, str]:
@@ -93,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-keep-other-parts", dest="keep_other_parts", action="store_false",
                    help="let the edit move body parts the instruction does not name (by default they keep "
                         "the source's pose)")
+    p.add_argument("--preview", metavar="SHEET.png",
+                   help="also write a contact sheet: the character before and after, at four frames of each edit")
     p.add_argument("--jobs", help="JSON list of jobs, each with the keys of these options")
     p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
     return p
@@ -114,7 +117,7 @@ def jobs_from(args) -> list[Job]:
                 raise JobError(f"job {i + 1} in {args.jobs}: unknown keys {', '.join(sorted(unknown))}")
             job = Job(**item)
             job.edits = [tuple(e) for e in job.edits]
-            for key in ("blend", "save", "bvh", "bvh_out"):
+            for key in ("blend", "save", "bvh", "bvh_out", "preview"):
                 value = getattr(job, key)
                 if value and not Path(value).is_absolute():
                     setattr(job, key, str(base / value))
@@ -123,7 +126,7 @@ def jobs_from(args) -> list[Job]:
     return [Job(blend=args.blend, object=args.object, edits=args.edits, save=args.save, bvh=args.bvh,
                 bvh_out=args.bvh_out, bvh_scale=args.bvh_scale, frame_range=args.frame_range, seed=args.seed,
                 sampler=args.sampler, guidance=args.guidance, foot_lock=args.foot_lock,
-                keep_other_parts=args.keep_other_parts)]
+                keep_other_parts=args.keep_other_parts, preview=args.preview)]
 
 
 def _pick_armature(bpy, name: str | None):
@@ -168,6 +171,12 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
     except (ValueError, MissingDependencyError) as err:
         raise JobError(str(err)) from err
     outputs = []
+    if job.preview:
+        from refit_addon.blender.preview import contact_sheet
+
+        spans = [(e.first, e.last, e.text) for e in result.edits] or [(*result.frame_range, "re-fit")]
+        contact_sheet(obj, result.source, result.action, spans, Path(job.preview).resolve())
+        outputs.append(job.preview)
     if job.bvh_out:
         first, last = api.action_frame_range(result.action)
         bpy.ops.object.select_all(action='DESELECT')
