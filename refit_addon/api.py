@@ -236,14 +236,10 @@ class EditJob:
     def solve(self) -> None:
         """Engine (if there are edits) and pose fit. Safe to run on a worker thread."""
         from .core.feet import ground_height
-        from .core.keypoints import KEYPOINT_INDEX
-        from .core.posefit import SourcePose, fade_to_source, fit_pose
+        from .core.posefit import fit_edit
         from .core.threads import single_threaded_torch
 
-        targets = self.keypoints
         written = self.edit_mask() if self.edits else np.ones(len(self.frames), dtype=bool)
-        moves = np.ones(targets.shape[:2])          # a re-fit fits every bone
-        fade = np.ones(len(targets))
         if self.edits:
             self._step(0.02, "Loading the editing model")
             editor = _editor(_engine(), self.weights)
@@ -251,18 +247,20 @@ class EditJob:
             start = time.perf_counter()
             f0 = int(self.frames[0])
             spans = [(e.first - f0, e.last - f0, e.text) for e in self.edits]
-            edited = editor.edit_motion((targets * self.unit_scale).astype(np.float32), self.fps, spans,
+            edited = editor.edit_motion((self.keypoints * self.unit_scale).astype(np.float32), self.fps, spans,
                                         progress=lambda done: self._step(0.1 + 0.5 * done, "Editing the motion"),
                                         **self.engine_options)
-            targets = np.asarray(edited.unfaded, dtype=np.float64) / self.unit_scale
-            moves, fade = np.asarray(edited.moves), np.asarray(edited.weight)
-            if targets.shape != self.keypoints.shape or moves.shape != targets.shape[:2]:
-                raise RuntimeError(f"the engine returned keypoints of shape {targets.shape}, "
+            if np.shape(edited.unfaded) != self.keypoints.shape or np.shape(edited.moves) != self.keypoints.shape[:2]:
+                raise RuntimeError(f"the engine returned keypoints of shape {np.shape(edited.unfaded)}, "
                                    f"expected {self.keypoints.shape}")
             self.warnings = _path_warnings(self.keypoints * self.unit_scale, edited.joints, self.fps, spans, f0)
+            unfaded = np.asarray(edited.unfaded, np.float64) / self.unit_scale
+            moves, weight = np.asarray(edited.moves), np.asarray(edited.weight)
             if self.engine_options.get("keep_other_parts", True):
                 self.notes = _part_notes(editor, self.edits)
             self.timings["engine_s"] = time.perf_counter() - start
+        else:   # a re-fit fits every bone to the source's own keypoints
+            unfaded, moves, weight = self.keypoints, np.ones(self.keypoints.shape[:2]), np.ones(len(self.frames))
         self._step(0.6, "Fitting the rig")
         start = time.perf_counter()
         near = np.zeros_like(written)
@@ -274,12 +272,10 @@ class EditJob:
         sel = [index[b] for b in self.rig.bone_names]
         world_rotations = self.motion.world_rotations()[:, sel]
         root = self.motion.world_heads()[:, sel[0]].copy()
-        joint_keypoints = [KEYPOINT_INDEX[n] for n in self.rig.joint_names]
-        source = SourcePose(world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2),
-                            root[fit_frames], moves[fit_frames][:, joint_keypoints] == 0)
+        source_deltas = world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2)
         with single_threaded_torch():   # the feet stay above the lowest the source's feet go
-            fit = fit_pose(self.rig, targets[fit_frames], source=source, floor=ground_height(self.keypoints))
-        deltas, fit_root = fade_to_source(self.rig, fit.deltas, fit.root, source, fade[fit_frames])
+            deltas, fit_root, fit = fit_edit(self.rig, source_deltas, root[fit_frames], unfaded[fit_frames],
+                                             moves[fit_frames], weight[fit_frames], floor=ground_height(self.keypoints))
         self.timings["fit_s"] = time.perf_counter() - start
         self._step(0.95, "Writing keys")
 

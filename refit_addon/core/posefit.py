@@ -293,6 +293,19 @@ def fade_to_source(rig: KeypointRig, deltas: np.ndarray, root: np.ndarray, sourc
     return out, (1 - w) * np.asarray(source.root) + w * root
 
 
+def fit_edit(rig: KeypointRig, source_deltas: np.ndarray, source_root: np.ndarray, unfaded: np.ndarray,
+             moves: np.ndarray, weight: np.ndarray,
+             floor: float | None = None) -> tuple[np.ndarray, np.ndarray, PoseFit]:
+    """An engine edit on a rig whose source pose is known (``engine.EditedMotion``'s
+    ``unfaded``, ``moves`` and ``weight``): the fit from the source, faded in and out on the
+    bones. -> deltas (T, J, 3, 3), root (T, 3), and the fit (its error is to ``unfaded``)."""
+    joint_keypoints = [kp.KEYPOINT_INDEX[n] for n in rig.joint_names]
+    source = SourcePose(source_deltas, source_root, np.asarray(moves)[:, joint_keypoints] == 0)
+    fit = fit_pose(rig, unfaded, source=source, floor=floor)
+    deltas, root = fade_to_source(rig, fit.deltas, fit.root, source, weight)
+    return deltas, root, fit
+
+
 def _fit_from_source(rig: KeypointRig, target: torch.Tensor, source: SourcePose, steps: int, lr: float,
                      smoothness: float, floor: float | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Adam from ``source_start``: kept joints composed from their parent and the source's
