@@ -219,7 +219,7 @@ def test_the_coordinator_ablation_row_leaves_the_editor_whole(editor, walk10):
     rows = evaluate.methods(editor, ["ddpm"], None, 3.0, no_coordinator=True)
     triplet = Triplet("body_part", walk10, walk10, "raise the right arm", kp.part_mask("right_arm"), True, ())
     edits = [(0, 29, triplet.text)]
-    full, ablated = (rows[name](triplet, edits, 0) for name in ("ReFit (ddpm)", "ReFit (ddpm, no coordinator)"))
+    full, ablated = (rows[name](triplet, edits, 0).joints for name in ("ReFit (ddpm)", "ReFit (ddpm, no coordinator)"))
     assert editor.coordinator is not None                          # the ablation is a copy
     assert np.abs(full - ablated).max() > 1e-6                      # the coordinator pushed the full row
     np.testing.assert_array_equal(ablated[30:], walk10[30:].astype(np.float32))   # outside the edit: the source

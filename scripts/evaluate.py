@@ -9,7 +9,9 @@ over the frames its target changes (``metrics.edit_range``) with its instruction
 the ground truth ("Target", the table's "Real Data"), the source unchanged, the inpainting
 baseline of appendix C.2 on the same network (``inpainting``), and ReFit with each sampler
 (``--parts-free`` and ``--no-coordinator`` add ablations, each paired with its full row).
-Metrics are ``metrics.score``'s (see refit_addon/training/metrics.py); the embedding for
+Metrics are ``metrics.score``'s (see refit_addon/training/metrics.py), and for the ReFit
+rows the same measures on the bones (``core/rigspace.py``): each edit fitted onto the ReFit
+body from its source's bones (``posefit.fit_edit``, as the add-on does); the embedding for
 retrieval and FID is the retrieval encoder (scripts/train_retrieval.py). Writes eval.md
 (tables) and eval.json (numbers, per-kind success, run times) to --out and prints the tables.
 
@@ -34,7 +36,12 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from refit_addon.core import keypoints as kp  # noqa: E402
 from refit_addon.core.engine import EDITOR_PATH, MODEL_FPS, SAMPLERS, Editor  # noqa: E402
+from refit_addon.core.feet import ground_height  # noqa: E402
+from refit_addon.core.posefit import fit_edit, fit_pose, load_initializer  # noqa: E402
+from refit_addon.core.rigmaps import refit_keypoint_rig  # noqa: E402
+from refit_addon.core.rigspace import keypoint_rig_report  # noqa: E402
 from refit_addon.training.evaluation import evaluation_triplets  # noqa: E402
 from refit_addon.training.inpainting import inpaint  # noqa: E402
 from refit_addon.training.metrics import edit_range, paired_difference, score  # noqa: E402
@@ -67,26 +74,71 @@ def methods(editor: Editor, samplers: list[str], inpaint_sampler: str | None, gu
     for s in samplers:
         for hold in (True, False) if parts_free else (True,):
             name = f"ReFit ({s})" if hold else f"ReFit ({s}, parts free)"
-            rows[name] = lambda t, edits, seed, s=s, hold=hold: editor.edit(
+            rows[name] = lambda t, edits, seed, s=s, hold=hold: editor.edit_motion(
                 t.source, MODEL_FPS, edits, seed=seed, sampler=s, guidance=guidance, keep_other_parts=hold)
     if no_coordinator:   # the ablation of appendix C.4: the same networks, no push in the last 20 DDPM steps
         ablated = copy.copy(editor)
         ablated.coordinator = None
-        rows["ReFit (ddpm, no coordinator)"] = lambda t, edits, seed: ablated.edit(
+        rows["ReFit (ddpm, no coordinator)"] = lambda t, edits, seed: ablated.edit_motion(
             t.source, MODEL_FPS, edits, seed=seed, sampler="ddpm", guidance=guidance)
     return rows
 
 
-def run(fn, triplets, name: str) -> tuple[list[np.ndarray], float]:
+def run(fn, triplets, name: str) -> tuple[list, float]:
+    """Each triplet's edit: keypoints (T, 28, 3), or the engine's EditedMotion for ReFit rows."""
     start = last_report = time.perf_counter()
     out = []
     for i, t in enumerate(triplets):
         first, last = edit_range(t)
-        out.append(np.asarray(fn(t, [(first, last, t.text)], i), np.float64))
+        edited = fn(t, [(first, last, t.text)], i)
+        out.append(edited if hasattr(edited, "unfaded") else np.asarray(edited, np.float64))
         if time.perf_counter() - last_report > 60:
             last_report = time.perf_counter()
             print(f"  {name}: {i + 1}/{len(triplets)} in {last_report - start:.0f} s", flush=True)
     return out, time.perf_counter() - start
+
+
+class SourceBones:
+    """Each triplet's source on the ReFit body's bones (fitted once), for the rig-space rows."""
+
+    def __init__(self, triplets):
+        self.rig, self.initializer, self.triplets, self.fits = refit_keypoint_rig(), load_initializer(), triplets, {}
+
+    def __getitem__(self, i):
+        if i not in self.fits:
+            self.fits[i] = fit_pose(self.rig, self.triplets[i].source, initializer=self.initializer)
+        return self.fits[i]
+
+
+def rig_space(triplets, ids, motions, sources: SourceBones) -> dict:
+    """Rig-space measures of ReFit edits (core/rigspace.py) over one task's triplets: the
+    edits fitted onto the ReFit body from the source's bones, as the add-on does."""
+    reports = []
+    for i in ids:
+        t, m, src = triplets[i], motions[i], sources[i]
+        deltas, root, _ = fit_edit(sources.rig, src.deltas, src.root, m.unfaded, m.moves, m.weight,
+                                   floor=ground_height(t.source))
+        kept = np.asarray(m.moves)[:, [kp.KEYPOINT_INDEX[n] for n in sources.rig.joint_names]] == 0
+        result = sources.rig.keypoints_from_deltas(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
+        reports.append(keypoint_rig_report(sources.rig, src.deltas, deltas, kept, np.asarray(m.weight) > 0,
+                                           src.keypoints, result, MODEL_FPS))
+    return {"kept_max_deg": max(r.kept_max_deg for r in reports),
+            "twist_max_deg": float(np.mean([r.twist_max_deg for r in reports])),
+            "flips": int(sum(r.flips for r in reports)),
+            "sliding_source": float(np.mean([r.sliding_source for r in reports])),
+            "sliding_result": float(np.mean([r.sliding_result for r in reports]))}
+
+
+def rig_table(rig_rows: dict, counts: dict) -> str:
+    lines = ["### In the bones (ReFit rows fitted onto the ReFit body from the source's bones)", "",
+             "| Task | Method | Kept bones, max ° | Twist of edited bones, ° (mean of per-triplet max) | Flips | "
+             "Foot sliding %: source -> result |", "|---|---|---:|---:|---:|---:|"]
+    for task in counts:
+        for method, per_task in rig_rows.items():
+            r = per_task[task]
+            lines.append(f"| {TASKS[task]} | {method} | {r['kept_max_deg']:.2f} | {r['twist_max_deg']:.1f} | "
+                         f"{r['flips']} | {100 * r['sliding_source']:.1f} -> {100 * r['sliding_result']:.1f} |")
+    return "\n".join(lines) + "\n"
 
 
 def _cell(result: dict, path: tuple, fmt: str, scale: float) -> str:
@@ -180,11 +232,15 @@ def main(argv=None) -> int:
     embedder = MotionEmbedder.load(args.retrieval)
     fixed = {k: embedder.embed([getattr(t, k) for t in triplets]) for k in ("source", "target")}
 
-    results, timing = {}, {}
+    results, timing, rig_rows = {}, {}, {}
+    sources = SourceBones(triplets)
     rows = methods(editor, args.sampler, None if args.inpaint_sampler == "none" else args.inpaint_sampler,
                    args.guidance, args.parts_free, args.no_coordinator)
     for name, fn in rows.items():
-        edited, timing[name] = run(fn, triplets, name)
+        motions, timing[name] = run(fn, triplets, name)
+        edited = [np.asarray(m.joints, np.float64) if hasattr(m, "unfaded") else m for m in motions]
+        if any(hasattr(m, "unfaded") for m in motions):
+            rig_rows[name] = {task: rig_space(triplets, ids, motions, sources) for task, ids in by_task.items()}
         emb = embedder.embed(edited)
         results[name] = {task: score([triplets[i] for i in ids], [edited[i] for i in ids],
                                      {"edited": emb[ids], "source": fixed["source"][ids],
@@ -198,13 +254,13 @@ def main(argv=None) -> int:
               "position removed from both each frame (where the body goes left out); Success: fine-grained change "
               ">= half the asked amount, asked way; Skate: foot-skating frames at 20 fps; Jitter: mean "
               "acceleration over the source's.\n\n")
-    text = header + tables(results, timing, counts, args.batch)
+    text = header + tables(results, timing, counts, args.batch) + "\n" + rig_table(rig_rows, counts)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "eval.md").write_text(text)
     (args.out / "eval.json").write_text(json.dumps(
         {"weights": str(args.weights), "train_steps": steps, "split": args.split, "n": args.n, "seed": args.seed,
          "guidance": args.guidance, "threads": args.threads, "counts": counts, "seconds": timing,
-         "results": results}, indent=1, default=float))
+         "results": results, "rig_space": rig_rows}, indent=1, default=float))
     print("\n" + text)
     return 0
 

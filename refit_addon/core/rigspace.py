@@ -129,5 +129,32 @@ def rig_space_report(source_local: np.ndarray, result_local: np.ndarray, axes: n
         sliding_result=foot_sliding(result_feet[edited], fps, ground))
 
 
+def keypoint_rig_report(rig, source_deltas: np.ndarray, result_deltas: np.ndarray, kept: np.ndarray,
+                        edited: np.ndarray, source_keypoints: np.ndarray, result_keypoints: np.ndarray,
+                        fps: float) -> RigSpaceReport:
+    """``rig_space_report`` on a KeypointRig's fit joints (world deltas (T, J, 3, 3)): local
+    rotations in the fit tree, each joint's axis toward its children (or its rigid keypoints)
+    at rest, feet at the ankle and ball keypoints."""
+    from . import keypoints as kp
+
+    parents = rig.parents.clip(min=0)
+
+    def local(deltas):
+        return np.where((rig.parents < 0)[:, None, None], deltas, np.swapaxes(deltas[:, parents], -1, -2) @ deltas)
+
+    rest = rig.rest_keypoints()
+    axes = np.tile([0.0, 0.0, 1.0], (rig.num_joints, 1))
+    for j, name in enumerate(rig.joint_names):
+        ends = [c for c in range(rig.num_joints) if rig.parents[c] == j]
+        tips = [rig.rest_positions[c] for c in ends] + [rest[k] for k in np.flatnonzero(rig.carrier == j)]
+        if tips:
+            v = np.mean(tips, axis=0) - rig.rest_positions[j]
+            if np.linalg.norm(v) > 1e-9:
+                axes[j] = v / np.linalg.norm(v)      # deltas act on rest-world vectors
+    feet = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
+    return rig_space_report(local(source_deltas), local(result_deltas), axes, kept, edited,
+                            source_keypoints[:, feet], result_keypoints[:, feet], fps)
+
+
 def _unit_columns(m: np.ndarray) -> np.ndarray:
     return m / np.linalg.norm(m, axis=-2, keepdims=True).clip(1e-12)
