@@ -160,7 +160,7 @@ def test_sampling_is_reproducible_with_a_generator():
             denoiser = GuidedDenoiser(model, source, progress, text, null, 3.0)
             for t in scheduler.timesteps:
                 out = denoiser(x, t)
-                x = scheduler.step(out, t, x, generator=g)
+                x = scheduler.step(out, t, x, noise=torch.randn(x.shape, generator=g))
         return x
 
     assert torch.equal(sample(0), sample(0))
@@ -261,7 +261,7 @@ def test_ddpm_with_the_true_prediction_recovers_x0(prediction_type, steps):
     x = torch.randn(x0.shape, generator=g, dtype=torch.float64)
     for t in scheduler.timesteps:
         out = x0 if prediction_type == "sample" else oracle_epsilon(scheduler, x0, x, t)
-        x = scheduler.step(out, t, x, generator=g)
+        x = scheduler.step(out, t, x, noise=torch.randn(x.shape, generator=g, dtype=x.dtype))
     torch.testing.assert_close(x, x0, atol=1e-6, rtol=0)
 
 
@@ -274,7 +274,7 @@ def test_ddpm_steps_keep_the_forward_marginals():
     x0 = torch.full((n, 1), 0.6, dtype=torch.float64)
     x = scheduler.add_noise(x0, torch.randn(x0.shape, generator=g, dtype=torch.float64), 99)
     for t in range(99, 3, -1):  # lands on x_3, where sigma^2 = beta_t would be 15% too wide
-        x = scheduler.step(x0, t, x, generator=g)
+        x = scheduler.step(x0, t, x, noise=torch.randn(x.shape, generator=g, dtype=x.dtype))
     alpha_bar = float(scheduler.alphas_cumprod[3])
     std = math.sqrt(1 - alpha_bar)
     assert abs(x.mean().item() - math.sqrt(alpha_bar) * 0.6) < 4 * std / math.sqrt(n)
@@ -286,12 +286,26 @@ def test_ddpm_adds_the_noise_it_is_given():
     scheduler.set_timesteps(100)
     g = torch.Generator().manual_seed(0)
     x0, x, noise = (torch.randn(2, 16, 84, generator=g, dtype=torch.float64) for _ in range(3))
-    drawn = scheduler.step(x0, 50, x, generator=torch.Generator().manual_seed(1))
     given = scheduler.step(x0, 50, x, noise=noise)
     mean = scheduler.step(x0, 50, x, noise=torch.zeros_like(noise))
     torch.testing.assert_close(given - mean, math.sqrt(scheduler.variance(50)) * noise)
-    torch.testing.assert_close(drawn - mean, math.sqrt(scheduler.variance(50))
-                               * torch.randn(x.shape, generator=torch.Generator().manual_seed(1), dtype=x.dtype))
+    with pytest.raises(ValueError, match="needs the noise"):
+        scheduler.step(x0, 50, x)
+    torch.testing.assert_close(scheduler.step(x0, 0, x), scheduler.step(x0, 0, x, noise=noise))   # the last step adds none
+
+
+@pytest.mark.parametrize("kind", ["ddpm", "ddim"])
+def test_both_schedulers_say_what_a_step_needs(kind):
+    """One interface: step(model_output, t, sample, noise); ``stochastic`` says whether to
+    draw noise, ``variance(t)`` what a step adds (DDIM at eta = 0: nothing, noise ignored)."""
+    scheduler = (DDPMScheduler if kind == "ddpm" else DDIMScheduler)()
+    scheduler.set_timesteps(10)
+    g = torch.Generator().manual_seed(0)
+    x0, x, noise = (torch.randn(2, 16, 84, generator=g, dtype=torch.float64) for _ in range(3))
+    adds = [scheduler.variance(int(t)) for t in scheduler.timesteps]
+    assert scheduler.stochastic == (kind == "ddpm") == all(v > 0 for v in adds[:-1])
+    moved = scheduler.step(x0, 49, x, noise=noise) - scheduler.step(x0, 49, x, noise=torch.zeros_like(noise))
+    torch.testing.assert_close(moved, math.sqrt(scheduler.variance(49)) * noise)
 
 
 def test_travel_part_is_the_frames_common_horizontal_shift():

@@ -134,7 +134,8 @@ def bench_sampling(config: DenoiserConfig, W: int, seconds: float):
             denoiser = GuidedDenoiser(model, source, progress, text, null, 3.0)
             for t in scheduler.timesteps:
                 out = denoiser(sample, t)
-                sample = scheduler.step(out, t, sample)
+                noise = torch.randn(sample.shape) if scheduler.stochastic else None
+                sample = scheduler.step(out, t, sample, noise=noise)
                 sample[:, :2] = source[:, :2]  # clean context frames, as the engine does
 
         return run

@@ -11,8 +11,13 @@ coordinator's push and the clean context frames (REFERENCE §2-3):
     denoiser = GuidedDenoiser(model, source, progress, text, null, 3.0)
     for t in scheduler.timesteps:
         out = denoiser(x, t)
-        x = scheduler.step(out, t, x, generator=g)
+        noise = torch.randn(x.shape, generator=g) if scheduler.stochastic else None
+        x = scheduler.step(out, t, x, noise=noise)
         x[:, :2] = context                       # context frames stay clean
+
+Both schedulers take the same ``step(model_output, t, sample, noise=None)`` and say what
+they need: ``stochastic`` (whether a step adds noise, so the caller draws it) and
+``variance(t)`` (what a step adds; classifier guidance scales its push by it).
 
 Equations: Ho et al. 2020 "Denoising Diffusion Probabilistic Models" (DDPM), Song et al.
 2021 "Denoising Diffusion Implicit Models" (DDIM), Nichol & Dhariwal 2021 "Improved DDPM"
@@ -163,6 +168,8 @@ class DDPMScheduler(_Scheduler):
     several training steps, as in diffusers: beta_t is replaced by 1 - alpha_bar_t / alpha_bar_prev.
     """
 
+    stochastic = True
+
     def variance(self, t: int) -> float:
         """beta~_t = (1 - alpha_bar_prev) / (1 - alpha_bar_t) * beta_t (eq. 7): the variance
         step() adds; classifier guidance scales its push on the mean by it."""
@@ -173,18 +180,11 @@ class DDPMScheduler(_Scheduler):
         beta_t = 1 - alpha_bar_t / alpha_bar_prev
         return (1 - alpha_bar_prev) / (1 - alpha_bar_t) * beta_t
 
-    def step(
-        self,
-        model_output: Tensor,
-        t: Tensor | int,
-        sample: Tensor,
-        generator: torch.Generator | None = None,
-        noise: Tensor | None = None,
-    ) -> Tensor:
+    def step(self, model_output: Tensor, t: Tensor | int, sample: Tensor, noise: Tensor | None = None) -> Tensor:
         """One reverse step x_t -> x_{t-1} ~ p(x_{t-1} | x_t) = q(x_{t-1} | x_t, x0_hat).
 
-        ``noise``: the standard normal draw to add (as diffusers' ``variance_noise``); by
-        default drawn from ``generator``."""
+        ``noise``: the standard normal draw to add (diffusers' ``variance_noise``), required
+        on every step but the last."""
         t = int(t)
         prev = self._prev_timestep(t)
 
@@ -206,9 +206,7 @@ class DDPMScheduler(_Scheduler):
         if prev < 0:
             return mean
         if noise is None:
-            noise = torch.randn(
-                sample.shape, generator=generator, device=sample.device, dtype=sample.dtype
-            )
+            raise ValueError("DDPMScheduler.step needs the noise to add (a standard normal draw like sample)")
         return mean + math.sqrt(self.variance(t)) * noise
 
 
@@ -216,14 +214,16 @@ class DDIMScheduler(_Scheduler):
     """Deterministic DDIM (eta = 0) over the same training schedule: 10-20 steps instead of 100,
     no retraining, and the same seed always gives the same motion."""
 
-    def step(
-        self,
-        model_output: Tensor,
-        t: Tensor | int,
-        sample: Tensor,
-        generator: torch.Generator | None = None,  # unused (eta = 0); kept for one interface
-    ) -> Tensor:
-        """One step x_t -> x_prev along the deterministic DDIM path."""
+    stochastic = False
+
+    def variance(self, t: int) -> float:
+        """sigma_t^2 = 0 at eta = 0 (eq. 16): a step adds nothing."""
+        self._prev_timestep(int(t))
+        return 0.0
+
+    def step(self, model_output: Tensor, t: Tensor | int, sample: Tensor, noise: Tensor | None = None) -> Tensor:
+        """One step x_t -> x_prev along the deterministic DDIM path; ``noise`` is unused at eta = 0
+        (as diffusers' ``variance_noise``)."""
         t = int(t)
         prev = self._prev_timestep(t)
 

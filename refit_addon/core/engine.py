@@ -352,11 +352,10 @@ class Editor:
         x[:, :c] = ctx_res
         text = text_emb[None]
         denoiser = GuidedDenoiser(self.denoiser, src_n, progress, text, torch.zeros_like(text), guidance)
-        ddpm = isinstance(sched, DDPMScheduler)
         for t in sched.timesteps:
             out = denoiser(x, t)
-            x = sched.step(out, t, x, noise=pose_noise(x.shape, generator)) if ddpm else sched.step(out, t, x)
-            if self.coordinator is not None and 0 < int(t) < COORDINATOR_STEPS and ddpm:
+            x = sched.step(out, t, x, noise=pose_noise(x.shape, generator) if sched.stochastic else None)
+            if self.coordinator is not None and 0 < int(t) < COORDINATOR_STEPS and sched.variance(int(t)) > 0:
                 gradient = self._composed_gradient(x * scale + src_n, int(t)) * scale   # chain rule to x
                 x = x - COORDINATOR_SCALE * sched.variance(int(t)) * gradient
             x[:, :c] = ctx_res

@@ -21,7 +21,6 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..core.diffusion import DDPMScheduler
 from ..core.engine import Editor
 from ..core.model import GuidedDenoiser, pose_noise
 
@@ -43,7 +42,6 @@ class InpaintingEditor(Editor):
         known = (self._normalized(ctx_tf.apply(src)) - src_n) / self.residual_scale   # the source, where this window goes
 
         steps = sched.timesteps.tolist()
-        ddpm = isinstance(sched, DDPMScheduler)
         x = pose_noise(src_n.shape, generator)
         x[..., held] = sched.add_noise(known, x, steps[0])[..., held]
         x[:, :c] = ctx_res
@@ -51,7 +49,7 @@ class InpaintingEditor(Editor):
         denoiser = GuidedDenoiser(self.denoiser, src_n, progress, text, torch.zeros_like(text), guidance)
         for t, prev in zip(steps, steps[1:] + [-1]):
             out = denoiser(x, t)
-            x = sched.step(out, t, x, noise=pose_noise(x.shape, generator)) if ddpm else sched.step(out, t, x)
+            x = sched.step(out, t, x, noise=pose_noise(x.shape, generator) if sched.stochastic else None)
             if t >= self.release_steps:        # x is now at noise level prev (-1: clean)
                 noise = torch.randn(x.shape, generator=generator)
                 x[..., held] = sched.add_noise(known, noise, prev)[..., held]
