@@ -196,6 +196,7 @@ class StandInEngine:
         from importlib import import_module
 
         self.kp = import_module(refit.package.__name__ + ".core.keypoints")
+        self.options = import_module(refit.package.__name__ + ".core.options")
         real = import_module(refit.package.__name__ + ".core.engine")
         self.BLEND_SECONDS, self.path_gaps = real.BLEND_SECONDS, real.path_gaps   # geometry, not the model
         self.angle = angle
@@ -204,13 +205,14 @@ class StandInEngine:
     def default_editor(self, path=None):
         return self
 
-    def edit_motion(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
-                    keep_other_parts=True, progress=None):
+    def edit_motion(self, joints, fps, edits, options=None, *, progress=None, **overrides):
         """What the real engine's ``edit_motion`` returns: the right arm moved, nothing faded."""
+        from dataclasses import replace
+
         if progress is not None:
             progress(0.5)
-        out = self.edit_keypoints(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
-                                  foot_lock=foot_lock, keep_other_parts=keep_other_parts)
+        options = replace(options or self.options.ENGINE_DEFAULTS, **overrides)
+        out = self.edit_keypoints(joints, fps, edits, **options.to_dict())
         weight = np.zeros(len(joints))
         for first, last, _text in edits:
             weight[first:last + 1] = 1.0

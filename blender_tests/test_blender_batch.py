@@ -89,8 +89,23 @@ def test_engine_switches_reach_the_job(monkeypatch):
     (default,) = batch.jobs_from(parser.parse_args(["scene.blend", "--edit", "0:10:raise the right arm"]))
     (off,) = batch.jobs_from(parser.parse_args(["scene.blend", "--edit", "0:10:raise the right arm",
                                                 "--no-keep-other-parts", "--no-foot-lock"]))
-    assert (default.keep_other_parts, default.foot_lock) == (True, True)
-    assert (off.keep_other_parts, off.foot_lock) == (False, False)
+    assert (default.options.keep_other_parts, default.options.foot_lock) == (True, True)
+    assert (off.options.keep_other_parts, off.options.foot_lock) == (False, False)
+    assert default.options.sampler == "ddim"                       # the add-on's default
+
+
+def test_a_jobs_file_with_bad_option_values_is_refused_in_words(tmp_path):
+    """Options are checked once, when the jobs file is read: the job and the value named,
+    exit code 2, nothing run."""
+    jobs = tmp_path / "jobs.json"
+    for item, words in (({"foot_lock": "no"}, "foot_lock must be true or false"),
+                        ({"seed": 2 ** 70}, "seed must be a whole number"),
+                        ({"guidance": "3"}, "guidance must be a number"),
+                        ({"sampler": "euler"}, "sampler must be 'ddim'")):
+        jobs.write_text(json.dumps([{"blend": "a.blend"}, {"blend": "a.blend", **item}]))
+        done = _batch("--jobs", jobs)
+        assert done.returncode == 2, done.stderr
+        assert done.stderr.startswith(f"refit_batch: error: job 2 in {jobs}: {words}"), done.stderr
 
 
 def test_preview_writes_a_contact_sheet_of_the_character(refit, bandai_bvh, tmp_path):

@@ -291,3 +291,28 @@ def test_a_foot_travelling_along_the_ground_is_a_shuffle_and_is_not_held():
     long = joints.copy()                                   # 3 cm a frame over 20 frames: 60 cm, not a plant
     long[:, [ball, ankle], 0] += (0.02 * np.arange(len(joints)))[:, None]
     np.testing.assert_allclose(lock_feet(long, ground, 30.0, np.ones(len(long)))[:, ball], long[:, ball], atol=1e-12)
+
+
+def test_edit_options_are_checked_once_and_name_what_is_wrong():
+    from refit_addon.core.options import ENGINE_DEFAULTS, EditOptions
+
+    assert EditOptions().sampler == "ddim" and ENGINE_DEFAULTS.sampler == "ddpm"
+    assert EditOptions(seed=np.int64(3), guidance=np.float32(2.5)).to_dict() == {
+        "seed": 3, "sampler": "ddim", "guidance": 2.5, "foot_lock": True, "keep_other_parts": True}
+    for bad, words in (({"seed": 2 ** 70}, "seed must be a whole number"), ({"seed": -1}, "seed"),
+                       ({"seed": True}, "seed"), ({"guidance": "3"}, "guidance must be a number"),
+                       ({"guidance": float("nan")}, "guidance"), ({"sampler": "euler"}, "sampler must be"),
+                       ({"foot_lock": "no"}, "foot_lock must be true or false")):
+        with pytest.raises(ValueError, match=words):
+            EditOptions(**bad)
+
+
+def test_the_engine_takes_options_or_their_fields_alike(editor, walk):
+    from refit_addon.core.options import EditOptions
+
+    edits = [(10, 40, "raise the right hand")]
+    by_object = editor.edit(walk, 30.0, edits, EditOptions(seed=5, foot_lock=False))
+    by_name = editor.edit(walk, 30.0, edits, sampler="ddim", seed=5, foot_lock=False)
+    np.testing.assert_array_equal(by_object, by_name)
+    with pytest.raises(ValueError, match="guidance must be"):
+        editor.edit(walk, 30.0, edits, guidance=-1.0)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Iterable, Mapping, Sequence
 
 import bpy
@@ -32,15 +32,15 @@ import numpy as np
 from .blender import compat
 from .blender.deps import MissingDependencyError, require
 from .blender.read import ArmatureMotion, sample_motion
+from .core.options import EditOptions
 
-__all__ = ["Edit", "EditJob", "EditResult", "Cancelled", "MissingDependencyError",
+__all__ = ["Edit", "EditJob", "EditOptions", "EditResult", "Cancelled", "MissingDependencyError",
            "edit_action", "prepare_edit", "detect_rig", "action_frame_range"]
 
-#: The sampler an edit uses unless told otherwise (the panel's first choice too). The engine's
-#: own default is the paper's 100-step DDPM; on the bundled model the 10-step DDIM is 10x faster
-#: and closer to the held-out targets (test split, per triplet: style -3.8 cm, body part -12.1
-#: cm, fine-grained -0.2 cm; less foot sliding and jitter; refit_addon/weights/README.md).
-DEFAULT_SAMPLER = "ddim"
+#: The sampler an edit uses unless told otherwise (the panel's first choice too): on the bundled
+#: model the 10-step DDIM is 10x faster than the paper's DDPM and closer to held-out targets
+#: (refit_addon/weights/README.md). The engine API's own default stays the paper's DDPM.
+DEFAULT_SAMPLER = EditOptions.sampler
 
 #: Frames fitted on each side of an edit range, so the fit's smoothing sees context.
 FIT_MARGIN = 8
@@ -189,7 +189,7 @@ class EditJob:
     """An edit read from Blender: arrays in, arrays out. ``solve`` never touches bpy."""
 
     def __init__(self, *, obj, action, motion: ArmatureMotion, rig, keypoints: np.ndarray,
-                 edits: tuple[Edit, ...], fps: float, unit_scale: float, engine_options: dict, weights,
+                 edits: tuple[Edit, ...], fps: float, unit_scale: float, options: EditOptions, weights,
                  slot_id: str | None, timings: dict):
         self.object_name = obj.name
         self.action_name = action.name
@@ -199,7 +199,7 @@ class EditJob:
         self.edits = edits
         self.fps = fps
         self.unit_scale = unit_scale          # metres per scene unit
-        self.engine_options = engine_options
+        self.options = options
         self.weights = weights                # editing model file; None = the shipped one
         self.slot_id = slot_id
         self.timings = timings
@@ -248,15 +248,15 @@ class EditJob:
             f0 = int(self.frames[0])
             spans = [(e.first - f0, e.last - f0, e.text) for e in self.edits]
             edited = editor.edit_motion((self.keypoints * self.unit_scale).astype(np.float32), self.fps, spans,
-                                        progress=lambda done: self._step(0.1 + 0.5 * done, "Editing the motion"),
-                                        **self.engine_options)
+                                        self.options,
+                                        progress=lambda done: self._step(0.1 + 0.5 * done, "Editing the motion"))
             if np.shape(edited.unfaded) != self.keypoints.shape or np.shape(edited.moves) != self.keypoints.shape[:2]:
                 raise RuntimeError(f"the engine returned keypoints of shape {np.shape(edited.unfaded)}, "
                                    f"expected {self.keypoints.shape}")
             self.warnings = _path_warnings(self.keypoints * self.unit_scale, edited.joints, self.fps, spans, f0)
             unfaded = np.asarray(edited.unfaded, np.float64) / self.unit_scale
             moves, weight = np.asarray(edited.moves), np.asarray(edited.weight)
-            if self.engine_options.get("keep_other_parts", True):
+            if self.options.keep_other_parts:
                 self.notes = _part_notes(editor, self.edits)
             self.timings["engine_s"] = time.perf_counter() - start
         else:   # a re-fit fits every bone to the source's own keypoints
@@ -306,7 +306,7 @@ class EditJob:
         action["refit"] = json.dumps({
             "source": source.name,
             "edits": [[e.first, e.last, e.text] for e in self.edits],
-            "options": self.engine_options,
+            "options": self.options.to_dict(),
             "fit_error_cm": round(mean_cm, 3),
             "created": time.strftime("%Y-%m-%d %H:%M:%S"),
         })
@@ -316,11 +316,11 @@ class EditJob:
                           self.notes)
 
 
-def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
-                 sampler: str | None = None, guidance: float | None = None, foot_lock: bool = True,
-                 keep_other_parts: bool = True, frame_range: tuple[int, int] | None = None, action=None,
-                 scene=None, weights=None) -> EditJob:
+def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, *,
+                 bone_map: Mapping[str, str] | None = None, frame_range: tuple[int, int] | None = None,
+                 action=None, scene=None, weights=None, **overrides) -> EditJob:
     """Validate an edit request and read the armature (main thread). See ``edit_action``."""
+    options = _options(options, overrides)
     action = _source_action(obj, action)
     span = action_frame_range(action)
     if frame_range is not None:
@@ -329,8 +329,6 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
             raise ValueError(f"frame range {lo}-{hi} is outside the action's frames {span[0]}-{span[1]}")
         span = (lo, hi)
     edits = _normalize_edits(edits, span)
-    if sampler not in (None, "ddpm", "ddim"):
-        raise ValueError(f"sampler must be 'ddim' (fast, the default) or 'ddpm' (all 100 steps), not {sampler!r}")
     require(edit=bool(edits))
     if edits:
         _engine()
@@ -354,34 +352,37 @@ def prepare_edit(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[
             raise ValueError(f"the character is {1.7 * size:.2f} m tall in scene units; ReFit's engine "
                              "works in metres: scale the rig (a BVH in centimetres imports at scale 0.01) "
                              "or set Scene > Units > Unit Scale")
-    options = {"seed": int(seed), "sampler": sampler or DEFAULT_SAMPLER}
-    if guidance is not None:
-        options["guidance"] = float(guidance)
-    options["foot_lock"] = bool(foot_lock)
-    options["keep_other_parts"] = bool(keep_other_parts)
     fps = scene.render.fps / scene.render.fps_base
     anim = obj.animation_data
     slot_id = compat.slot_identifier(obj) if anim is not None and anim.action == action else None
     if compat.SLOTTED and slot_id is None:
         slot_id = next((s.identifier for s in action.slots if s.target_id_type == 'OBJECT'), None)
     return EditJob(obj=obj, action=action, motion=motion, rig=rig, keypoints=keypoints, edits=edits, fps=fps,
-                   unit_scale=unit_scale, engine_options=options, weights=weights, slot_id=slot_id,
+                   unit_scale=unit_scale, options=options, weights=weights, slot_id=slot_id,
                    timings={"read_s": read_s})
 
 
-def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[str, str] | None = None,
-                sampler: str | None = None, guidance: float | None = None, foot_lock: bool = True,
-                keep_other_parts: bool = True, frame_range: tuple[int, int] | None = None, action=None,
-                weights=None) -> EditResult:
+def _options(options: EditOptions | None, overrides: dict) -> EditOptions:
+    """The request's EditOptions: ``options`` (default EditOptions()) with the fields given by
+    name; a field given as None keeps its default (the panel's and batch script's "not set")."""
+    unknown = set(overrides) - set(EditOptions.__dataclass_fields__)
+    if unknown:
+        raise TypeError(f"unknown edit options: {', '.join(sorted(unknown))}")
+    return replace(options or EditOptions(), **{k: v for k, v in overrides.items() if v is not None})
+
+
+def edit_action(obj, edits: Sequence = (), options: EditOptions | None = None, *,
+                bone_map: Mapping[str, str] | None = None, frame_range: tuple[int, int] | None = None,
+                action=None, weights=None, **overrides) -> EditResult:
     """Edit ``obj``'s action (or ``action``) and assign the result, a new action ``<source>.refit``.
 
     edits: (first_frame, last_frame, text) in scene frames, inclusive, not overlapping; an
         empty list re-fits the source unchanged.
-    seed, sampler, guidance: passed to the editing engine; sampler None is DEFAULT_SAMPLER
-        ("ddim", 10 steps; "ddpm": the paper's 100), guidance None the engine's 3.
-    foot_lock: hold planted feet still where the edit would slide them (core/feet.py).
-    keep_other_parts: the body parts an instruction does not name keep the source's pose
-        ("raise the right hand" leaves the legs and the left arm exactly as they were; core/parts.py).
+    options: an EditOptions, or its fields by name: ``seed``, ``sampler`` (DEFAULT_SAMPLER,
+        "ddim", 10 steps; "ddpm": the paper's 100), ``guidance`` (3), ``foot_lock`` (hold
+        planted feet, core/feet.py), ``keep_other_parts`` (the body parts an instruction does
+        not name keep the source's bones: "raise the right hand" leaves the legs and the left
+        arm exactly as they were).
     bone_map: keypoint name -> bone name, replacing the auto-detected rig map.
     frame_range: (first, last) scene frames to work on (default: the action's range).
     weights: an editing model file (scripts/train.py's output) instead of the shipped one.
@@ -389,8 +390,7 @@ def edit_action(obj, edits: Sequence = (), *, seed: int = 0, bone_map: Mapping[s
     Raises ValueError (bad request; the message says what to fix) or MissingDependencyError;
     either way the scene is left as it was.
     """
-    job = prepare_edit(obj, edits, seed=seed, bone_map=bone_map, sampler=sampler, guidance=guidance,
-                       foot_lock=foot_lock, keep_other_parts=keep_other_parts, frame_range=frame_range,
-                       action=action, weights=weights)
+    job = prepare_edit(obj, edits, options, bone_map=bone_map, frame_range=frame_range, action=action,
+                       weights=weights, **overrides)
     job.solve()
     return job.finish()

@@ -44,7 +44,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.engine import EDITOR_PATH, SAMPLERS  # noqa: E402
+from refit_addon.core.engine import EDITOR_PATH  # noqa: E402
+from refit_addon.core.options import SAMPLERS  # noqa: E402
 
 FRAMES, FPS = 300, 30.0
 INSTRUCTIONS = ("walk like an old man", "raise the right hand higher")   # guided at 1 and at 3

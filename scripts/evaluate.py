@@ -37,7 +37,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from refit_addon.core import keypoints as kp  # noqa: E402
-from refit_addon.core.engine import EDITOR_PATH, MODEL_FPS, SAMPLERS, Editor  # noqa: E402
+from refit_addon.core.engine import EDITOR_PATH, MODEL_FPS, Editor  # noqa: E402
+from refit_addon.core.options import SAMPLERS  # noqa: E402
 from refit_addon.core.feet import ground_height  # noqa: E402
 from refit_addon.core.posefit import fit_edit, fit_pose, load_initializer  # noqa: E402
 from refit_addon.core.rigmaps import refit_keypoint_rig  # noqa: E402

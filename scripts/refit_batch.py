@@ -47,11 +47,7 @@ class Job:
     bvh_out: str | None = None
     bvh_scale: float = 0.01
     frame_range: tuple[int, int] | None = None
-    seed: int = 0
-    sampler: str | None = None
-    guidance: float | None = None
-    foot_lock: bool = True
-    keep_other_parts: bool = True
+    options: "EditOptions" = None       # seed, sampler, guidance, foot_lock, keep_other_parts
     preview: str | None = None
 
 
@@ -112,10 +108,14 @@ def jobs_from(args) -> list[Job]:
         base = Path(args.jobs).resolve().parent
         jobs = []
         for i, item in enumerate(items):
-            unknown = set(item) - set(Job.__dataclass_fields__)
+            unknown = set(item) - (set(Job.__dataclass_fields__) - {"options"}) - set(OPTION_KEYS)
             if unknown:
                 raise JobError(f"job {i + 1} in {args.jobs}: unknown keys {', '.join(sorted(unknown))}")
-            job = Job(**item)
+            try:
+                options = edit_options(**{k: item.pop(k) for k in OPTION_KEYS if k in item})
+            except ValueError as err:
+                raise JobError(f"job {i + 1} in {args.jobs}: {err}") from err
+            job = Job(**item, options=options)
             job.edits = [tuple(e) for e in job.edits]
             for key in ("blend", "save", "bvh", "bvh_out", "preview"):
                 value = getattr(job, key)
@@ -123,10 +123,24 @@ def jobs_from(args) -> list[Job]:
                     setattr(job, key, str(base / value))
             jobs.append(job)
         return jobs
+    try:
+        options = edit_options(**{k: getattr(args, k) for k in OPTION_KEYS})
+    except ValueError as err:
+        raise JobError(str(err)) from err
     return [Job(blend=args.blend, object=args.object, edits=args.edits, save=args.save, bvh=args.bvh,
-                bvh_out=args.bvh_out, bvh_scale=args.bvh_scale, frame_range=args.frame_range, seed=args.seed,
-                sampler=args.sampler, guidance=args.guidance, foot_lock=args.foot_lock,
-                keep_other_parts=args.keep_other_parts, preview=args.preview)]
+                bvh_out=args.bvh_out, bvh_scale=args.bvh_scale, frame_range=args.frame_range, options=options,
+                preview=args.preview)]
+
+
+#: The keys of a job (and the options of the command line) that make its EditOptions.
+OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts")
+
+
+def edit_options(**given) -> "EditOptions":
+    """EditOptions from a job's keys; a key left out (or None) keeps the add-on's default."""
+    from refit_addon.core.options import EditOptions
+
+    return EditOptions(**{k: v for k, v in given.items() if v is not None})
 
 
 def _pick_armature(bpy, name: str | None):
@@ -165,9 +179,7 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
     else:
         obj = _pick_armature(bpy, job.object)
     try:
-        result = api.edit_action(obj, job.edits, seed=job.seed, sampler=job.sampler, guidance=job.guidance,
-                                 foot_lock=job.foot_lock, keep_other_parts=job.keep_other_parts,
-                                 frame_range=job.frame_range)
+        result = api.edit_action(obj, job.edits, job.options, frame_range=job.frame_range)
     except (ValueError, MissingDependencyError) as err:
         raise JobError(str(err)) from err
     outputs = []

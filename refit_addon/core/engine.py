@@ -42,7 +42,7 @@ Besides the keypoints it says how much of the edit each keypoint took on each fr
 from __future__ import annotations
 
 import threading
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -54,6 +54,7 @@ from .canonical import NormalizationStats, blender_to_model, canonicalize_segmen
 from .feet import FEET, ground_height, lock_feet, standing_lift
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
+from .options import ENGINE_DEFAULTS, EditOptions
 from .model import (BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
 from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor, read_instructions
@@ -62,7 +63,6 @@ from .text import TextEncoder
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
 MODEL_FPS = 10.0
-SAMPLERS = {"ddpm": 100, "ddim": 10}     # sampler -> steps (ddpm: every training step)
 COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appendix B.6, Fig. A1)
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
@@ -152,17 +152,46 @@ def validate_joints(joints, fps) -> np.ndarray:
     return joints.astype(np.float64)
 
 
-@dataclass
-class _Run:
-    """One auto-regressive run over touching edits, in 10 fps frames."""
+@dataclass(frozen=True)
+class PlannedWindow:
+    """One window of an auto-regressive run, in 10 fps frames."""
 
-    first: int
-    last: int
-    texts: list[tuple[int, int, str]]   # (first, last, text) per edit, 10 fps frames
+    start: int                  # its first frame (the context's first)
+    last: int                   # the last frame it writes (its first new one is start + context)
+    text: str
+    progress: float             # the progress indicator p in [0, 0.9) (appendix B.4)
+    blend: tuple[int, int]      # frames [lo, hi) where it fades in over the previous instruction
 
 
-def _runs(edits: list[Edit], fps: float, n10: int) -> list[_Run]:
-    runs: list[_Run] = []
+def plan_windows(edits: list[Edit], fps: float, n10: int, window: int, context: int) -> list[PlannedWindow]:
+    """The windows an edit samples, in order: each range at 10 fps, touching ranges as one run
+    whose instruction changes at the exact frame (the next one starting SWITCH_OVERLAP frames
+    early and fading in), each window writing up to ``window - context`` new frames and never
+    past its range's end."""
+    plan: list[PlannedWindow] = []
+    for run in _runs(edits, fps, n10):
+        a = max(run[0][0] - context, 0)
+        blend = (0, 0)
+        for first, last, text in run:
+            while True:
+                first_new = a + context
+                keep_to = min(a + window - 1, last)
+                p = min(max(first_new - first, 0) / max(last - first + 1, 1), 0.9 - 1e-6)
+                plan.append(PlannedWindow(a, keep_to, text, p, blend))
+                if keep_to == last:
+                    break
+                a = keep_to + 1 - context
+            # The next instruction starts a little early and fades in over the overlap, so a
+            # time-variant edit changes course without a pop at the switch.
+            start = max(last + 1 - SWITCH_OVERLAP, first + 1)
+            blend = (start, last + 1)
+            a = start - context
+    return plan
+
+
+def _runs(edits: list[Edit], fps: float, n10: int) -> list[list[Edit]]:
+    """Touching edits as one run: (first, last, text) per instruction in 10 fps frames."""
+    runs: list[list[Edit]] = []
     prev_last = None
     for first, last, text in edits:
         f10 = int(np.floor(first * MODEL_FPS / fps))
@@ -170,12 +199,11 @@ def _runs(edits: list[Edit], fps: float, n10: int) -> list[_Run]:
         touching = prev_last is not None and first == prev_last + 1
         prev_last = last
         if touching:
-            f10 = runs[-1].last + 1  # the next instruction takes over right after the previous one
+            f10 = runs[-1][-1][1] + 1  # the next instruction takes over right after the previous one
             if f10 <= l10:
-                runs[-1].last = l10
-                runs[-1].texts.append((f10, l10, text))
+                runs[-1].append((f10, l10, text))
         else:
-            runs.append(_Run(f10, l10, [(f10, l10, text)]))
+            runs.append([(f10, l10, text)])
     return runs
 
 
@@ -239,77 +267,73 @@ class Editor:
         with self._lock, torch.no_grad():
             return describe_moves(read_instructions(self.parts, self.text, [text])[0][0])
 
-    def edit(self, joints, fps: float, edits: Sequence, **options) -> np.ndarray:
+    def edit(self, joints, fps: float, edits: Sequence, options: EditOptions | None = None, **overrides) -> np.ndarray:
         """See `edit_keypoints`; the keypoints of ``edit_motion``."""
-        return self.edit_motion(joints, fps, edits, **options).joints
+        return self.edit_motion(joints, fps, edits, options, **overrides).joints
 
-    def edit_motion(self, joints, fps: float, edits: Sequence, *, seed: int = 0, sampler: str = "ddpm",
-                    guidance: float = 3.0, foot_lock: bool = True, keep_other_parts: bool = True,
-                    progress: Progress | None = None) -> EditedMotion:
-        """The edited keypoints and what each keypoint took of the edit. ``progress(fraction)``
-        may raise EditCancelled to stop."""
+    def edit_motion(self, joints, fps: float, edits: Sequence, options: EditOptions | None = None, *,
+                    progress: Progress | None = None, **overrides) -> EditedMotion:
+        """The edited keypoints and what each keypoint took of the edit. ``options`` (default
+        ``ENGINE_DEFAULTS``), with any field given by name instead (``sampler="ddim"``).
+        ``progress(fraction)`` may raise EditCancelled to stop."""
+        options = replace(options or ENGINE_DEFAULTS, **overrides)
         joints = validate_joints(joints, fps)
         edits = validate_edits(len(joints), edits)
-        if sampler not in SAMPLERS:
-            raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
-        if not np.isfinite(guidance) or guidance < 0:
-            raise ValueError(f"guidance must be a number >= 0, got {guidance}")
         if not edits:
             still = joints.astype(np.float32)
             return EditedMotion(still, np.zeros(joints.shape[:2]), np.zeros(len(joints)), still)
         lift = np.array([0.0, 0.0, standing_lift(joints)])
         with self._lock, torch.no_grad(), single_threaded_torch():
-            unfaded, moves, weight = self._edit(joints + lift, float(fps), edits, int(seed), sampler,
-                                                float(guidance), bool(foot_lock), bool(keep_other_parts), progress)
+            unfaded, moves, weight = self._edit(joints + lift, float(fps), edits, options, progress)
         unfaded = unfaded - lift
         faded = joints + weight[:, None, None] * (unfaded - joints)
         return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32))
 
-    def _edit(self, joints, fps, edits, seed, sampler, guidance, foot_lock, keep_other_parts, progress):
+    # -- the passes of an edit ------------------------------------------------------------------
+
+    def _edit(self, joints, fps, edits, options: EditOptions, progress):
+        """Plan the windows, read the instructions, sample the windows, finish."""
         source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
-        out10 = source10.copy()
-        runs = _runs(edits, fps, len(source10))
-        texts = sorted({t for run in runs for *_, t in run.texts})
-        embeddings = dict(zip(texts, torch.from_numpy(self.text.encode(texts)).float()))
+        plan = plan_windows(edits, fps, len(source10), self.window, self.context)
+        reading = self._read(sorted({w.text for w in plan}), options)
+        out10, moves10 = self._sample(plan, source10, reading, options, progress)
+        return self._finish(joints, fps, edits, source10, out10, moves10, options)
+
+    def _read(self, texts: list[str], options: EditOptions) -> dict[str, tuple[torch.Tensor, np.ndarray, float]]:
+        """text -> (its embedding, what it moves (28,), its guidance scale)."""
+        embeddings = torch.from_numpy(self.text.encode(texts)).float()
         moves, restyles = read_instructions(self.parts, self.text, texts)
-        moves = dict(zip(texts, moves if keep_other_parts else np.ones_like(moves)))
-        guidance_of = {t: guidance * ((1.0 - r) + r * RESTYLE_SHARE) for t, r in zip(texts, restyles)}
-        moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))   # per frame, what the instruction moves
-        generator = torch.Generator().manual_seed(seed)
-        sched = (DDPMScheduler if sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))
-        sched.set_timesteps(SAMPLERS[sampler])
-        new = self.window - self.context
-        total = sum(int(np.ceil((r.last - r.first + 1) / new)) + len(r.texts) - 1 for r in runs)
-        done = 0
-        for run in runs:
-            a = max(run.first - self.context, 0)
-            blend = (0, 0)                          # frames [lo, hi) crossfade into the next instruction
-            for i, (e_first, e_last, text) in enumerate(run.texts):
-                while True:
-                    first_new = a + self.context
-                    keep_to = min(a + self.window - 1, e_last)          # stop at the edit's end
-                    p = min(max(first_new - e_first, 0) / max(e_last - e_first + 1, 1), 0.9 - 1e-6)
-                    window = self._sample_window(out10, source10, a, embeddings[text], p, sched,
-                                                 guidance_of[text], generator)
-                    frames = np.arange(first_new, keep_to + 1)
-                    weight = np.clip((frames - blend[0] + 1) / (blend[1] - blend[0] + 1), 0, 1)[:, None, None]
-                    weight[frames >= blend[1]] = 1.0
-                    out10[frames] = (1 - weight) * out10[frames] + weight * window[frames - a]
-                    moves10[frames] = (1 - weight[:, :, 0]) * moves10[frames] + weight[:, :, 0] * moves[text]
-                    done += 1
-                    if progress is not None:
-                        progress(min(done / total, 0.99))
-                    if keep_to == e_last:
-                        break
-                    a = keep_to + 1 - self.context
-                # The next instruction starts a little early and fades in over the overlap, so a
-                # time-variant edit changes course without a pop at the switch.
-                start = max(e_last + 1 - SWITCH_OVERLAP, e_first + 1)
-                blend = (start, e_last + 1)
-                a = start - self.context
+        if not options.keep_other_parts:
+            moves = np.ones_like(moves)
+        return {t: (e, m, options.guidance * ((1.0 - r) + r * RESTYLE_SHARE))
+                for t, e, m, r in zip(texts, embeddings, moves, restyles)}
+
+    def _sample(self, plan: list[PlannedWindow], source10, reading, options: EditOptions, progress):
+        """Sample the planned windows in order, each on the frames written before it: the
+        edited motion (T10, 28, 3) model space and what each frame's instruction moves (T10, 28)."""
+        out10 = source10.copy()
+        moves10 = np.zeros((len(source10), kp.NUM_KEYPOINTS))
+        generator = torch.Generator().manual_seed(options.seed)
+        sched = (DDPMScheduler if options.sampler == "ddpm" else DDIMScheduler)(**asdict(self.scheduler_config))
+        sched.set_timesteps(options.steps)
+        for done, w in enumerate(plan, start=1):
+            embedding, moves, guidance = reading[w.text]
+            window = self._sample_window(out10, source10, w.start, embedding, w.progress, sched, guidance, generator)
+            frames = np.arange(w.start + self.context, w.last + 1)
+            weight = np.clip((frames - w.blend[0] + 1) / (w.blend[1] - w.blend[0] + 1), 0, 1)[:, None, None]
+            weight[frames >= w.blend[1]] = 1.0
+            out10[frames] = (1 - weight) * out10[frames] + weight * window[frames - w.start]
+            moves10[frames] = (1 - weight[:, :, 0]) * moves10[frames] + weight[:, :, 0] * moves
+            if progress is not None:
+                progress(min(done / len(plan), 0.99))
         if progress is not None:
             progress(1.0)
-        if keep_other_parts:
+        return out10, moves10
+
+    def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions):
+        """Hold the parts not named, smooth the change, bring it to the input's frames, lock
+        planted feet: -> the unfaded edit, what each keypoint took of it, the fade."""
+        if options.keep_other_parts:
             out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))
         weight = edit_weight(len(joints), fps, edits)
@@ -317,7 +341,7 @@ class Editor:
         out[weight == 0] = joints[weight == 0]
         moves = self._upsampled(_moved_keypoints(moves10, len(CHANGE_SMOOTHING) // 2), len(joints), fps)
         moves = moves * (weight > 0)[:, None]
-        if foot_lock:   # a held foot is the source's own: only feet that moved are locked
+        if options.foot_lock:   # a held foot is the source's own: only feet that moved are locked
             balls = [ball for ball, _ in FEET]
             out = lock_feet(out, ground_height(joints), fps, moves[:, balls])
         return out, moves, weight
@@ -495,18 +519,13 @@ def default_editor(path: str | Path = EDITOR_PATH) -> Editor:
         return _LOADED[path]
 
 
-def edit_keypoints(joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
-                   keep_other_parts=True) -> np.ndarray:
+def edit_keypoints(joints, fps, edits, options: EditOptions | None = None, **overrides) -> np.ndarray:
     """Edit (T, 28, 3) float32 keypoints (Blender world, Z up, metres) at ``fps``.
 
     ``edits``: (first_frame, last_frame, text) with 0-based inclusive frame indices into
-    ``joints``. Returns (T, 28, 3) at the same fps; frames outside every edit are the source
-    exactly. Same seed, same result. ``foot_lock``: planted feet stay put (core/feet.py).
-    ``keep_other_parts``: the body parts the instruction does not name keep the source's
-    pose (core/parts.py).
+    ``joints``. ``options``: an EditOptions (default ``ENGINE_DEFAULTS``: the paper's DDPM),
+    or its fields by name (``seed=1, sampler="ddim"``). Returns (T, 28, 3) at the same fps;
+    frames outside every edit are the source exactly. Same seed, same result.
     Bad input raises ValueError with a message to act on.
     """
-    joints = validate_joints(joints, fps)
-    validate_edits(len(joints), edits)
-    return default_editor().edit(joints, fps, edits, seed=seed, sampler=sampler, guidance=guidance,
-                                 foot_lock=foot_lock, keep_other_parts=keep_other_parts)
+    return default_editor().edit(joints, fps, edits, options, **overrides)

@@ -113,8 +113,9 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
 
         settings = obj.refit
         edits = [] if self.refit_only else [(e.first, e.last, e.text) for e in settings.edits if e.enabled]
-        return api.prepare_edit(obj, edits, seed=self.seed, guidance=self.guidance, sampler=self.sampler,
-                                foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts,
+        options = api.EditOptions(seed=self.seed, sampler=self.sampler, guidance=self.guidance,
+                                  foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts)
+        return api.prepare_edit(obj, edits, options,
                                 bone_map=bone_map_of(settings),
                                 action=settings.source_action or _current_action(obj))
 

@@ -1,0 +1,53 @@
+"""The options of an edit, checked once: what the API, the batch script and the panel hand the engine.
+
+Plain Python (no numpy, no torch), so the UI and the batch script can build and check them
+before anything heavy is imported. ``EditOptions`` is frozen: a job holds one, the engine takes
+it, and the result's provenance records it as it is (``to_dict``).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import asdict, dataclass
+
+#: Sampler name -> denoising steps per window. "ddim" (10 steps) is the add-on's default;
+#: "ddpm" is the paper's 100-step sampler, the engine API's default (``ENGINE_DEFAULTS``).
+SAMPLERS = {"ddim": 10, "ddpm": 100}
+#: The largest seed: torch's generators take a signed 64-bit integer.
+MAX_SEED = 2 ** 63 - 1
+
+
+@dataclass(frozen=True)
+class EditOptions:
+    seed: int = 0                    # another seed, another take; the same seed, the same result
+    sampler: str = "ddim"            # a key of SAMPLERS
+    guidance: float = 3.0            # classifier-free guidance scale w (appendix C.1)
+    foot_lock: bool = True           # planted feet stay where they were put down (core/feet.py)
+    keep_other_parts: bool = True    # parts the instruction does not name keep the source's pose (core/parts.py)
+
+    def __post_init__(self):
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(f"seed must be a whole number from 0 to {MAX_SEED}, got {self.seed!r}")
+        if self.sampler not in SAMPLERS:
+            raise ValueError(f"sampler must be 'ddim' (fast, 10 steps) or 'ddpm' (the paper's 100 steps), "
+                             f"not {self.sampler!r}")
+        if isinstance(self.guidance, bool) or not isinstance(self.guidance, numbers.Real) \
+                or not math.isfinite(self.guidance) or self.guidance < 0:
+            raise ValueError(f"guidance must be a number >= 0 (3 is the default), got {self.guidance!r}")
+        for name in ("foot_lock", "keep_other_parts"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "guidance", float(self.guidance))
+
+    @property
+    def steps(self) -> int:
+        return SAMPLERS[self.sampler]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+#: The engine API's defaults (``edit_keypoints``, ``Editor.edit``): the paper's sampler.
+ENGINE_DEFAULTS = EditOptions(sampler="ddpm")
