@@ -241,7 +241,9 @@ def _turn_onto(a: np.ndarray, b: np.ndarray, spread: bool) -> np.ndarray:
 
 def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> tuple[np.ndarray, np.ndarray]:
     """(T, J, 3, 3) starting deltas and (T, 3) root: the source's local rotations carried down
-    the new pose, each free joint swung to point its bones the way the target keypoints do.
+    the new pose, each free joint with child joints swung to point its bones the way the target
+    keypoints do (a hand or the head, with rigid keypoints only, is not: edited index, ring and
+    eye keypoints sit a few centimetres from their joint and jump between frames).
 
     Directions come from the targets alone (child keypoint - the joint's keypoint), not from
     where the joint lands: edited limbs are often a few centimetres shorter or longer than
@@ -253,7 +255,7 @@ def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> t
     for j, (vectors, ends, children) in enumerate(_driven(rig)):
         p = rig.parents[j]
         carried = src[:, j] if p < 0 else deltas[:, p] @ np.swapaxes(src[:, p], -1, -2) @ src[:, j]
-        if len(ends):
+        if len(children):   # a hand or the head (rigid keypoints only) keeps the source's turn
             spread = len(children) > 1
             a = np.einsum("tab,nb->tna", carried, vectors)
             b = targets[:, ends] - targets[:, None, kp.KEYPOINT_INDEX[rig.joint_names[j]]]
