@@ -197,13 +197,8 @@ class StandInEngine:
 
         self.kp = import_module(refit.package.__name__ + ".core.keypoints")
         self.options = import_module(refit.package.__name__ + ".core.options")
-        real = import_module(refit.package.__name__ + ".core.engine")
-        self.BLEND_SECONDS, self.path_gaps = real.BLEND_SECONDS, real.path_gaps   # geometry, not the model
         self.angle = angle
         self.calls = []
-
-    def default_editor(self, path=None):
-        return self
 
     def edit_motion(self, joints, fps, edits, options=None, *, progress=None, **overrides):
         """What the real engine's ``edit_motion`` returns: the right arm moved, nothing faded."""
@@ -241,10 +236,9 @@ class StandInEngine:
 
 @pytest.fixture
 def stand_in_engine(refit, monkeypatch):
+    """The stand-in as the editor every edit loads (the API's and the operators' alike)."""
     engine = StandInEngine(refit)
-    monkeypatch.setitem(sys.modules, refit.package.__name__ + ".core.engine", engine)
-    # `from .core import engine` reads the package attribute first: swap that too.
-    monkeypatch.setattr(sys.modules[refit.package.__name__ + ".core"], "engine", engine, raising=False)
+    monkeypatch.setattr(refit.api, "_editor", lambda _engine, weights=None: engine)
     return engine
 
 

@@ -323,3 +323,15 @@ def test_bones_that_do_not_inherit_rotation_are_refused(refit, walking_rig):
     with pytest.raises(ValueError, match="Bone Properties > Relations for: L_Elbow"):
         refit.api.edit_action(walking_rig, [])
     assert snapshot(walking_rig) == before
+
+
+def test_the_api_edits_with_an_editor_it_is_handed(refit, walking_rig):
+    """``editor=`` replaces loading the model: tools and tests hand one in, nothing is swapped."""
+    from conftest import StandInEngine
+
+    editor = StandInEngine(refit)
+    result = refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")], editor=editor, seed=4)
+    (call,) = editor.calls
+    assert call["seed"] == 4 and call["sampler"] == refit.api.DEFAULT_SAMPLER
+    assert result.action.name == "walk.refit"
+    assert "the right arm" in result.notes[0]

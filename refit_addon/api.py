@@ -189,7 +189,7 @@ class EditJob:
     """An edit read from Blender: arrays in, arrays out. ``solve`` never touches bpy."""
 
     def __init__(self, *, obj, action, motion: ArmatureMotion, rig, keypoints: np.ndarray,
-                 edits: tuple[Edit, ...], fps: float, unit_scale: float, options: EditOptions, weights,
+                 edits: tuple[Edit, ...], fps: float, unit_scale: float, options: EditOptions, weights, editor,
                  slot_id: str | None, timings: dict):
         self.object_name = obj.name
         self.action_name = action.name
@@ -201,6 +201,7 @@ class EditJob:
         self.unit_scale = unit_scale          # metres per scene unit
         self.options = options
         self.weights = weights                # editing model file; None = the shipped one
+        self.editor = editor                  # a loaded engine.Editor to use instead of loading one
         self.slot_id = slot_id
         self.timings = timings
         self.warnings: tuple[str, ...] = ()
@@ -242,7 +243,7 @@ class EditJob:
         written = self.edit_mask() if self.edits else np.ones(len(self.frames), dtype=bool)
         if self.edits:
             self._step(0.02, "Loading the editing model")
-            editor = _editor(_engine(), self.weights)
+            editor = self.editor or _editor(_engine(), self.weights)
             self._step(0.1, "Editing the motion")
             start = time.perf_counter()
             f0 = int(self.frames[0])
@@ -318,7 +319,7 @@ class EditJob:
 
 def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, *,
                  bone_map: Mapping[str, str] | None = None, frame_range: tuple[int, int] | None = None,
-                 action=None, scene=None, weights=None, **overrides) -> EditJob:
+                 action=None, scene=None, weights=None, editor=None, **overrides) -> EditJob:
     """Validate an edit request and read the armature (main thread). See ``edit_action``."""
     options = _options(options, overrides)
     action = _source_action(obj, action)
@@ -330,7 +331,7 @@ def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, 
         span = (lo, hi)
     edits = _normalize_edits(edits, span)
     require(edit=bool(edits))
-    if edits:
+    if edits and editor is None:
         _engine()
     from .blender.write import check_bones
     from .core.posefit import rig_size
@@ -358,7 +359,7 @@ def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, 
     if compat.SLOTTED and slot_id is None:
         slot_id = next((s.identifier for s in action.slots if s.target_id_type == 'OBJECT'), None)
     return EditJob(obj=obj, action=action, motion=motion, rig=rig, keypoints=keypoints, edits=edits, fps=fps,
-                   unit_scale=unit_scale, options=options, weights=weights, slot_id=slot_id,
+                   unit_scale=unit_scale, options=options, weights=weights, editor=editor, slot_id=slot_id,
                    timings={"read_s": read_s})
 
 
@@ -373,7 +374,7 @@ def _options(options: EditOptions | None, overrides: dict) -> EditOptions:
 
 def edit_action(obj, edits: Sequence = (), options: EditOptions | None = None, *,
                 bone_map: Mapping[str, str] | None = None, frame_range: tuple[int, int] | None = None,
-                action=None, weights=None, **overrides) -> EditResult:
+                action=None, weights=None, editor=None, **overrides) -> EditResult:
     """Edit ``obj``'s action (or ``action``) and assign the result, a new action ``<source>.refit``.
 
     edits: (first_frame, last_frame, text) in scene frames, inclusive, not overlapping; an
@@ -386,11 +387,13 @@ def edit_action(obj, edits: Sequence = (), options: EditOptions | None = None, *
     bone_map: keypoint name -> bone name, replacing the auto-detected rig map.
     frame_range: (first, last) scene frames to work on (default: the action's range).
     weights: an editing model file (scripts/train.py's output) instead of the shipped one.
+    editor: a loaded ``engine.Editor`` (or anything with its ``edit_motion`` and
+        ``moved_parts``) to edit with, instead of loading the model.
 
     Raises ValueError (bad request; the message says what to fix) or MissingDependencyError;
     either way the scene is left as it was.
     """
     job = prepare_edit(obj, edits, options, bone_map=bone_map, frame_range=frame_range, action=action,
-                       weights=weights, **overrides)
+                       weights=weights, editor=editor, **overrides)
     job.solve()
     return job.finish()
