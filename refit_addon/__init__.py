@@ -8,20 +8,7 @@ Scripting API: ``refit_addon.api.edit_action``.
 
 from __future__ import annotations
 
-
-def _addon_package() -> str:
-    """The add-on's module name: the extension root (``bl_ext.<repo>.refit``) that holds this package."""
-    parent = __package__.rpartition(".")[0]
-    return parent if parent.startswith("bl_ext.") else __package__
-
-
-ADDON_PACKAGE = _addon_package()
-
-
-def _ui_classes():
-    from .ui import ops, panel, prefs, props
-
-    return props, [*props.CLASSES, *ops.CLASSES, *panel.CLASSES, *prefs.CLASSES]
+from .addon import ADDON_PACKAGE
 
 
 def _activate_dependencies() -> None:
@@ -41,19 +28,13 @@ def _activate_dependencies() -> None:
 
 
 def register() -> None:
-    import bpy
+    from . import ui
 
-    props, classes = _ui_classes()
-    for cls in classes:
-        bpy.utils.register_class(cls)
-    props.register_pointers()
+    ui.register()
     _activate_dependencies()
 
 
 def unregister() -> None:
-    import bpy
+    from . import ui
 
-    props, classes = _ui_classes()
-    props.unregister_pointers()
-    for cls in reversed(classes):
-        bpy.utils.unregister_class(cls)
+    ui.unregister()

@@ -428,7 +428,7 @@ class REFIT_OT_install_dependencies(Operator):
         return not context.window_manager.refit_job.installing
 
     def _installer(self):
-        from .. import ADDON_PACKAGE
+        from ..addon import ADDON_PACKAGE
         from ..blender import deps
 
         return deps.Installer(deps.deps_dir(ADDON_PACKAGE))
@@ -498,7 +498,7 @@ class REFIT_OT_use_external_python(Operator):
                                description="Interpreter path; empty: the one set in ReFit's preferences")
 
     def execute(self, context):
-        from .. import ADDON_PACKAGE
+        from ..addon import ADDON_PACKAGE
         from ..blender import deps
 
         prefs = context.preferences.addons[ADDON_PACKAGE].preferences

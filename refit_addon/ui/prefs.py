@@ -5,7 +5,7 @@ from __future__ import annotations
 from bpy.props import StringProperty
 from bpy.types import AddonPreferences
 
-from .. import ADDON_PACKAGE
+from ..addon import ADDON_PACKAGE
 from .panel import draw_missing_dependencies
 
 
