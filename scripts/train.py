@@ -29,6 +29,8 @@ from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import CONTEXT, WindowSampler  # noqa: E402
 from refit_addon.training.trainer import TrainConfig, Trainer  # noqa: E402
 
+DEFAULTS = TrainConfig()   # the command line's defaults are the config's
+
 MODEL_SIZES = {"cpu": DenoiserConfig.cpu(), "paper": DenoiserConfig.paper()}
 
 
@@ -47,19 +49,19 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=EDITOR_PATH, help="exported weights")
     ap.add_argument("--minutes", type=float, default=30.0, help="time budget of this run")
     ap.add_argument("--size", choices=sorted(MODEL_SIZES), default="cpu")
-    ap.add_argument("--batch", type=int, default=256)
-    ap.add_argument("--lr", type=float, default=5e-4)
-    ap.add_argument("--total-steps", type=int, default=60_000, help="length of the learning-rate schedule")
-    ap.add_argument("--mcm-ratio", type=float, default=0.2, help="share of MotionCutMix samples")
+    ap.add_argument("--batch", type=int, default=DEFAULTS.batch_size)
+    ap.add_argument("--lr", type=float, default=DEFAULTS.lr)
+    ap.add_argument("--total-steps", type=int, default=DEFAULTS.total_steps, help="length of the learning-rate schedule")
+    ap.add_argument("--mcm-ratio", type=float, default=DEFAULTS.mcm_ratio, help="share of MotionCutMix samples")
     ap.add_argument("--kind-weights", nargs="+", default=[], metavar="KIND=W",
                     help="share of the fine-grained samples per adjustment kind (default 1 each), "
                          "e.g. speed=3 kick_height=3")
-    ap.add_argument("--relative-floor", type=float, default=0.003,
+    ap.add_argument("--relative-floor", type=float, default=DEFAULTS.relative_floor,
                     help="weigh each window's loss by 1 / max(its edit's mean square, this); 0: unweighted")
-    ap.add_argument("--high-noise-share", type=float, default=0.5,
+    ap.add_argument("--high-noise-share", type=float, default=DEFAULTS.high_noise_share,
                     help="share of windows trained at the noisiest 30%% of steps")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=DEFAULTS.seed)
     ap.add_argument("--init-from", type=Path, default=None,
                     help="with no saved state: start from these exported weights (e.g. the shipped model)")
     ap.add_argument("--no-export", action="store_true", help="train and checkpoint only")

@@ -4,6 +4,11 @@
 is imported on first use, so importing the light modules (keypoints, rig maps) stays cheap.
 """
 
+from pathlib import Path
+
+#: The shipped checkpoints and their model cards.
+WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
+
 
 def __getattr__(name):
     if name == "edit_keypoints":

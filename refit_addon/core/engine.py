@@ -49,18 +49,18 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from . import WEIGHTS_DIR
 from . import keypoints as kp
 from .canonical import NormalizationStats, blender_to_model, canonicalize_segment, model_to_blender, resample
 from .feet import FEET, ground_height, lock_feet, standing_lift
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .options import ENGINE_DEFAULTS, EditOptions
-from .model import (BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
+from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
 from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor, read_instructions
 from .text import TextEncoder
 
-WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
 MODEL_FPS = 10.0
 COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appendix B.6, Fig. A1)
@@ -176,7 +176,7 @@ def plan_windows(edits: list[Edit], fps: float, n10: int, window: int, context: 
             while True:
                 first_new = a + context
                 keep_to = min(a + window - 1, last)
-                p = min(max(first_new - first, 0) / max(last - first + 1, 1), 0.9 - 1e-6)
+                p = min(max(first_new - first, 0) / max(last - first + 1, 1), MAX_PROGRESS)
                 plan.append(PlannedWindow(a, keep_to, text, p, blend))
                 if keep_to == last:
                     break
@@ -238,15 +238,11 @@ class Editor:
         self.scheduler_config = SchedulerConfig(**cfg["scheduler"])
         self.window = int(cfg["window"])
         self.context = int(cfg["context"])
-        self.residual_scale = torch.tensor(cfg.get("residual_scale", [1.0, 1.0, 1.0])).repeat(kp.NUM_KEYPOINTS)
+        self.residual_scale = torch.tensor(cfg["residual_scale"]).repeat(kp.NUM_KEYPOINTS)
         self.stats = NormalizationStats.from_dict(meta["normalization"])
         self.denoiser = MotionDenoiser(self.config)
-        denoiser_state = states["denoiser"]
-        if "text_mean" not in denoiser_state:   # written before text standardization: identity
-            denoiser_state = {**denoiser_state, "text_mean": self.denoiser.text_mean,
-                              "text_std": self.denoiser.text_std}
         self.coordinator = BodyPartCoordinator(DenoiserConfig(**cfg["coordinator"])) if "coordinator" in states else None
-        for module, name, state in ((self.denoiser, "denoiser", denoiser_state),
+        for module, name, state in ((self.denoiser, "denoiser", states["denoiser"]),
                                     (self.coordinator, "coordinator", states.get("coordinator"))):
             if module is not None:
                 _check_fits(module, state, f"{path}'s {name}")

@@ -258,6 +258,10 @@ class BodyPartCoordinator(nn.Module):
         return self.head(pooled).squeeze(-1)  # (B,)
 
 
+#: The progress indicator lies in [0, 0.9) (appendix B.4): the largest value, in training and editing alike.
+MAX_PROGRESS = 0.9 - 1e-6
+
+
 # --------------------------------------------------------------------------- guidance
 
 HORIZONTAL = (1.0, 0.0, 1.0)  # the axes a body travels along; model space is Y up

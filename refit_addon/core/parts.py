@@ -33,12 +33,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from . import WEIGHTS_DIR
 from . import keypoints as kp
 from .canonical import facing_angle, yaw_matrix
 from .model import load_checkpoint, save_checkpoint
 from .text import TextEncoder, mirror_text
 
-PARTS_PATH = Path(__file__).resolve().parents[1] / "weights" / "part_predictor.safetensors"
+PARTS_PATH = WEIGHTS_DIR / "part_predictor.safetensors"
 #: Probabilities at or below HELD are held exactly, at or above MOVED are the edit exactly,
 #: linear between. Lopsided on purpose: holding a part the user named loses their edit,
 #: while letting an unnamed part move only costs what the network drifts. Phrasings unlike

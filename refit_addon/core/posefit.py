@@ -34,13 +34,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from . import WEIGHTS_DIR
 from . import keypoints as kp
 from .feet import CONTACT_MARGIN, FEET
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
 from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
                         rotation_6d_to_matrix, rotation_between, slerp)
 
-WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 INITIALIZER_PATH = WEIGHTS_DIR / "pose_initializer.safetensors"
 #: Keypoints the floor holds up, and how much a metre below it costs against a metre of error.
 FLOOR_KEYPOINTS = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]

@@ -27,12 +27,16 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..core import WEIGHTS_DIR
 from ..core import keypoints as kp
 from ..core.canonical import NormalizationStats, blender_to_model
 from ..core.model import load_checkpoint, save_checkpoint
 from .sampler import WindowSampler, canonicalize_pair
 
-ENCODER_PATH = Path(__file__).resolve().parents[1] / "weights" / "retrieval_encoder.safetensors"
+#: The retrieval encoder sees more composed motion than the editor trains on (the benchmark's
+#: body-part triplets are composed): its own share, not the editor's sampler.MCM_RATIO.
+RETRIEVAL_MCM_RATIO = 0.3
+ENCODER_PATH = WEIGHTS_DIR / "retrieval_encoder.safetensors"
 #: Tasks whose targets differ from their sources: the hard negatives of training.
 TRAIN_TASKS = {"style": 0.4, "fine": 0.6, "keep": 0.0}
 
@@ -161,12 +165,12 @@ def train_encoder(cache, *, minutes: float = 4.0, batch_size: int = 256, lr: flo
 
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
-    train = WindowSampler(cache, "train", config.window, mcm_ratio=0.3, task_weights=TRAIN_TASKS, seed=seed,
+    train = WindowSampler(cache, "train", config.window, mcm_ratio=RETRIEVAL_MCM_RATIO, task_weights=TRAIN_TASKS, seed=seed,
                           normalize=False)
     embedder = MotionEmbedder(MotionEncoder(config), cache.stats)
     encoder = embedder.encoder.train().requires_grad_(True)
     optimizer = torch.optim.AdamW(encoder.parameters(), lr=lr, weight_decay=0.01)
-    val = WindowSampler(cache, "val", config.window, mcm_ratio=0.3, task_weights=TRAIN_TASKS, seed=seed + 1,
+    val = WindowSampler(cache, "val", config.window, mcm_ratio=RETRIEVAL_MCM_RATIO, task_weights=TRAIN_TASKS, seed=seed + 1,
                         normalize=False).sample(512)
 
     start, step, budget = time.perf_counter(), 0, 60.0 * minutes

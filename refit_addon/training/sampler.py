@@ -35,12 +35,16 @@ import torch
 
 from ..core import keypoints as kp
 from ..core.canonical import NormalizationStats, blender_to_model, facing_angle, yaw_matrix
+from ..core.model import MAX_PROGRESS
 from . import adjustments, body, cutmix
 from .instructions import InstructionBank, style_key
 from .motion_cache import MotionCache, instruction_cases
 
 TASKS = ("style", "body_part", "fine", "keep")
 CONTEXT = 2
+#: The share of MotionCutMix samples the editing model trains on (appendix Table A2: small
+#: shares suit fine-grained edits, larger ones body-part replacement).
+MCM_RATIO = 0.2
 DEFAULT_TASK_WEIGHTS = {"style": 0.4, "fine": 0.45, "keep": 0.15}
 #: Locomotion contents: the only clips whose arm swing is edited (and whose speed is evaluated).
 LOCOMOTION = ("walk", "run", "dash", "walk-back", "walk-left", "walk-right", "walk-turn-left", "walk-turn-right")
@@ -63,7 +67,7 @@ class Group:
 
 
 def _progress(start, length) -> np.ndarray:
-    return np.minimum(np.asarray(start, np.float64) / np.asarray(length, np.float64), 0.899)
+    return np.minimum(np.asarray(start, np.float64) / np.asarray(length, np.float64), MAX_PROGRESS)
 
 
 class WindowSampler:
@@ -75,7 +79,7 @@ class WindowSampler:
     ``normalize=False`` returns canonical model-space metres (for fitting the stats).
     """
 
-    def __init__(self, cache: MotionCache, split: str = "train", window: int = 16, mcm_ratio: float = 0.3,
+    def __init__(self, cache: MotionCache, split: str = "train", window: int = 16, mcm_ratio: float = MCM_RATIO,
                  task_weights: dict[str, float] | None = None, kind_weights: dict[str, float] | None = None,
                  seed: int = 0, mirror_share: float = 0.5,
                  proportion_spread: float = 0.1, ramp_share: float = 0.5, onset_share: float = 0.5,

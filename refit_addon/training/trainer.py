@@ -42,6 +42,7 @@ import torch.nn.functional as F
 from ..core.diffusion import DDPMScheduler, SchedulerConfig
 from ..core.engine import save_editor
 from ..core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
+from .sampler import MCM_RATIO
 
 
 @dataclass
@@ -56,7 +57,7 @@ class TrainConfig:
     text_dropout: float = 0.1
     ema_decay: float = 0.999
     coordinator_steps: int = 20          # noise levels the coordinator sees: the last 20 steps
-    mcm_ratio: float = 0.2
+    mcm_ratio: float = MCM_RATIO
     relative_floor: float | None = 0.003   # each window's loss / max(its residual's mean square, floor)
     high_noise_share: float = 0.5        # share of windows whose step is drawn from the noisiest 30%
     seed: int = 0
@@ -160,8 +161,7 @@ class Trainer:
         state = torch.load(self.state_path, map_location=self.device, weights_only=False)
         if state["config"]["denoiser"] != asdict(self.config.denoiser):
             raise ValueError(f"{self.state_path} holds a different model config; use another --state dir")
-        saved = state.get("normalization")
-        if saved is not None and saved != self.stats.to_dict():
+        if state["normalization"] != self.stats.to_dict():
             raise ValueError(f"{self.state_path} was trained with other normalization stats than this cache's "
                              "(the cache was rebuilt); use another --state dir")
         self.denoiser.load_state_dict(state["denoiser"])
@@ -169,9 +169,8 @@ class Trainer:
         self.ema.load_state_dict(state["ema"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
-        if "torch_rng" in state:                               # states of runs before it was saved lack it
-            torch.set_rng_state(state["torch_rng"])           # dropout masks
-            self.sampler.rng.bit_generator.state = state["sampler_rng"]
+        torch.set_rng_state(state["torch_rng"])               # dropout masks
+        self.sampler.rng.bit_generator.state = state["sampler_rng"]
         self.residual_scale = state["residual_scale"].to(self.device)
         self.step = state["step"]
         if self.rank:   # the state holds rank 0's random streams; the others restart theirs
