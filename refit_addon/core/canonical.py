@@ -22,7 +22,7 @@ from . import keypoints as kp
 from .rotations import axis_angle_to_matrix, slerp
 
 _PELVIS = kp.KEYPOINT_INDEX["pelvis"]
-#: The rigid-ish triangle used to stitch segments together (REFERENCE §1).
+#: The rigid-ish triangle used to stitch segments together (appendix B.2).
 STITCH_JOINTS = (kp.KEYPOINT_INDEX["pelvis"], kp.KEYPOINT_INDEX["left_hip"], kp.KEYPOINT_INDEX["right_hip"])
 
 

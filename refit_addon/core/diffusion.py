@@ -3,7 +3,7 @@
 Follows diffusers' schedulers (schedulers/scheduling_ddpm.py, scheduling_ddim.py): a
 scheduler holds only the schedule (betas, alphas_cumprod, timesteps) and never sees the
 model. The sampling loop is the caller's, and so are classifier-free guidance, the
-coordinator's push and the clean context frames (REFERENCE §2-3):
+coordinator's push and the clean context frames (appendix B.4, B.6):
 
     scheduler = DDIMScheduler()                  # same training schedule as DDPMScheduler
     scheduler.set_timesteps(10)
@@ -37,7 +37,7 @@ steps of a schedule that reaches noise, recovering x0 from an epsilon prediction
 by sqrt(alpha_bar_t) (~5e-4 at t = T-1), multiplying the network's error by ~2000 before
 the clamp to [-1, 1] hides it, while an x0 prediction is a bounded regression target at
 every t. It also suits the residual formulation, where "no edit" is exactly x0 = 0
-(REFERENCE §9); MDM predicts x0 too. Measured on 2 CPU cores (2-layer d=64 denoiser, 8 fixed
+MDM predicts x0 too. Measured on 2 CPU cores (2-layer d=64 denoiser, 8 fixed
 triplets, 600 AdamW steps, cosine schedule, 2 seeds): DDIM-10 samples missed their targets
 by an MSE of 0.009 with x0 prediction and 0.71-0.75 with epsilon (returning the source
 unedited scores 0.044). "epsilon" stays available to reproduce the release.

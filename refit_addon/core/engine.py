@@ -2,7 +2,7 @@
 
     edit_keypoints(joints, fps, [(20, 60, "raise the right hand higher")]) -> joints'
 
-How an edit runs (appendix B.5, E.1; REFERENCE §1-3):
+How an edit runs (appendix B.1-B.6, E.1):
 
 1. Blender world -> model space (Y up), resampled to the model's 10 fps.
 2. Edit ranges that touch (one ends where the next begins) form one auto-regressive run,

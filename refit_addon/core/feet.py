@@ -1,7 +1,7 @@
 """Foot contact cleanup: a foot that is on the ground stays where it was put down.
 
 Sampled edits slide planted feet: on the held-out triplets the edited motions' feet skated in
-11-19% of frames against 1-4% for real mocap (REFERENCE §7's measure). After an edit, a foot
+11-19% of frames against 1-4% for real mocap (the common foot-skating measure, `training/metrics.py`). After an edit, a foot
 is planted where its ball (the contact point of the 28 keypoints) is within ``CONTACT_MARGIN``
 of the lowest its source ever goes, for two frames or more; there the ball is held at its
 mean horizontal position, and the ankle takes the same shift, so the foot stays rigid and the

@@ -1,7 +1,7 @@
 """The MotionReFit denoiser and body-part coordinator, in plain PyTorch.
 
 Follows appendix B.4 and C.1 of "Dynamic Motion Blending for Versatile Motion Editing"
-(CVPR 2025) and the authors' released inference code, as summarised in REFERENCE §2-3:
+(CVPR 2025) and the authors' released inference code, (appendix B.4, B.6, C.1):
 
     x_t (B,W,84) --Linear--+                        condition token =
                            +-- frames (B,W,d)         Linear(text) + MLP(sin(1000 p)) + MLP(sin(t))
@@ -239,7 +239,7 @@ class MotionDenoiser(nn.Module):
 
 class BodyPartCoordinator(nn.Module):
     """D(x_t, t) -> (B,) logit of P(composed): was this noised window stitched from several
-    motions? Its gradient steers the last sampling steps towards coherent bodies (REFERENCE §3).
+    motions? Its gradient steers the last sampling steps towards coherent bodies (appendix B.6, C.4).
     Same backbone config as the denoiser; the step token tells it how noisy x_t is."""
 
     def __init__(self, config: DenoiserConfig):
@@ -291,7 +291,7 @@ class GuidedDenoiser:
     batched forward per step (of the conditional branch alone at w = 1).
 
     Only the text differs between the branches (null text = zeros, as in training's 10%
-    text dropout); source motion and progress condition both (REFERENCE §3). w = 0 gives the
+    text dropout); source motion and progress condition both (appendix C.1). w = 0 gives the
     unconditional output, w = 1 the conditional one, the paper uses w = 3. progress may be a
     scalar for the whole batch. A call returns whatever the model predicts (x0 or epsilon).
     The two branches' conditions are computed here, once per window, not at every step

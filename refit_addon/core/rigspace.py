@@ -23,7 +23,7 @@ import numpy as np
 #: A frame step this much beyond the source's largest one on that bone counts as a flip.
 FLIP_MARGIN_DEG = 45.0
 #: Foot sliding: contact is within CONTACT_M of the clip's ground in both frames of a step,
-#: sliding is a contact step faster than SLIDE_MS horizontally, at SLIDING_FPS (REFERENCE's
+#: sliding is a contact step faster than SLIDE_MS horizontally, at SLIDING_FPS (the
 #: common form of the foot-skating measure, with the clip's own ground instead of Z = 0).
 CONTACT_M = 0.05
 SLIDE_MS = 0.5

@@ -1,4 +1,4 @@
-"""MotionCutMix: body-part replacement triplets composed online (main paper; REFERENCE §4).
+"""MotionCutMix: body-part replacement triplets composed online (the main paper's MotionCutMix, appendix D.1).
 
 A donor clip's body part is blended into a base clip: source = the base, target = the base
 with the donor's part, instruction = what the donor's part does (from its labels). Blending
@@ -25,7 +25,7 @@ from ..core import keypoints as kp
 from ..core.canonical import blender_to_model, facing_angle
 from . import adjustments, body
 
-#: Parts MotionCutMix replaces (the STANCE mask names, REFERENCE §4).
+#: Parts MotionCutMix replaces (the STANCE mask names, appendix D.1).
 PARTS = ("upper_body", "lower_body", "left_arm", "right_arm", "both_arms")
 
 

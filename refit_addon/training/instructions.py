@@ -3,7 +3,7 @@
 The shared mocap has labels, not captions (data README), so instructions are written here:
 per style, per donor action and side, per adjustment kind, direction and amount. Every
 case expands to a fixed list of strings, so the set of all instructions is finite and the
-trainer embeds each string once (REFERENCE §9). All strings are lower case, and "left" and
+trainer embeds each string once. All strings are lower case, and "left" and
 "right" only ever name the character's sides, which makes mirroring a word swap
 (``mirror_text``) that lands on another string of the same set.
 """

@@ -1,7 +1,7 @@
 """Benchmark metrics for motion edits: what scripts/evaluate.py reports per task and method.
 
-Definitions follow the MotionFix / TMR evaluation code the paper uses (REFERENCE §7,
-appendix Table A1), plus the edit-specific measures a keypoint editor can be held to:
+Definitions follow the MotionFix / TMR evaluation code the paper uses (appendix C.3, C.6 and
+Table A1), plus the edit-specific measures a keypoint editor can be held to:
 
 - edit accuracy: MPJPE (cm) to the ground-truth target on the edited joints (the mask)
   over the edited frames; preservation: the same on the joints outside the mask. There the

@@ -1,6 +1,6 @@
 """A small contrastive motion encoder: the embedding behind the benchmark's retrieval and FID.
 
-MotionFix and MotionReFit score edits with TMR's motion encoder (REFERENCE §7), which we
+MotionFix and MotionReFit score edits with TMR's motion encoder (appendix C.6), which we
 cannot download; this stands in for it. A 1D conv net embeds 16-frame windows of
 canonical, normalized keypoints (the editing model's own input space, each window
 canonicalized by its first frame) into 256-d unit vectors; a clip's embedding is the

@@ -1,12 +1,12 @@
 """Training windows: (source, target, instruction) triplets of the three tasks, built online.
 
-Each sample is one auto-regressive window (REFERENCE §2: 16 frames at 10 fps, the first 2
+Each sample is one auto-regressive window (appendix B.4-B.5: 16 frames at 10 fps, the first 2
 context) of a cached clip on the ReFit body, and a target made from it by one task:
 
 - style: the time-aligned window of a take of the same content in another style
   (pairs balanced over target style and direction, ``_balanced``);
 - body_part: MotionCutMix of a donor's gesture / kick / bow / locomotion into the window
-  (``cutmix``); its share of all samples is ``mcm_ratio`` (REFERENCE §4), coordinator label 1;
+  (``cutmix``); its share of all samples is ``mcm_ratio`` (appendix Table A2), coordinator label 1;
 - fine: a fine-grained adjustment with an exact target (``adjustments``), over the whole
   window or ramping in after the context frames, as happens where an edited range begins;
 - keep: target = source with a "no change" instruction, so the model learns to preserve.

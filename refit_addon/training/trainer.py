@@ -1,6 +1,6 @@
 """Training the editing model: denoiser + body-part coordinator, resumable, on a time budget.
 
-One step (appendix C.1, REFERENCE §2-3, with the cheap wins of §9):
+One step (appendix B.4, B.6, C.1, with the cheap wins of a small diffusion model):
 - a batch of canonical, normalized windows from the sampler (style / body part / fine-grained
   / identity triplets); the target is learned as a residual over the source, divided by its
   RMS per axis (``measure_residual_scale``): unscaled, edits were ~0.1-0.2 of the unit noise,
