@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import build_refit_armature, fcurve_table, import_bvh, snapshot, world_keypoints
+from helpers import build_refit_armature, fcurve_table, import_bvh, snapshot, world_keypoints
 
 def test_refit_reproduces_the_source(refit, walking_rig):
     obj = walking_rig
@@ -327,7 +327,7 @@ def test_bones_that_do_not_inherit_rotation_are_refused(refit, walking_rig):
 
 def test_the_api_edits_with_an_editor_it_is_handed(refit, walking_rig):
     """``editor=`` replaces loading the model: tools and tests hand one in, nothing is swapped."""
-    from conftest import StandInEngine
+    from helpers import StandInEngine
 
     editor = StandInEngine(refit)
     result = refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")], editor=editor, seed=4)

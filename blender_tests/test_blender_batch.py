@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from helpers import ROOT
 
 BATCH = ROOT / "scripts" / "refit_batch.py"
 

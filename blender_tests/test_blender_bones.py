@@ -11,7 +11,7 @@ from importlib import import_module
 import numpy as np
 import pytest
 
-from conftest import import_bvh
+from helpers import import_bvh
 
 
 def _measure(refit, obj, source, result, edits):
@@ -60,7 +60,7 @@ def test_the_same_motion_lifted_or_under_a_moved_parent_gets_the_same_edit(refit
     a moved object, gets the edit it gets at Z = 0, moved with it (keypoints within 1 cm)."""
     import bpy
 
-    from conftest import world_keypoints
+    from helpers import world_keypoints
 
     edits = [(10, 40, "raise the right hand higher")]
     source = walking_rig.animation_data.action

@@ -11,7 +11,7 @@ import zipfile
 
 import pytest
 
-from conftest import EXTENSION_MODULE, ROOT
+from helpers import EXTENSION_MODULE, ROOT
 
 
 def test_zip_holds_only_what_runs(extension_zip):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import build_refit_armature, fcurve_table, snapshot
+from helpers import TINY_CONFIG, build_refit_armature, fcurve_table, snapshot
 
 
 def _add_edit(obj, first, last, text, enabled=True):
@@ -212,7 +212,7 @@ def test_edit_motion_end_to_end_with_the_real_engine(refit, walking_rig, tmp_pat
     canonical = import_module(pkg + ".core.canonical")
     diffusion = import_module(pkg + ".core.diffusion")
     torch.manual_seed(0)
-    cfg = model.DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    cfg = model.DenoiserConfig(**TINY_CONFIG)
     path = tmp_path / "tiny.safetensors"
     stats = canonical.NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
     engine.save_editor(path, model.MotionDenoiser(cfg), model.BodyPartCoordinator(cfg), stats,

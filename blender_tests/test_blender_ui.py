@@ -12,7 +12,7 @@ import types
 import bpy
 import pytest
 
-from conftest import EXTENSION_MODULE
+from helpers import EXTENSION_MODULE
 
 
 def _rna(data):

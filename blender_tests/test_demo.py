@@ -10,7 +10,7 @@ from importlib import import_module
 import numpy as np
 import pytest
 
-from conftest import ROOT, ROTATION_MODES, world_keypoints
+from helpers import ROOT, ROTATION_MODES, world_keypoints
 
 EDITOR_WEIGHTS = ROOT / "refit_addon" / "weights" / "refit_editor.safetensors"
 

@@ -15,7 +15,7 @@ from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.feet import FEET, ground_height, lock_feet
 from refit_addon.core.engine import (CHANGE_SMOOTHING, Editor, path_gaps, save_editor, smooth_change, smooth_in_time,
                                      validate_edits)
-from refit_addon.core.model import DenoiserConfig, MotionDenoiser
+from refit_addon.core.model import MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
 
 
@@ -29,12 +29,12 @@ def walk():
     return walk_keypoints(90, fps=30.0).astype(np.float32)
 
 
-def test_weights_of_another_network_are_refused_clearly(tmp_path):
+def test_weights_of_another_network_are_refused_clearly(tmp_path, tiny_config):
     """A file whose tensors do not fit the network its config describes (say, an earlier
     ReFit's layer names) is a ValueError that says so, not PyTorch's state-dict dump."""
     from refit_addon.core.model import load_checkpoint, save_checkpoint
 
-    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    cfg = tiny_config
     stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
     good = tmp_path / "good.safetensors"
     save_editor(good, MotionDenoiser(cfg), None, stats, SchedulerConfig(), window=16, context=2, fp16=False)
@@ -183,10 +183,10 @@ def test_bad_motion_raises(editor, walk):
         editor.edit(walk, 30.0, [(0, 10, "bow")], sampler="euler")
 
 
-def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk):
+def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk, tiny_config):
     """A denoiser that always predicts the same x0 residual r: the edit is source + r * scale
     (in the first window, whose context is the source; later ones are placed by what came before)."""
-    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    cfg = tiny_config
     stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
     denoiser = MotionDenoiser(cfg)
     with torch.no_grad():

@@ -12,7 +12,7 @@ from refit_addon.core import keypoints as kp
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.engine import Editor, save_editor
-from refit_addon.core.model import BodyPartCoordinator, DenoiserConfig, MotionDenoiser
+from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
 from refit_addon.training import metrics
 from refit_addon.training.evaluation import AdjustmentSpec, Triplet
@@ -153,9 +153,9 @@ def test_pose_error_leaves_out_where_the_body_goes(walk10):
 
 
 @pytest.fixture(scope="module")
-def editor(tmp_path_factory):
+def editor(tmp_path_factory, tiny_config):
     torch.manual_seed(0)
-    cfg = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+    cfg = tiny_config
     path = tmp_path_factory.mktemp("editor") / "tiny.safetensors"
     save_editor(path, MotionDenoiser(cfg), BodyPartCoordinator(cfg), STATS, SchedulerConfig(), window=16, context=2,
                 fp16=False)

@@ -15,9 +15,10 @@ from refit_addon.core.model import DenoiserConfig
 from refit_addon.core.procedural import walk_keypoints
 from refit_addon.training.sampler import CONTEXT, WindowSampler
 from refit_addon.training.trainer import TrainConfig, Trainer
+from helpers import TINY_CONFIG
 from test_training_data import synthetic_cache  # noqa: F401  (a pytest fixture)
 
-TINY = DenoiserConfig(d_model=32, n_layers=1, n_heads=2, ffn=64)
+TINY = DenoiserConfig(**TINY_CONFIG)
 
 
 def _trainer(cache, state_dir, seed=0, **kw):

@@ -36,11 +36,9 @@ Why predict x0 ("sample") by default, not epsilon as the release does: at the no
 steps of a schedule that reaches noise, recovering x0 from an epsilon prediction divides
 by sqrt(alpha_bar_t) (~5e-4 at t = T-1), multiplying the network's error by ~2000 before
 the clamp to [-1, 1] hides it, while an x0 prediction is a bounded regression target at
-every t. It also suits the residual formulation, where "no edit" is exactly x0 = 0
-MDM predicts x0 too. Measured on 2 CPU cores (2-layer d=64 denoiser, 8 fixed
-triplets, 600 AdamW steps, cosine schedule, 2 seeds): DDIM-10 samples missed their targets
-by an MSE of 0.009 with x0 prediction and 0.71-0.75 with epsilon (returning the source
-unedited scores 0.044). "epsilon" stays available to reproduce the release.
+every t. It also suits the residual formulation, where "no edit" is exactly x0 = 0; MDM
+predicts x0 too (the comparison: model card, "Design choices, measured"). "epsilon" stays
+available to reproduce the release.
 """
 
 from __future__ import annotations

@@ -67,30 +67,15 @@ COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appen
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
 PATH_GAP_M = 0.1                         # a range ending further off the source's path is reported
-# The share of the guidance an instruction that restyles the whole motion gets ("walk like an
-# old man", "do it slower"): 1 at the default w = 3, and a user who asks for more guidance
-# still gets more. Guidance scales the change linearly, which suits a raised arm, but three
-# times the difference between two styles is not a style, and scaled, a slowed walk's change
-# (a shift in phase) blends phases: feet slide and sink. Val split, DDIM, w = 3 -> 1: speed
-# success 40 -> 80% (n=20); style (n=40) Edit -1.99 +- 0.96 cm per triplet, E2T R@1 41 -> 53%,
-# skate 5.3 -> 3.7%. The quantities fine-grained instructions scale need w: arm swing success
-# falls from 85% to 20% at 1 (body-part swaps keep w too: Keep +0.82 +- 0.72 cm at 1, n=40).
+#: A style or a speed gets this share of the guidance (1 at w = 3): three times the difference
+#: of two styles is no style (model card, "Design choices, measured").
 RESTYLE_SHARE = 1.0 / 3.0
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
-# Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps. Sampled windows carry
-# frame-to-frame noise and a step where each window meets the next (measured, DDIM, test split:
-# the change's acceleration at the first and last new frame of a window is 3x that inside);
-# the filter keeps quadratic trends and passes what real 10 fps mocap moves at. On
-# `scripts/evaluate.py --n 10` it took jitter from 3.6-4.0 to 1.7-2.0 (style), 14.7-17.4 to
-# 8.4-11.1 (body part), 1.9-2.0 to 1.3-1.4 (fine-grained), and no MPJPE got worse; fine-grained
-# success went 55.6 -> 53.3% (DDIM: two of 90 triplets, both kick height, whose peak it rounds).
+#: Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps: they take off the
+#: sampling noise and the step where windows meet (model card, "Design choices, measured").
 CHANGE_SMOOTHING = np.array([-2.0, 3.0, 6.0, 7.0, 6.0, 3.0, -2.0]) / 21.0
-# The filter also takes sharp motion off: a kick's peak (3-5 frames at 10 fps) came out lower,
-# and kick height success fell from 15 of 20 unfiltered to 7 (train split, DDIM). So what it
-# takes off a joint is put back beyond SHARP_FACTOR x that joint's median of it over the changed
-# frames: dense sampling noise stays filtered, a sparse sharp motion passes. At 3, 5, 8 and 12
-# kicks came out 15 of 20; on the val split (DDIM, n=20 a task) 8 left every Edit within 0.005
-# cm of the filter alone and body-part jitter 4.17 -> 4.19 (5: +0.02 cm, 4.42; no filter: 10.12).
+#: What the filter takes off a joint beyond this many times its median is put back: a kick's
+#: peak passes, dense noise does not (model card, "Design choices, measured").
 SHARP_FACTOR = 8.0
 
 Edit = tuple[int, int, str]

@@ -1,15 +1,12 @@
 """Foot contact cleanup: a foot that is on the ground stays where it was put down.
 
-Sampled edits slide planted feet: on the held-out triplets the edited motions' feet skated in
-11-19% of frames against 1-4% for real mocap (the common foot-skating measure, `training/metrics.py`). After an edit, a foot
-is planted where its ball (the contact point of the 28 keypoints) is within ``CONTACT_MARGIN``
-of the lowest its source ever goes, for two frames or more; there the ball is held at its
-mean horizontal position, and the ankle takes the same shift, so the foot stays rigid and the
-leg follows in pose fitting. A contact that would need a shift over ``MAX_SHIFT`` is left as
-it is: that foot travels along the ground (a shuffle), and pinning it would tear it off the
-leg (a 25 cm pose-fit error in the demo's "walk like an old man"). Most sliding is fast, so
-speed cannot tell a slide from a step: in the held-out edits the median sliding foot moved
-1.5 m/s, and the median contact needed a 1.5 cm shift (90% under 8.5 cm). The shift fades in and out over
+Sampled edits slide planted feet (several times as often as real mocap: model card,
+"Design choices, measured"). After an edit, a foot is planted where its ball (the contact
+point of the 28 keypoints) is within ``CONTACT_MARGIN`` of the lowest its source ever goes,
+for two frames or more; there the ball is held at its mean horizontal position, and the ankle
+takes the same shift, so the foot stays rigid and the leg follows in pose fitting. A contact
+that would need a shift over ``MAX_SHIFT`` is left as it is: that foot travels along the
+ground (a shuffle), and pinning it would tear it off the leg. The shift fades in and out over
 ``FADE_SECONDS`` around each contact and is scaled by the edit's own weight, so frames the
 edit does not touch (weight 0) are never moved. Heights are left alone. Blender world (Z up,
 metres); no bpy.

@@ -1,7 +1,7 @@
 """The MotionReFit denoiser and body-part coordinator, in plain PyTorch.
 
 Follows appendix B.4 and C.1 of "Dynamic Motion Blending for Versatile Motion Editing"
-(CVPR 2025) and the authors' released inference code, (appendix B.4, B.6, C.1):
+(CVPR 2025) and the authors' released inference code:
 
     x_t (B,W,84) --Linear--+                        condition token =
                            +-- frames (B,W,d)         Linear(text) + MLP(sin(1000 p)) + MLP(sin(t))
@@ -14,10 +14,9 @@ model is the same either way. Two departures from the release, both deliberate:
   projected by a Linear instead of being added with a fixed 1/10 scale.
 - The sentence embedding is standardized per dimension over the training instructions
   before the Linear (buffers text_mean / text_std; the null text, zeros, stays zero): the
-  instructions' unit-norm embeddings share most of their direction (cosine 0.85 between
-  "raise the left hand by 30 degrees" and "lower the left hand by 15 degrees"), so raw,
-  the difference that matters reached the condition token at ~0.04 RMS against the step
-  embedding's ~0.5, and the text path learned ~20x slower than the rest under Adam.
+  instructions' embeddings share most of their direction, and raw, the difference that
+  matters reached the condition token too weakly to learn (model card, "Design choices,
+  measured").
 - Noisy and source frames are combined by a plain learned sum, not the release's
   (a + b) * sqrt(d) / 2: the two Linear layers learn any scale a constant would give, and
   in a pre-norm Transformer a large constant on the residual stream only shrinks every

@@ -2,9 +2,8 @@
 holding the others on the source.
 
 "Raise the right hand higher" names the right arm: the rest of the body should stay as it
-was, exactly, not 1-2 cm off where the network happened to drift (measured before this
-module: 1.34 cm on the joints outside the edited part, fine-grained test split; after it,
-0.16 cm). Three pieces:
+was, exactly, not a centimetre or two off where the network happened to drift (the model
+card's "parts free" rows). Three pieces:
 
 - ``PartPredictor``: the instruction's sentence vector -> for each of the 28 keypoints, the
   probability that the edit moves it, trained on the training instructions and the masks
@@ -41,17 +40,10 @@ from .text import TextEncoder, mirror_text
 
 PARTS_PATH = WEIGHTS_DIR / "part_predictor.safetensors"
 #: Probabilities at or below HELD are held exactly, at or above MOVED are the edit exactly,
-#: linear between. Lopsided on purpose: holding a part the user named loses their edit,
-#: while letting an unnamed part move only costs what the network drifts. Phrasings unlike
-#: the training instructions get soft probabilities ("bend forward": 0.33 on each arm), and
-#: these still move (62% of the edit).
+#: linear between; lopsided, because holding a part the user named loses their edit.
 HELD, MOVED = 0.05, 0.5
-#: Cosine similarity of an instruction to the nearest training instruction below which the
-#: predictor is not trusted at all (everything moves), and above which it is trusted fully;
-#: linear between. Measured on phrasings written by hand (training.parts.PARAPHRASES and a
-#: few more): those it reads right sit at 0.85-1.0 ("raise the right hand higher" 0.92), while
-#: "move like a robot" (0.67), which it read as "both legs", and "limp on the left leg"
-#: (0.51) are unlike anything it was trained on.
+#: Cosine similarity to the nearest training instruction below which the predictor is not
+#: trusted at all (everything moves), above which fully (model card, part predictor).
 UNFAMILIAR, FAMILIAR = 0.7, 0.85
 #: The output that says the instruction restyles the whole motion, after the 28 keypoints'.
 RESTYLE = kp.NUM_KEYPOINTS

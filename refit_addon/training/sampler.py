@@ -13,11 +13,9 @@ context) of a cached clip on the ReFit body, and a target made from it by one ta
 
 Half the edited windows start unedited: their context frames are the source's and the edit
 ramps in after them (fine-grained: ``ramp_share``; style and body part: ``onset_share``, a
-linear blend from the source). At inference the first window of every edit starts from the
-source; when most training windows showed the edit already in their context, the model
-learned to continue an edit far better than to begin one (measured: with a whole-window
-share of 70%, R^2 of the x0 prediction at the noisiest step fell from 0.86 to 0.40 for
-"crouch" and from 0.44 to -0.14 for "lean" once the context was the source).
+linear blend from the source): at inference the first window of every edit starts from the
+source, and a model trained mostly on edited contexts learned to continue an edit far better
+than to begin one (model card, "Design choices, measured").
 
 Then, per sample: random limb proportions (each bone x U(0.9, 1.1), left = right) through
 forward kinematics, a left/right mirror half of the time (keypoints, instruction words and

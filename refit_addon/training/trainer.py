@@ -1,24 +1,16 @@
 """Training the editing model: denoiser + body-part coordinator, resumable, on a time budget.
 
-One step (appendix B.4, B.6, C.1, with the cheap wins of a small diffusion model):
+One step (appendix B.4, B.6, C.1, with the cheap wins of a small diffusion model; the numbers
+behind each choice are in the model card, refit_addon/weights/README.md, "Design choices,
+measured"):
 - a batch of canonical, normalized windows from the sampler (style / body part / fine-grained
   / identity triplets); the target is learned as a residual over the source, divided by its
-  RMS per axis (``measure_residual_scale``): unscaled, edits were ~0.1-0.2 of the unit noise,
-  and a model trained so for 4,500 steps explained almost none of a small edit (head turn,
-  stance, arm swing) at any noise level;
+  RMS per axis (``measure_residual_scale``), so that an edit is at the noise's scale;
 - t uniform over the 100 steps, and half the windows (``high_noise_share``) from the noisiest
   30%, where x_t shows almost nothing of the edit and it must come from the instruction;
   x_t = q(x_t | x0), context frames kept clean, x0 MSE on the new frames only (as MDM),
-  each window's divided by max(its residual's mean square, ``relative_floor``). Unweighted,
-  a 30-degree arm raise costs ~20x less than a MotionCutMix window, and a model trained so
-  for 4,800 steps ignored every fine-grained instruction ("raise the left hand by 30
-  degrees": +1 degree) while following body-part ones ("raise your left arm high": +60);
-  750 steps with both weightings took the first to +11..17 degrees. The floor is 0.003: at
-  0.1 the smallest edits (head turn, median mean square 0.0024; head pitch 0.0034; stance,
-  arm swing, kick 0.01) still weighed 10-40x less than an arm raise (0.10), and a head turn of
-  60 degrees came out as 5; 1,800 steps at 0.003 took window-level success on val from 55%
-  to 68% (head turn 0 -> 56%). Min-SNR weights were tried first: for x0 prediction they fade
-  the noisiest steps to ~0, where the edit is decided;
+  each window's divided by max(its residual's mean square, ``relative_floor``), so that a
+  small edit (a head turn) weighs as much as a body-part swap;
 - the instruction dropped to the null text 10% of the time (classifier-free guidance);
 - the coordinator learns composed (MotionCutMix) vs real windows at the noise of the last
   20 steps, from the same batch;

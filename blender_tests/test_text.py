@@ -1,0 +1,80 @@
+"""The instruction encoder: all-MiniLM-L6-v2 in plain torch, against sentence-transformers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from refit_addon.core.text import TextEncoder
+
+# ------------------------------------------------------------------------------ text
+
+
+@pytest.fixture(scope="module")
+def encoder():
+    enc = TextEncoder()
+    enc.load()
+    return enc
+
+
+def test_text_vectors_are_unit_float32_and_cached(encoder):
+    texts = ["raise the right hand", "raise the right hand", "walk like an old man"]
+    vectors = encoder.encode(texts)
+    assert vectors.shape == (3, 384) and vectors.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(vectors, axis=1), 1.0, atol=1e-5)
+    assert np.array_equal(vectors[0], vectors[1])  # identical strings, identical vectors
+    assert not np.allclose(vectors[0], vectors[2], atol=1e-3)
+    assert np.array_equal(encoder.encode(["raise the right hand"])[0], vectors[0])
+    vectors[0] = 0  # the caller's array is its own: the cache is untouched
+    assert np.linalg.norm(encoder.encode(["raise the right hand"])[0]) > 0.99
+
+
+def test_text_vectors_are_sentence_transformers_own(encoder):
+    """The plain-torch MiniLM (core/minilm.py) against the library it stands in for, on a
+    batch of mixed lengths (padding), capitals and accents, and a text past the token limit."""
+    import os
+
+    os.environ["HF_HUB_OFFLINE"] = "1"
+    from sentence_transformers import SentenceTransformer
+
+    from refit_addon.core.text import _bundled_model_path
+
+    texts = ["raise the right hand higher", "Walk like an OLD man, slowly", "x",
+             "tourne la tête à gauche — très vite!", "kick " * 300]
+    reference = SentenceTransformer(str(_bundled_model_path()), device="cpu", local_files_only=True)
+    expected = reference.encode(texts, normalize_embeddings=True, convert_to_numpy=True)
+    np.testing.assert_allclose(encoder.encode(texts), expected, atol=2e-6)
+
+
+def test_text_is_the_same_from_a_fresh_encoder(encoder):
+    fresh = TextEncoder()
+    text = ["kick with the left leg", "wave with both arms"]
+    np.testing.assert_allclose(fresh.encode(text), encoder.encode(text), atol=1e-6)
+
+
+def test_empty_text_is_zero_and_never_encoded():
+    fresh = TextEncoder()
+    vectors = fresh.encode(["", ""])
+    assert vectors.shape == (2, 384) and not vectors.any()
+    assert not fresh.loaded  # the null text never needs the model
+    assert not fresh.null().any() and fresh.null().shape == (384,)
+
+
+def test_text_similarity_follows_meaning(encoder):
+    raise_hand, lift_arm, old_man = encoder.encode(
+        ["raise the right hand", "lift the right arm", "walk like an old man"]
+    )
+    assert raise_hand @ lift_arm > raise_hand @ old_man + 0.1
+
+
+def test_text_disk_cache_survives_a_new_encoder(tmp_path, encoder):
+    path = tmp_path / "cache" / "text.npz"
+    first = TextEncoder(cache_path=path)
+    first._model = encoder.load()  # share the loaded model: this test is about the cache
+    vectors = first.encode(["turn left", "", "jump higher"])
+    assert path.exists()
+    second = TextEncoder(cache_path=path)
+    assert len(second) == 2  # "" is not stored
+    assert np.array_equal(second.encode(["jump higher", "turn left", ""]), vectors[[2, 0, 1]])
+    assert not second.loaded  # everything came from the file
