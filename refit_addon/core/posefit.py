@@ -472,29 +472,39 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
     base = initial_deltas(rig, target, initializer).float()
     deltas, root, error = _refine(rig, target, base, target[:, 0], steps, lr, smoothness, floor)
     for _ in range(2 if retry_cm else 0):
-        worst = error.max(dim=1).values
-        limit = max(retry_cm / 100, 2 * float(worst.median()))
-        bad = torch.nonzero(worst > limit).flatten()
-        good = torch.nonzero(worst <= limit).flatten()
-        if len(bad) == 0:
+        if not _retry_bad_frames(rig, target, deltas, root, error, retry_cm, 2 * steps, lr, floor):
             break
-        # Both starts in one batch (the retry has no temporal term, so frames are independent):
-        # a few frames' steps cost the same as twice as many.
-        starts = [deltas[bad]]
-        if len(good):
-            starts.append(deltas[good[(bad[:, None] - good[None, :]).abs().argmin(dim=1)]])
-        n = len(starts)
-        d2, r2, e2 = _refine(rig, target[bad].repeat(n, 1, 1), torch.cat(starts), root[bad].repeat(n, 1),
-                             2 * steps, lr, 0.0, floor)
-        e2_worst = e2.max(dim=1).values.view(n, -1)                 # (starts, bad)
-        best = e2_worst.argmin(dim=0)                               # (bad,) the better start
-        pick = best * len(bad) + torch.arange(len(bad))
-        better = e2_worst.min(dim=0).values < error[bad].max(dim=1).values
-        if not better.any():
-            break                 # another round would start from the same places again
-        idx, pick = bad[better], pick[better]
-        deltas[idx], root[idx], error[idx] = d2[pick], r2[pick], e2[pick]
     return _result(rig, deltas, root, error, start)
+
+
+def _retry_bad_frames(rig: KeypointRig, target: torch.Tensor, deltas: torch.Tensor, root: torch.Tensor,
+                      error: torch.Tensor, retry_cm: float, steps: int, lr: float, floor: float | None) -> bool:
+    """Fit the badly fitted frames again from where they are and from the nearest good frame's
+    solution, keeping the better (in place); False when no frame improved (or none was bad),
+    since another round would start from the same places again."""
+    worst = error.max(dim=1).values
+    limit = max(retry_cm / 100, 2 * float(worst.median()))
+    bad = torch.nonzero(worst > limit).flatten()
+    good = torch.nonzero(worst <= limit).flatten()
+    if len(bad) == 0:
+        return False
+    # Both starts in one batch (the retry has no temporal term, so frames are independent):
+    # a few frames' steps cost the same as twice as many.
+    starts = [deltas[bad]]
+    if len(good):
+        starts.append(deltas[good[(bad[:, None] - good[None, :]).abs().argmin(dim=1)]])
+    n = len(starts)
+    d2, r2, e2 = _refine(rig, target[bad].repeat(n, 1, 1), torch.cat(starts), root[bad].repeat(n, 1),
+                         steps, lr, 0.0, floor)
+    e2_worst = e2.max(dim=1).values.view(n, -1)                 # (starts, bad)
+    best = e2_worst.argmin(dim=0)                               # (bad,) the better start
+    pick = best * len(bad) + torch.arange(len(bad))
+    better = e2_worst.min(dim=0).values < error[bad].max(dim=1).values
+    if not better.any():
+        return False
+    idx, pick = bad[better], pick[better]
+    deltas[idx], root[idx], error[idx] = d2[pick], r2[pick], e2[pick]
+    return True
 
 
 def _result(rig: KeypointRig, deltas: torch.Tensor, root: torch.Tensor, error: torch.Tensor, start: float) -> PoseFit:

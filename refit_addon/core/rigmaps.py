@@ -261,7 +261,11 @@ class KeypointRig:
     @classmethod
     def from_rest(cls, rig_map: RigMap, bone_names: Iterable[str], rest_rotations: np.ndarray,
                   rest_positions: np.ndarray) -> "KeypointRig":
-        """Build from a rig's world rest pose: (B, 3, 3) bone orientations, (B, 3) bone heads."""
+        """Build from a rig's world rest pose: (B, 3, 3) bone orientations, (B, 3) bone heads.
+
+        Named passes over the mapped joints: the fit tree, the keypoints that are joints, the
+        missing spine joints and collars (interpolated), the rigid keypoints (eyes, fingers,
+        toe-less feet) with their rest offsets."""
         bone_names = list(bone_names)
         index = {b: i for i, b in enumerate(bone_names)}
         validate_rig_map(rig_map, bone_names)
@@ -270,56 +274,16 @@ class KeypointRig:
         bones = tuple(rig_map.bones[n] for n in joints)
         rest_pos = np.array([rest_positions[index[b]] for b in bones], dtype=np.float64)
         rest_rot = np.array([rest_rotations[index[b]] for b in bones], dtype=np.float64)
-
-        parents = []
-        for n in joints:
-            p = kp.BODY_PARENTS[kp.KEYPOINT_INDEX[n]]
-            while p != -1 and kp.KEYPOINT_NAMES[p] not in j_of:
-                p = kp.BODY_PARENTS[p]
-            parents.append(-1 if p == -1 else j_of[kp.KEYPOINT_NAMES[p]])
-        if parents[0] != -1 or joints[0] != "pelvis":
-            raise RigMapError("the pelvis must be mapped")
+        parents = _fit_tree(joints, j_of)
 
         weights = np.zeros((kp.NUM_KEYPOINTS, len(joints)))
         for n in joints:
             weights[kp.KEYPOINT_INDEX[n], j_of[n]] = 1.0
-        # Missing spine joints: evenly between the spine joints present.
-        chain = [n for n in SPINE_CHAIN if n in j_of]
-        for n in SPINE_CHAIN:
-            if n in j_of:
-                continue
-            i = SPINE_CHAIN.index(n)
-            lo = max((c for c in chain if SPINE_CHAIN.index(c) < i), key=SPINE_CHAIN.index)
-            hi = min((c for c in chain if SPINE_CHAIN.index(c) > i), key=SPINE_CHAIN.index)
-            w = (i - SPINE_CHAIN.index(lo)) / (SPINE_CHAIN.index(hi) - SPINE_CHAIN.index(lo))
-            weights[kp.KEYPOINT_INDEX[n], j_of[lo]] = 1 - w
-            weights[kp.KEYPOINT_INDEX[n], j_of[hi]] = w
         rest_kp = {n: rest_pos[j_of[n]] for n in joints}
-        for n in SPINE_CHAIN:
-            rest_kp[n] = weights[kp.KEYPOINT_INDEX[n]] @ rest_pos
-        for side in ("left", "right"):
-            collar = f"{side}_collar"
-            if collar not in j_of:
-                weights[kp.KEYPOINT_INDEX[collar], j_of[f"{side}_shoulder"]] = 0.5
-                weights[kp.KEYPOINT_INDEX[collar]] += 0.5 * weights[kp.KEYPOINT_INDEX["spine3"]]
-                rest_kp[collar] = weights[kp.KEYPOINT_INDEX[collar]] @ rest_pos
-
-        anatomy = rest_anatomy(rest_kp)
-        carrier = np.full(kp.NUM_KEYPOINTS, -1)
-        offsets = np.zeros((kp.NUM_KEYPOINTS, 3))
-        for name, c in _CARRIER.items():
-            k = kp.KEYPOINT_INDEX[name]
-            if name in j_of:  # a mapped foot is a joint of its own
-                continue
-            carrier_name = kp.KEYPOINT_NAMES[c]
-            carrier[k] = j_of[carrier_name]
-            weights[k, j_of[carrier_name]] = 1.0
-            if name in rig_map.bones:
-                offsets[k] = rest_positions[index[rig_map.bones[name]]] - rest_kp[carrier_name]
-            else:
-                offsets[k] = _synthesized_offset(name, rest_kp, anatomy)
-        return cls(rig_map, tuple(joints), bones, np.array(parents), rest_pos, rest_rot,
-                   weights, carrier, offsets)
+        _interpolate_spine(weights, j_of, rest_kp, rest_pos)
+        _interpolate_collars(weights, j_of, rest_kp, rest_pos)
+        carrier, offsets = _rigid_keypoints(rig_map, weights, j_of, rest_kp, rest_positions, index)
+        return cls(rig_map, tuple(joints), bones, parents, rest_pos, rest_rot, weights, carrier, offsets)
 
     @classmethod
     def from_skeleton(cls, skeleton, rig_map: RigMap | None = None) -> "KeypointRig":
@@ -391,6 +355,66 @@ class KeypointRig:
         vectors, m = cached[deltas.dtype]
         turned = (deltas[..., source, :, :] @ vectors[:, :, None])[..., 0]        # (..., V, 3)
         return root[..., None, :] + torch.einsum("kv,...vc->...kc", m, turned)
+
+
+def _fit_tree(joints: list[str], j_of: dict[str, int]) -> np.ndarray:
+    """(J,) each mapped joint's parent: its nearest mapped SMPL-X ancestor (-1 for the pelvis)."""
+    parents = []
+    for n in joints:
+        p = kp.BODY_PARENTS[kp.KEYPOINT_INDEX[n]]
+        while p != -1 and kp.KEYPOINT_NAMES[p] not in j_of:
+            p = kp.BODY_PARENTS[p]
+        parents.append(-1 if p == -1 else j_of[kp.KEYPOINT_NAMES[p]])
+    if parents[0] != -1 or joints[0] != "pelvis":
+        raise RigMapError("the pelvis must be mapped")
+    return np.array(parents)
+
+
+def _interpolate_spine(weights: np.ndarray, j_of: dict[str, int], rest_kp: dict, rest_pos: np.ndarray) -> None:
+    """Spine joints a shorter spine lacks: evenly between the spine joints present (in place)."""
+    chain = [n for n in SPINE_CHAIN if n in j_of]
+    for n in SPINE_CHAIN:
+        if n in j_of:
+            continue
+        i = SPINE_CHAIN.index(n)
+        lo = max((c for c in chain if SPINE_CHAIN.index(c) < i), key=SPINE_CHAIN.index)
+        hi = min((c for c in chain if SPINE_CHAIN.index(c) > i), key=SPINE_CHAIN.index)
+        w = (i - SPINE_CHAIN.index(lo)) / (SPINE_CHAIN.index(hi) - SPINE_CHAIN.index(lo))
+        weights[kp.KEYPOINT_INDEX[n], j_of[lo]] = 1 - w
+        weights[kp.KEYPOINT_INDEX[n], j_of[hi]] = w
+    for n in SPINE_CHAIN:
+        rest_kp[n] = weights[kp.KEYPOINT_INDEX[n]] @ rest_pos
+
+
+def _interpolate_collars(weights: np.ndarray, j_of: dict[str, int], rest_kp: dict, rest_pos: np.ndarray) -> None:
+    """A missing collar: halfway between spine3 and the shoulder (in place)."""
+    for side in ("left", "right"):
+        collar = f"{side}_collar"
+        if collar not in j_of:
+            weights[kp.KEYPOINT_INDEX[collar], j_of[f"{side}_shoulder"]] = 0.5
+            weights[kp.KEYPOINT_INDEX[collar]] += 0.5 * weights[kp.KEYPOINT_INDEX["spine3"]]
+            rest_kp[collar] = weights[kp.KEYPOINT_INDEX[collar]] @ rest_pos
+
+
+def _rigid_keypoints(rig_map: RigMap, weights: np.ndarray, j_of: dict[str, int], rest_kp: dict,
+                     rest_positions: np.ndarray, index: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(28,) carrier joint and (28, 3) rest-world offset of each rigid keypoint (eyes, index1,
+    ring1, a toe-less foot): the rig's own bone where it has one, else synthesized."""
+    anatomy = rest_anatomy(rest_kp)
+    carrier = np.full(kp.NUM_KEYPOINTS, -1)
+    offsets = np.zeros((kp.NUM_KEYPOINTS, 3))
+    for name, c in _CARRIER.items():
+        k = kp.KEYPOINT_INDEX[name]
+        if name in j_of:  # a mapped foot is a joint of its own
+            continue
+        carrier_name = kp.KEYPOINT_NAMES[c]
+        carrier[k] = j_of[carrier_name]
+        weights[k, j_of[carrier_name]] = 1.0
+        if name in rig_map.bones:
+            offsets[k] = rest_positions[index[rig_map.bones[name]]] - rest_kp[carrier_name]
+        else:
+            offsets[k] = _synthesized_offset(name, rest_kp, anatomy)
+    return carrier, offsets
 
 
 def _ancestors(parents: np.ndarray) -> np.ndarray:
