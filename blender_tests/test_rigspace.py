@@ -157,3 +157,16 @@ def test_the_engine_says_which_keypoints_took_the_edit(editor):
     held = out.moves == 0
     np.testing.assert_array_equal(out.unfaded[held], joints[held])
     np.testing.assert_allclose(out.joints, joints + out.weight[:, None, None] * (out.unfaded - joints), atol=1e-5)
+
+
+def test_a_keypoint_that_jumps_for_a_frame_does_not_flip_the_bone():
+    """An edited forearm that points the other way for one frame (a glitch of the keypoints)
+    turns the bone no more than the source's largest step plus 45 degrees."""
+    targets, g, root = _source(n_frames=40)
+    raised = _raise_right_arm(targets, 1.2)
+    i = kp.KEYPOINT_INDEX
+    hand = [i[n] for n in ("right_wrist", "right_index1", "right_ring1")]
+    elbow = raised[20, i["right_elbow"]]
+    raised[20, hand] = 2 * elbow - raised[20, hand]            # frame 20: the forearm reversed
+    fit = fit_pose(RIG, raised, source=SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    assert rigspace.flips(_local(g), _local(fit.deltas), np.ones(len(g), bool)).sum() == 0

@@ -14,9 +14,9 @@ window, the engine's default; ddim: 10, the add-on's) at 1 and 2 torch threads:
 - peak memory: ``ru_maxrss`` after the first edit minus before it in the same process
   (torch allocates outside Python's heap, so tracemalloc would not see it), and the
   process's peak, load included;
-- pose fit: the edited 300 frames fitted on the ReFit body (initializer + 120 Adam steps,
-  feet held above the source's floor), as the add-on does after every edit; "frames/s with
-  pose fit" = 100 / (edit + fit).
+- pose fit: the edited 300 frames fitted on the ReFit body from the source's bones
+  (``posefit.fit_edit``, feet held above the source's floor), as the add-on does after every
+  edit; "frames/s with pose fit" = 100 / (edit + fit).
 
 On cores another job keeps busy, 2 threads can be many times slower than 1 (measured: 55x
 for ddpm beside a training run), so that row takes minutes; that is the finding, not a bug.
@@ -88,12 +88,15 @@ def measure(weights: Path, sampler: str, threads: int, instruction: str) -> dict
     from refit_addon.core.canonical import resample
     from refit_addon.core.engine import MODEL_FPS, Editor
     from refit_addon.core.feet import ground_height
-    from refit_addon.core.posefit import fit_pose, load_initializer
-    from refit_addon.core.procedural import walk_keypoints
+    from refit_addon.core.posefit import fit_edit
+    from refit_addon.core.procedural import walk
     from refit_addon.core.rigmaps import refit_keypoint_rig
+    from refit_addon.core.skeleton import forward_kinematics, refit_body
 
     torch.set_num_threads(threads)
-    joints = walk_keypoints(FRAMES, FPS)
+    rig, skeleton = refit_keypoint_rig(), refit_body()
+    world, heads = forward_kinematics(skeleton, *walk(FRAMES, FPS))     # the ReFit body's rest rotations are identity
+    joints = rig.keypoints_from_world(world, heads, skeleton.names)
     edits = [(0, FRAMES - 1, instruction)]
     start = time.perf_counter()
     editor = Editor(weights)
@@ -106,11 +109,10 @@ def measure(weights: Path, sampler: str, threads: int, instruction: str) -> dict
     first_s = time.perf_counter() - start
     peak = _rss_mib()
     start = time.perf_counter()
-    edited = editor.edit(joints, FPS, edits, sampler=sampler)
+    edited = editor.edit_motion(joints, FPS, edits, sampler=sampler)
     edit_s = time.perf_counter() - start
-    rig, initializer = refit_keypoint_rig(), load_initializer()
     start = time.perf_counter()
-    fit_pose(rig, edited, initializer=initializer, floor=ground_height(joints))
+    fit_edit(rig, world, heads[:, 0], edited.unfaded, edited.moves, edited.weight, floor=ground_height(joints))
     fit_s = time.perf_counter() - start
     return {"sampler": sampler, "threads": threads, "instruction": instruction, "frames10": len(resample(joints, FPS, MODEL_FPS)),
             "load_s": load_s, "model_load_s": model_s, "first_edit_s": first_s, "edit_s": edit_s, "fit_s": fit_s,

@@ -111,6 +111,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repo", type=Path, default=ROOT, help="the checkout whose refit_addon is measured")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     ap.add_argument("--only", help="run only rigs whose name contains this")
+    ap.add_argument("--real-walks", type=int, default=4, metavar="N",
+                    help="also the foot sliding of N real Bandai walks per style, for reference (0: none)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(args.repo.resolve()))
 
@@ -148,9 +150,37 @@ def main(argv=None) -> int:
             rows.append(row)
             print(f"{rig_name:<16} {edits[0][2][:34]:<34} {report.row()}, fit {result.fit_error_cm:.2f} cm, "
                   f"{seconds:.1f} s", flush=True)
+    if args.real_walks and args.data.exists():
+        print("\nFoot sliding of real Bandai walks (dataset-2, their ankles and balls), by style:")
+        for style, shares in real_walk_sliding(args.data, args.real_walks).items():
+            print(f"  {style:<10} " + " ".join(f"{100 * v:.1f}%" for v in shares))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0
+
+
+def real_walk_sliding(data: Path, per_style: int) -> dict[str, list[float]]:
+    """What the sliding measure gives real takes: a style's own gait, not an artefact."""
+    from refit_addon.core import keypoints as kp
+    from refit_addon.core import rigspace
+    from refit_addon.core.datasets import iter_clips
+    from refit_addon.core.rigmaps import KeypointRig
+
+    feet = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
+    out: dict[str, list[float]] = {}
+    for info, motion in iter_clips(data):
+        if not info.name.startswith("dataset-2_walk_"):
+            continue
+        style = info.name.split("_")[2]
+        if len(out.setdefault(style, [])) >= per_style:
+            if len(out) >= 7 and all(len(v) >= per_style for v in out.values()):
+                break
+            continue
+        rig = KeypointRig.from_skeleton(motion.skeleton)
+        rot, pos = motion.world_transforms()
+        k = rig.keypoints_from_world(rot, pos, motion.skeleton.names)[:, feet]
+        out[style].append(rigspace.foot_sliding(k, motion.fps, float(k[..., 2].min())))
+    return out
 
 
 if __name__ == "__main__":

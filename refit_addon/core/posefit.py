@@ -55,6 +55,9 @@ SOURCE_PRIOR = 0.03
 #: A planted foot's ankle and ball count this many times another keypoint: fit errors that
 #: change from frame to frame there are what an animator sees as a sliding foot.
 PLANTED_WEIGHT = 10.0
+#: How much further than the source's largest frame step a bone's start may turn in one frame
+#: (the rig-space flip measure's margin is 45 degrees).
+MAX_EXTRA_STEP = np.radians(20.0)
 #: A bone swung further than this from the source starts from its own previous frame instead.
 FAR_SWING = np.radians(150.0)
 
@@ -266,8 +269,43 @@ def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> t
                 for t in np.flatnonzero(far[1:] & ~keep[1:, j]) + 1:
                     before = carried[t - 1] if p < 0 else deltas[t, p] @ deltas[t - 1, p].T @ carried[t - 1]
                     carried[t] = _turn_onto((before @ vectors.T).T[None], b[t:t + 1], False)[0] @ before
+        if not keep[:, j].all():
+            carried = _limit_steps(carried, deltas[:, p] if p >= 0 else None, src[:, j],
+                                   src[:, p] if p >= 0 else None, ~keep[:, j])
         deltas[:, j] = carried
     return deltas, root
+
+
+def _limit_steps(world: np.ndarray, parent: np.ndarray | None, src_world: np.ndarray,
+                 src_parent: np.ndarray | None, free: np.ndarray) -> np.ndarray:
+    """One joint's (T, 3, 3) world deltas with no frame step of its local rotation past the
+    source's largest plus MAX_EXTRA_STEP: a larger one is cut short (slerp from the frame
+    before). An edited keypoint that jumps for a frame would turn the bone with it."""
+    def local(w, p):
+        return w if p is None else np.swapaxes(p, -1, -2) @ w
+
+    src_local = local(src_world, src_parent)
+    limit = float(_rotation_angle(np.swapaxes(src_local[:-1], -1, -2) @ src_local[1:]).max(initial=0.0)) \
+        + MAX_EXTRA_STEP
+    new_local = local(world, parent)
+    steps = _rotation_angle(np.swapaxes(new_local[:-1], -1, -2) @ new_local[1:])
+    if not (steps > limit).any():
+        return world
+    q = matrix_to_quaternion(new_local)
+    for t in range(1, len(q)):
+        if not free[t]:
+            continue
+        if np.dot(q[t], q[t - 1]) < 0:
+            q[t] = -q[t]
+        step = 2 * np.arccos(np.clip(abs(np.dot(q[t], q[t - 1])), 0.0, 1.0))
+        if step > limit:
+            q[t] = slerp(q[t - 1], q[t], limit / step)
+    limited = quaternion_to_matrix(q)
+    return limited if parent is None else parent @ limited
+
+
+def _rotation_angle(m: np.ndarray) -> np.ndarray:
+    return np.arccos(np.clip((np.trace(m, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0))
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
