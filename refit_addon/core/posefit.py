@@ -37,6 +37,7 @@ from torch import nn
 from . import WEIGHTS_DIR
 from . import keypoints as kp
 from .feet import CONTACT_MARGIN, FEET
+from .rigspace import angle_deg
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
 from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
                         rotation_6d_to_matrix, rotation_between, slerp)
@@ -285,10 +286,9 @@ def _limit_steps(world: np.ndarray, parent: np.ndarray | None, src_world: np.nda
         return w if p is None else np.swapaxes(p, -1, -2) @ w
 
     src_local = local(src_world, src_parent)
-    limit = float(_rotation_angle(np.swapaxes(src_local[:-1], -1, -2) @ src_local[1:]).max(initial=0.0)) \
-        + MAX_EXTRA_STEP
+    limit = np.radians(angle_deg(src_local[:-1], src_local[1:]).max(initial=0.0)) + MAX_EXTRA_STEP
     new_local = local(world, parent)
-    steps = _rotation_angle(np.swapaxes(new_local[:-1], -1, -2) @ new_local[1:])
+    steps = np.radians(angle_deg(new_local[:-1], new_local[1:]))
     if not (steps > limit).any():
         return world
     q = matrix_to_quaternion(new_local)
@@ -302,10 +302,6 @@ def _limit_steps(world: np.ndarray, parent: np.ndarray | None, src_world: np.nda
             q[t] = slerp(q[t - 1], q[t], limit / step)
     limited = quaternion_to_matrix(q)
     return limited if parent is None else parent @ limited
-
-
-def _rotation_angle(m: np.ndarray) -> np.ndarray:
-    return np.arccos(np.clip((np.trace(m, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0))
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
