@@ -15,6 +15,15 @@ from refit_addon.core.model import (
     travel_part,
 )
 
+def _scheduler_and_x0(kind, prediction_type, steps):
+    """A scheduler set to ``steps``, a seeded generator, and an x0 inside the data range."""
+    scheduler = kind(prediction_type=prediction_type)
+    scheduler.set_timesteps(steps)
+    g = torch.Generator().manual_seed(0)
+    x0 = (torch.rand(2, 16, 84, generator=g, dtype=torch.float64) * 2 - 1) * 0.9
+    return scheduler, g, x0
+
+
 def oracle_epsilon(scheduler, x0, sample, t):
     """The noise that, with x0, explains `sample` at step t exactly."""
     alpha_bar = float(scheduler.alphas_cumprod[int(t)])
@@ -69,10 +78,7 @@ def test_predict_x0_inverts_add_noise_for_epsilon_and_clamps():
 @pytest.mark.parametrize("prediction_type", ["sample", "epsilon"])
 @pytest.mark.parametrize("steps", [100, 20])
 def test_ddpm_with_the_true_prediction_recovers_x0(prediction_type, steps):
-    scheduler = DDPMScheduler(prediction_type=prediction_type)
-    scheduler.set_timesteps(steps)
-    g = torch.Generator().manual_seed(0)
-    x0 = (torch.rand(2, 16, 84, generator=g, dtype=torch.float64) * 2 - 1) * 0.9
+    scheduler, g, x0 = _scheduler_and_x0(DDPMScheduler, prediction_type, steps)
     x = torch.randn(x0.shape, generator=g, dtype=torch.float64)
     for t in scheduler.timesteps:
         out = x0 if prediction_type == "sample" else oracle_epsilon(scheduler, x0, x, t)
@@ -147,10 +153,7 @@ def test_pose_noise_is_the_generators_draw_without_its_travel():
 @pytest.mark.parametrize("prediction_type", ["sample", "epsilon"])
 @pytest.mark.parametrize("steps", [10, 20])
 def test_ddim_with_the_exact_x0_returns_x0_along_one_noise(prediction_type, steps):
-    scheduler = DDIMScheduler(prediction_type=prediction_type)
-    scheduler.set_timesteps(steps)
-    g = torch.Generator().manual_seed(0)
-    x0 = (torch.rand(2, 16, 84, generator=g, dtype=torch.float64) * 2 - 1) * 0.9
+    scheduler, g, x0 = _scheduler_and_x0(DDIMScheduler, prediction_type, steps)
     noise = torch.randn(x0.shape, generator=g, dtype=torch.float64)
     x = scheduler.add_noise(x0, noise, int(scheduler.timesteps[0]))
     timesteps = scheduler.timesteps.tolist()
