@@ -335,3 +335,21 @@ def test_the_api_edits_with_an_editor_it_is_handed(refit, walking_rig):
     assert call["seed"] == 4 and call["sampler"] == refit.api.DEFAULT_SAMPLER
     assert result.action.name == "walk.refit"
     assert "the right arm" in result.notes[0]
+
+
+def test_the_fit_is_handed_the_sources_floor(refit, walking_rig, stand_in_engine, monkeypatch):
+    """The pose fit keeps the feet above the lowest the source's feet go (posefit.FLOOR_*)."""
+    from importlib import import_module
+
+    posefit = import_module(refit.package.__name__ + ".core.posefit")
+    feet = import_module(refit.package.__name__ + ".core.feet")
+    floors, real = [], posefit.fit_edit
+
+    def spy(*args, floor=None, **kwargs):
+        floors.append(floor)
+        return real(*args, floor=floor, **kwargs)
+
+    monkeypatch.setattr(posefit, "fit_edit", spy)
+    job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
+    job.solve()
+    assert floors == [pytest.approx(feet.ground_height(job.keypoints))]

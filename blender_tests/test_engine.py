@@ -103,12 +103,76 @@ def test_an_instruction_that_restyles_gets_a_third_of_the_guidance(editor, walk,
         assert used and np.allclose(used, expected), (text, used)
 
 
-def test_same_seed_same_result_and_seeds_differ(editor, walk):
-    a = editor.edit(walk, 30.0, [(10, 60, "kick higher")], seed=7, sampler="ddim")
-    b = editor.edit(walk, 30.0, [(10, 60, "kick higher")], seed=7, sampler="ddim")
-    c = editor.edit(walk, 30.0, [(10, 60, "kick higher")], seed=8, sampler="ddpm")
+@pytest.mark.parametrize("sampler", ["ddim", "ddpm"])
+def test_same_seed_same_result_and_another_seed_another_take(editor, walk, sampler):
+    """With either sampler: the seed alone decides the take (DDPM's step noise too)."""
+    edits = [(10, 60, "kick higher")]
+    a = editor.edit(walk, 30.0, edits, seed=7, sampler=sampler)
+    torch.manual_seed(123)                        # a global generator must not matter
+    b = editor.edit(walk, 30.0, edits, seed=7, sampler=sampler)
+    c = editor.edit(walk, 30.0, edits, seed=8, sampler=sampler)
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - c).max() > 1e-5
+
+
+def test_ranges_that_share_one_frame_are_refused():
+    with pytest.raises(ValueError, match="overlap"):
+        validate_edits(90, [(10, 40, "raise the arm"), (40, 60, "bow")])
+    assert len(validate_edits(90, [(10, 40, "raise the arm"), (41, 60, "bow")])) == 2
+
+
+def test_touching_ranges_are_one_run_whose_next_instruction_fades_in_before_the_switch():
+    from refit_addon.core.engine import SWITCH_OVERLAP, plan_windows
+
+    plan = plan_windows([(30, 120, "raise the arm"), (121, 240, "bow")], 30.0, 100, window=16, context=2)
+    first_bow = next(i for i, w in enumerate(plan) if w.text == "bow")
+    switch = plan[first_bow - 1].last + 1                     # the first 10 fps frame of "bow"
+    bow = plan[first_bow]
+    assert bow.start + 2 < switch and bow.blend == (switch - SWITCH_OVERLAP, switch)
+    assert bow.start == switch - SWITCH_OVERLAP - 2            # its context: the arm edit's own frames
+    assert all(w.progress == 0.0 for w in (plan[0], bow))      # each instruction's progress starts at 0
+    apart = plan_windows([(30, 120, "raise the arm"), (150, 240, "bow")], 30.0, 100, window=16, context=2)
+    assert next(w for w in apart if w.text == "bow").blend == (0, 0)   # a range of its own: no crossfade
+
+
+def test_the_fast_sampler_runs_every_step_down_to_the_clean_motion(editor, walk, monkeypatch):
+    """DDIM's 10 steps per window, the last one to t = -1 (x0 itself)."""
+    from refit_addon.core import diffusion
+    from refit_addon.core.options import SAMPLERS
+
+    seen = []
+    original = diffusion.DDIMScheduler.step
+
+    def step(self, model_output, t, sample, noise=None):
+        seen.append((int(t), self._prev_timestep(int(t))))
+        return original(self, model_output, t, sample, noise)
+
+    monkeypatch.setattr(diffusion.DDIMScheduler, "step", step)
+    editor.edit(walk, 30.0, [(10, 30, "raise the right hand")], sampler="ddim")
+    windows = len(seen) // SAMPLERS["ddim"]
+    assert windows >= 1 and len(seen) == windows * SAMPLERS["ddim"]
+    assert [prev for _, prev in seen[:SAMPLERS["ddim"]]][-1] == -1
+    assert [t for t, _ in seen[:SAMPLERS["ddim"]]] == list(range(99, -1, -10))
+
+
+def test_foot_lock_holds_the_planted_feet_of_an_edit(editor, walk):
+    """With foot lock a foot on the ground travels less than the same edit without it."""
+    from refit_addon.core.feet import CONTACT_MARGIN
+
+    edits = [(0, 89, "walk like an old man")]
+    free = editor.edit(walk, 30.0, edits, sampler="ddim", foot_lock=False)
+    held = editor.edit(walk, 30.0, edits, sampler="ddim")
+    ground = ground_height(walk)
+    for ball, _ in FEET:
+        low = free[:, ball, 2] < ground + CONTACT_MARGIN
+        steps = low[1:] & low[:-1]
+        if not steps.any():
+            continue
+
+        def travel(x):
+            return np.linalg.norm(np.diff(x[:, ball, :2], axis=0), axis=-1)[steps].sum()
+
+        assert travel(held) < travel(free) - 1e-3
 
 
 def test_boundaries_fade_without_a_pop(editor, walk):
