@@ -26,6 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from refit_addon.core.options import SAMPLERS  # noqa: E402
 from refit_batch import parse_edit  # noqa: E402  (scripts/, beside this file)
 
 FPS = 30
@@ -52,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="FIRST:LAST:TEXT", help="an instruction over frames FIRST..LAST (repeatable)")
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="folder for the .blend and the .png")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--sampler", choices=("ddim", "ddpm"), help="ddim: 10 steps (default), ddpm: the paper's 100, about 10x slower")
+    p.add_argument("--sampler", choices=list(SAMPLERS), help="ddim: 10 steps (default), ddpm: the paper's 100, about 10x slower")
     p.add_argument("--weights", type=Path, help="editing model to use instead of the shipped one")
     return p
 

@@ -31,6 +31,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from refit_addon.core.options import SAMPLERS  # noqa: E402  (plain Python: cheap before any job)
 
 
 class JobError(Exception):
@@ -83,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="BVH units to metres on import, and back on export (default 0.01: centimetres)")
     p.add_argument("--frame-range", type=parse_range, metavar="FIRST:LAST", help="frames to work on")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--sampler", choices=("ddim", "ddpm"), help="ddim: 10 steps (default), ddpm: the paper's 100, about 10x slower")
+    p.add_argument("--sampler", choices=list(SAMPLERS), help="ddim: 10 steps (default), ddpm: the paper's 100, about 10x slower")
     p.add_argument("--guidance", type=float, help="classifier-free guidance scale (engine default 3)")
     p.add_argument("--no-foot-lock", dest="foot_lock", action="store_false",
                    help="let the edit move planted feet (by default they are held still)")
@@ -218,8 +222,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if opened_by_blender and args.blend:
         parser.error("inside Blender, open the .blend with Blender itself: blender -b scene.blend --python ...")
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
     try:
         jobs = jobs_from(args)
     except JobError as err:

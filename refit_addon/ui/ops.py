@@ -20,7 +20,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy.types import Operator
 
-from .props import SAMPLERS
+from .props import DEFAULTS, SAMPLERS
 
 
 def _user_errors():
@@ -93,11 +93,11 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     bl_label = "Edit Motion"
     bl_options = {'REGISTER', 'UNDO'}
 
-    seed: IntProperty(name="Seed", default=0, min=0)
-    guidance: FloatProperty(name="Guidance", default=3.0, min=0.0)
+    seed: IntProperty(name="Seed", default=DEFAULTS.seed, min=0)
+    guidance: FloatProperty(name="Guidance", default=DEFAULTS.guidance, min=0.0)
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default=SAMPLERS[0][0])
-    foot_lock: BoolProperty(name="Foot Lock", default=True)
-    keep_other_parts: BoolProperty(name="Keep Other Parts", default=True)
+    foot_lock: BoolProperty(name="Foot Lock", default=DEFAULTS.foot_lock)
+    keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts)
     refit_only: BoolProperty(name="Re-fit Only", default=False,
                              description="Ignore the edits: re-fit the source to check the rig map and the fit")
 

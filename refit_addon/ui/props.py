@@ -8,12 +8,17 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        PointerProperty, StringProperty)
 from bpy.types import PropertyGroup
 
-SAMPLERS = (  # the first is the default (api.DEFAULT_SAMPLER)
-    ('ddim', "Fast", "10 denoising steps per window (DDIM): about 10x faster than Full and, on the bundled "
+from ..core.options import SAMPLERS as OPTION_SAMPLERS, EditOptions
+
+#: The panel's names for core.options.SAMPLERS, in its order (the first is EditOptions' default).
+_SAMPLER_LABELS = {
+    'ddim': ("Fast", "10 denoising steps per window (DDIM): about 10x faster than Full and, on the bundled "
                      "model, closer to held-out targets, with smoother motion and less foot sliding"),
-    ('ddpm', "Full", "All 100 diffusion steps per window (DDPM) with the body-part coordinator, as in the "
+    'ddpm': ("Full", "All 100 diffusion steps per window (DDPM) with the body-part coordinator, as in the "
                      "paper: about 10x slower, and each seed varies more"),
-)
+}
+SAMPLERS = tuple((name, *_SAMPLER_LABELS[name]) for name in OPTION_SAMPLERS)
+DEFAULTS = EditOptions()
 
 
 class RefitEdit(PropertyGroup):
@@ -67,15 +72,15 @@ class RefitObjectSettings(PropertyGroup):
 class RefitSceneSettings(PropertyGroup):
     """Engine settings shared by every edit in the scene."""
 
-    guidance: FloatProperty(name="Guidance", default=3.0, min=0.0, soft_max=8.0,
+    guidance: FloatProperty(name="Guidance", default=DEFAULTS.guidance, min=0.0, soft_max=8.0,
                             description="How strongly the motion follows the instruction "
                                         "(classifier-free guidance scale; a style or a speed, like "
                                         "'walk like an old man' or 'do it slower', gets a third of it)")
-    seed: IntProperty(name="Seed", default=0, min=0, description="Random seed: another seed, another take")
+    seed: IntProperty(name="Seed", default=DEFAULTS.seed, min=0, description="Random seed: another seed, another take")
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default=SAMPLERS[0][0])
-    foot_lock: BoolProperty(name="Foot Lock", default=True,
+    foot_lock: BoolProperty(name="Foot Lock", default=DEFAULTS.foot_lock,
                             description="Keep planted feet where they are put down: no sliding from the edit")
-    keep_other_parts: BoolProperty(name="Keep Other Parts", default=True,
+    keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts,
                                    description="Body parts an instruction does not name keep their original "
                                                "pose (\"raise the right hand\" leaves the legs as they were)")
 
