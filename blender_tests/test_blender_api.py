@@ -353,3 +353,20 @@ def test_the_fit_is_handed_the_sources_floor(refit, walking_rig, stand_in_engine
     job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
     job.solve()
     assert floors == [pytest.approx(feet.ground_height(job.keypoints))]
+
+
+def test_cancel_stops_the_pose_fit_at_its_next_step(refit, walking_rig):
+    """Esc during the fit takes effect after one Adam step, not after the whole fit."""
+    job = refit.api.prepare_edit(walking_rig, [])
+    seen, real = [], job._step
+
+    def step(fraction, text):
+        seen.append(text)
+        if text == "Fitting the rig" and fraction > 0.6:   # the fit's first step reports: cancel now
+            job.cancel()
+        real(fraction, text)
+
+    job._step = step
+    with pytest.raises(refit.api.Cancelled):
+        job.solve()
+    assert seen.count("Fitting the rig") == 2 and job._solved is None

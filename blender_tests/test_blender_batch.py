@@ -132,3 +132,35 @@ def test_preview_writes_a_contact_sheet_of_the_character(refit, bandai_bvh, tmp_
         bpy.data.images.remove(image)
     bpy.ops.wm.open_mainfile(filepath=str(out))
     assert not [o.name for o in bpy.data.objects if o.name.startswith("ReFit preview")]
+
+
+def test_an_output_that_is_the_jobs_input_is_refused_and_the_input_survives(refit, bandai_bvh, walk_blend, tmp_path):
+    """--bvh-out onto the BVH read, or --save onto the .blend opened (links resolved), is
+    refused in one line, exit 1, the file byte-identical; --overwrite-inputs allows it."""
+    import os
+
+    bvh = tmp_path / "in.bvh"
+    bvh.write_bytes(bandai_bvh.read_bytes())
+    link = tmp_path / "link.bvh"
+    os.symlink(bvh, link)
+    before = bvh.read_bytes()
+    for out in (bvh, link):
+        done = _batch("--bvh", bvh, "--frame-range", "1:20", "--bvh-out", out)
+        assert done.returncode == 1
+        assert "is this job's input" in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+        assert bvh.read_bytes() == before
+    blend_before = walk_blend.read_bytes()
+    done = _batch(walk_blend, "--frame-range", "1:12", "--save", walk_blend)
+    assert done.returncode == 1 and "--save" in done.stderr and walk_blend.read_bytes() == blend_before
+    done = _batch("--bvh", bvh, "--frame-range", "1:20", "--bvh-out", bvh, "--overwrite-inputs")
+    assert done.returncode == 0, done.stderr
+    assert bvh.read_bytes() != before and bvh.read_bytes().startswith(b"HIERARCHY")
+
+
+def test_outputs_are_written_whole_and_leave_no_temporary_files(refit, walk_blend, tmp_path):
+    out = tmp_path / "out" / "result.blend"
+    out.parent.mkdir()
+    done = _batch(walk_blend, "--frame-range", "1:12", "--save", out)
+    assert done.returncode == 0, done.stderr
+    assert [p.name for p in out.parent.iterdir()] == ["result.blend"]       # no .blend1, no temporary
+    assert out.read_bytes()[:7] == b"BLENDER"

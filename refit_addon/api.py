@@ -276,7 +276,8 @@ class EditJob:
         source_deltas = world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2)
         with single_threaded_torch():   # the feet stay above the lowest the source's feet go
             deltas, fit_root, fit = fit_edit(self.rig, source_deltas, root[fit_frames], unfaded[fit_frames],
-                                             moves[fit_frames], weight[fit_frames], floor=ground_height(self.keypoints))
+                                             moves[fit_frames], weight[fit_frames], floor=ground_height(self.keypoints),
+                                             progress=lambda done: self._step(0.6 + 0.35 * done, "Fitting the rig"))
         self.timings["fit_s"] = time.perf_counter() - start
         self._step(0.95, "Writing keys")
 

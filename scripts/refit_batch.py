@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.options import SAMPLERS  # noqa: E402  (plain Python: cheap before any job)
+from refit_addon.core.options import SAMPLERS, EditOptions  # noqa: E402  (plain Python: cheap before any job)
 
 
 class JobError(Exception):
@@ -51,8 +51,9 @@ class Job:
     bvh_out: str | None = None
     bvh_scale: float = 0.01
     frame_range: tuple[int, int] | None = None
-    options: "EditOptions" = None       # seed, sampler, guidance, foot_lock, keep_other_parts
+    options: EditOptions | None = None   # seed, sampler, guidance, foot_lock, keep_other_parts
     preview: str | None = None
+    overwrite_inputs: bool = False       # allow an output to replace one of the job's input files
 
 
 def parse_edit(text: str) -> tuple[int, int, str]:
@@ -96,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "the source's pose)")
     p.add_argument("--preview", metavar="SHEET.png",
                    help="also write a contact sheet: the character before and after, at four frames of each edit")
+    p.add_argument("--overwrite-inputs", action="store_true",
+                   help="allow --save / --bvh-out to replace the job's own .blend or BVH (refused otherwise)")
     p.add_argument("--jobs", help="JSON list of jobs, each with the keys of these options")
     p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
     return p
@@ -120,6 +123,9 @@ def jobs_from(args) -> list[Job]:
             except ValueError as err:
                 raise JobError(f"job {i + 1} in {args.jobs}: {err}") from err
             job = Job(**item, options=options)
+            if not isinstance(job.overwrite_inputs, bool):
+                raise JobError(f"job {i + 1} in {args.jobs}: overwrite_inputs must be true or false, "
+                               f"got {job.overwrite_inputs!r}")
             job.edits = [tuple(e) for e in job.edits]
             for key in ("blend", "save", "bvh", "bvh_out", "preview"):
                 value = getattr(job, key)
@@ -133,17 +139,15 @@ def jobs_from(args) -> list[Job]:
         raise JobError(str(err)) from err
     return [Job(blend=args.blend, object=args.object, edits=args.edits, save=args.save, bvh=args.bvh,
                 bvh_out=args.bvh_out, bvh_scale=args.bvh_scale, frame_range=args.frame_range, options=options,
-                preview=args.preview)]
+                preview=args.preview, overwrite_inputs=args.overwrite_inputs)]
 
 
 #: The keys of a job (and the options of the command line) that make its EditOptions.
 OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts")
 
 
-def edit_options(**given) -> "EditOptions":
+def edit_options(**given) -> EditOptions:
     """EditOptions from a job's keys; a key left out (or None) keeps the add-on's default."""
-    from refit_addon.core.options import EditOptions
-
     return EditOptions(**{k: v for k, v in given.items() if v is not None})
 
 
@@ -162,12 +166,47 @@ def _pick_armature(bpy, name: str | None):
     raise JobError(f"{len(armatures)} armatures in the scene: name one with --object")
 
 
+def check_outputs(job: Job, opened_file: str | None) -> None:
+    """JobError when an output would replace one of the job's inputs (the same file, links
+    resolved), unless the job allows it; every output must go to another file than the others."""
+    inputs = {Path(p).resolve(): p for p in (job.blend, job.bvh, opened_file) if p}
+    outputs = [(flag, p) for flag, p in (("--save", job.save), ("--bvh-out", job.bvh_out), ("--preview", job.preview))
+               if p]
+    if not job.overwrite_inputs:
+        for flag, p in outputs:
+            if Path(p).resolve() in inputs:
+                raise JobError(f"{flag} {p} is this job's input {inputs[Path(p).resolve()]}: write the result to "
+                               "another file (or pass --overwrite-inputs to replace it)")
+    resolved = [Path(p).resolve() for _, p in outputs]
+    if len(set(resolved)) != len(resolved):
+        raise JobError("two outputs of this job name the same file: " + ", ".join(p for _, p in outputs))
+
+
+def _written_atomically(path: Path, write) -> None:
+    """``write(tmp)`` into a temporary file beside ``path``, then renamed over it: a crash
+    mid-write never leaves half a file in place of a good one."""
+    import os
+    import tempfile
+
+    path = Path(path).resolve()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    os.remove(tmp)   # a name only: Blender would keep an existing file's old version as .blend1
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
 def run_job(job: Job, *, opened_by_blender: bool) -> str:
     import bpy
 
     from refit_addon import api
     from refit_addon.blender.deps import MissingDependencyError
 
+    check_outputs(job, bpy.data.filepath if opened_by_blender else None)
     if job.blend and not opened_by_blender:
         if not Path(job.blend).is_file():
             raise JobError(f"no such .blend file: {job.blend}")
@@ -198,11 +237,12 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
         bpy.ops.object.select_all(action='DESELECT')
         obj.select_set(True)
         bpy.context.view_layer.objects.active = obj
-        bpy.ops.export_anim.bvh(filepath=job.bvh_out, global_scale=1.0 / job.bvh_scale, frame_start=first,
-                                frame_end=last, rotate_mode='NATIVE', root_transform_only=False)
+        _written_atomically(job.bvh_out, lambda tmp: bpy.ops.export_anim.bvh(
+            filepath=tmp, global_scale=1.0 / job.bvh_scale, frame_start=first, frame_end=last,
+            rotate_mode='NATIVE', root_transform_only=False))
         outputs.append(job.bvh_out)
-    if job.save:
-        bpy.ops.wm.save_as_mainfile(filepath=str(Path(job.save).resolve()))
+    if job.save:   # a copy: the open file keeps its own path, and no .blend1 is left beside the result
+        _written_atomically(job.save, lambda tmp: bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True))
         outputs.append(job.save)
     what = "; ".join(f"{e.first}-{e.last}: {e.text}" for e in result.edits) or "re-fit"
     return (f"{obj.name}: {result.action.name} ({what}), fit error {result.fit_error_cm:.2f} cm"

@@ -330,20 +330,20 @@ def fade_to_source(rig: KeypointRig, deltas: np.ndarray, root: np.ndarray, sourc
 
 
 def fit_edit(rig: KeypointRig, source_deltas: np.ndarray, source_root: np.ndarray, unfaded: np.ndarray,
-             moves: np.ndarray, weight: np.ndarray,
-             floor: float | None = None) -> tuple[np.ndarray, np.ndarray, PoseFit]:
+             moves: np.ndarray, weight: np.ndarray, floor: float | None = None,
+             progress=None) -> tuple[np.ndarray, np.ndarray, PoseFit]:
     """An engine edit on a rig whose source pose is known (``engine.EditedMotion``'s
     ``unfaded``, ``moves`` and ``weight``): the fit from the source, faded in and out on the
     bones. -> deltas (T, J, 3, 3), root (T, 3), and the fit (its error is to ``unfaded``)."""
     joint_keypoints = [kp.KEYPOINT_INDEX[n] for n in rig.joint_names]
     source = SourcePose(source_deltas, source_root, np.asarray(moves)[:, joint_keypoints] == 0)
-    fit = fit_pose(rig, unfaded, source=source, floor=floor)
+    fit = fit_pose(rig, unfaded, source=source, floor=floor, progress=progress)
     deltas, root = fade_to_source(rig, fit.deltas, fit.root, source, weight)
     return deltas, root, fit
 
 
 def _fit_from_source(rig: KeypointRig, target: torch.Tensor, source: SourcePose, steps: int, lr: float,
-                     smoothness: float, floor: float | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                     smoothness: float, floor: float | None, progress=None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Adam from ``source_start``: kept joints composed from their parent and the source's
     local rotation at every step, free ones in 6D under ``SOURCE_PRIOR``; -> deltas, root, error."""
     start, start_root = source_start(rig, target.double().numpy(), source)
@@ -367,7 +367,7 @@ def _fit_from_source(rig: KeypointRig, target: torch.Tensor, source: SourcePose,
         return SOURCE_PRIOR * ((deltas - start).square().sum((-1, -2)) * free).sum(-1).mean()
 
     deltas, root = _adam_fit(rig, target, matrix_to_rotation_6d(start), torch.from_numpy(start_root).float(),
-                             pose, prior, steps, lr, smoothness, floor, _planted_weight(target, floor))
+                             pose, prior, steps, lr, smoothness, floor, _planted_weight(target, floor), progress)
     return deltas, root, (rig.keypoints_from_deltas(deltas, root) - target).norm(dim=-1)
 
 
@@ -425,9 +425,10 @@ def _planted_weight(target: torch.Tensor, floor: float | None) -> torch.Tensor |
 
 def _adam_fit(rig: KeypointRig, target: torch.Tensor, param: torch.Tensor, root: torch.Tensor, pose, prior,
               steps: int, lr: float, smoothness: float, floor: float | None,
-              weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+              weight: torch.Tensor | None = None, progress=None) -> tuple[torch.Tensor, torch.Tensor]:
     """Adam on 6D rotations (Zhou et al. 2019) and the root; ``pose(param, root)`` -> deltas, root.
-    ``weight`` (T, 28): what each keypoint's error counts for (default 1).
+    ``weight`` (T, 28): what each keypoint's error counts for (default 1). ``progress(fraction)``
+    is called after every step (it may raise to stop the fit).
 
     The 6D parametrization is continuous and its Gram-Schmidt is elementwise, which on a CPU
     costs far less than composing a correction rotation with batched 3x3 products.
@@ -435,7 +436,7 @@ def _adam_fit(rig: KeypointRig, target: torch.Tensor, param: torch.Tensor, root:
     param = param.clone().requires_grad_(True)
     root = root.clone().requires_grad_(True)
     optimizer = _Adam([param, root], lr=lr)
-    for _ in range(steps):
+    for i in range(steps):
         deltas, placed = pose(param, root)
         fitted = rig.keypoints_from_deltas(deltas, placed)              # (T, 28, 3)
         residual = fitted - target
@@ -450,6 +451,8 @@ def _adam_fit(rig: KeypointRig, target: torch.Tensor, param: torch.Tensor, root:
             loss = loss + prior(deltas)
         loss.backward()
         optimizer.step()
+        if progress is not None:
+            progress((i + 1) / steps)
     with torch.no_grad():
         deltas, placed = pose(param, root)
     return deltas.detach(), placed.detach()
@@ -469,7 +472,7 @@ def _refine(rig: KeypointRig, target: torch.Tensor, base: torch.Tensor, root: to
 def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitializer | None = None,
              source: SourcePose | None = None, steps: int | None = None, lr: float | None = None,
              smoothness: float = 1.0,
-             retry_cm: float | None = 3.0, floor: float | None = None) -> PoseFit:
+             retry_cm: float | None = 3.0, floor: float | None = None, progress=None) -> PoseFit:
     """Fit rig rotations and root position to target keypoints (T, 28, 3), Blender world, metres.
 
     ``source``: the motion an edit started from. The fit then keeps its kept joints exactly,
@@ -487,6 +490,8 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
 
     ``floor``: a height (metres, world Z) the fitted ankles and balls of the feet are held
     above, e.g. ``feet.ground_height`` of the source; ``error`` stays the plain distance.
+    ``progress(fraction)``: called after every step of the fit from the source; it may raise
+    (a cancelled edit) to stop at once.
     """
     start = time.perf_counter()
     target = torch.as_tensor(np.asarray(targets), dtype=torch.float32)
@@ -500,7 +505,7 @@ def fit_pose(rig: KeypointRig, targets: np.ndarray, *, initializer: PoseInitiali
         if shapes != expected:
             raise ValueError(f"the source pose must be deltas, root, keep of shapes {expected}, got {shapes}")
         deltas, root, error = _fit_from_source(rig, target, source, SOURCE_STEPS if steps is None else steps,
-                                               SOURCE_LR if lr is None else lr, smoothness, floor)
+                                               SOURCE_LR if lr is None else lr, smoothness, floor, progress)
         return _result(rig, deltas, root, error, start)
     steps, lr = 120 if steps is None else steps, 0.01 if lr is None else lr
     base = initial_deltas(rig, target, initializer).float()
