@@ -88,7 +88,7 @@ def _info(name: str) -> ClipInfo:
 @pytest.fixture(scope="module")
 def synthetic_cache() -> MotionCache:
     clips = []
-    for split in ("train", "test"):
+    for split in ("train", "val", "test"):     # every split, so a leak between them can show
         clips += [
             (_info(_name_in(split, "dataset-2_walk_normal")), *walking(48, 0.9, 18.0)),
             (_info(_name_in(split, "dataset-2_walk_elderly")), *walking(64, 0.65, 8.0)),
@@ -371,8 +371,8 @@ def test_pairs_segments_and_kicks_stay_within_a_split(synthetic_cache):
         assert clips[s].content == clips[t].content and clips[s].subset == clips[t].subset
         path = synthetic_cache.path(np.flatnonzero(synthetic_cache.pairs[:, 0] == s)[0])
         assert path[0] < 1 and path[-1] > clips[t].n_frames - 3 and np.all(np.diff(path) >= 0)
-    assert {clips[c].split for c, *_ in synthetic_cache.segments} == {"train", "test"}
-    for split in ("train", "test"):
+    assert {clips[c].split for c, *_ in synthetic_cache.segments} == {"train", "val", "test"}
+    for split in ("train", "val", "test"):
         sampler = WindowSampler(synthetic_cache, split, normalize=False)
         allowed = {i for i, c in enumerate(clips) if c.split == split}
         assert set(sampler.clip_ids) <= allowed
