@@ -164,3 +164,33 @@ def test_outputs_are_written_whole_and_leave_no_temporary_files(refit, walk_blen
     assert done.returncode == 0, done.stderr
     assert [p.name for p in out.parent.iterdir()] == ["result.blend"]       # no .blend1, no temporary
     assert out.read_bytes()[:7] == b"BLENDER"
+
+
+def test_a_bad_jobs_file_is_answered_in_full_before_any_job_runs(tmp_path):
+    """Every problem of every job, one line each with the job and key named, exit 2."""
+    jobs = tmp_path / "jobs.json"
+    jobs.write_text(json.dumps([
+        {"blend": "a.blend", "edits": None},
+        5,
+        ["x"],
+        {"blend": "a.blend", "edits": [[5]], "frame_range": [9, 3], "bvh_scale": -1, "color": "red"},
+        {"blend": "a.blend", "edits": [[30, 10, "wave"]], "overwrite_inputs": "yes"},
+    ]))
+    done = _batch("--jobs", jobs)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    expected = [("job 1", "edits must be a list"), ("job 2", "must be an object"), ("job 3", "must be an object"),
+                ("job 4", "unknown key 'color'"), ("job 4", "edits[0] must be"), ("job 4", "frame_range must be"),
+                ("job 4", "bvh_scale must be a positive number"), ("job 5", "first frame 30 is after last frame 10"),
+                ("job 5", "overwrite_inputs must be true or false")]
+    for job, words in expected:
+        assert any(line.startswith(f"refit_batch: error: {job} in {jobs}: ") and words in line for line in lines), \
+            (job, words, lines)
+    assert len(lines) == len(expected) and "Traceback" not in done.stderr
+    assert not done.stdout.strip()
+
+
+def test_a_reversed_range_on_the_command_line_is_a_bad_argument(tmp_path):
+    for args in (["--edit", "30:10:wave"], ["--frame-range", "30:10"]):
+        done = _batch("scene.blend", *args)
+        assert done.returncode == 2 and "is after LAST" in done.stderr, done.stderr

@@ -62,9 +62,12 @@ def parse_edit(text: str) -> tuple[int, int, str]:
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"--edit {text!r}: expected FIRST:LAST:INSTRUCTION")
     try:
-        return int(parts[0]), int(parts[1]), parts[2]
+        first, last = int(parts[0]), int(parts[1])
     except ValueError:
         raise argparse.ArgumentTypeError(f"--edit {text!r}: FIRST and LAST must be frame numbers") from None
+    if first > last:
+        raise argparse.ArgumentTypeError(f"--edit {text!r}: FIRST ({first}) is after LAST ({last})")
+    return first, last, parts[2]
 
 
 def parse_range(text: str) -> tuple[int, int]:
@@ -72,6 +75,8 @@ def parse_range(text: str) -> tuple[int, int]:
         first, last = (int(v) for v in text.split(":"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"--frame-range {text!r}: expected FIRST:LAST") from None
+    if first > last:
+        raise argparse.ArgumentTypeError(f"--frame-range {text!r}: FIRST ({first}) is after LAST ({last})")
     return first, last
 
 
@@ -104,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: A jobs file's keys that are paths (relative ones are relative to the jobs file).
+PATH_KEYS = ("blend", "save", "bvh", "bvh_out", "preview")
+
+
 def jobs_from(args) -> list[Job]:
     if args.jobs:
         try:
@@ -112,26 +121,13 @@ def jobs_from(args) -> list[Job]:
             raise JobError(f"cannot read jobs file {args.jobs}: {err}") from err
         if not isinstance(items, list):
             raise JobError(f"jobs file {args.jobs} must hold a JSON list of jobs")
-        base = Path(args.jobs).resolve().parent
-        jobs = []
+        jobs, problems = [], []
         for i, item in enumerate(items):
-            unknown = set(item) - (set(Job.__dataclass_fields__) - {"options"}) - set(OPTION_KEYS)
-            if unknown:
-                raise JobError(f"job {i + 1} in {args.jobs}: unknown keys {', '.join(sorted(unknown))}")
-            try:
-                options = edit_options(**{k: item.pop(k) for k in OPTION_KEYS if k in item})
-            except ValueError as err:
-                raise JobError(f"job {i + 1} in {args.jobs}: {err}") from err
-            job = Job(**item, options=options)
-            if not isinstance(job.overwrite_inputs, bool):
-                raise JobError(f"job {i + 1} in {args.jobs}: overwrite_inputs must be true or false, "
-                               f"got {job.overwrite_inputs!r}")
-            job.edits = [tuple(e) for e in job.edits]
-            for key in ("blend", "save", "bvh", "bvh_out", "preview"):
-                value = getattr(job, key)
-                if value and not Path(value).is_absolute():
-                    setattr(job, key, str(base / value))
+            job, found = job_from_json(item, Path(args.jobs).resolve().parent)
             jobs.append(job)
+            problems += [f"job {i + 1} in {args.jobs}: {p}" for p in found]
+        if problems:       # every problem of the file at once, before any job runs
+            raise JobError("\n".join(problems))
         return jobs
     try:
         options = edit_options(**{k: getattr(args, k) for k in OPTION_KEYS})
@@ -144,6 +140,53 @@ def jobs_from(args) -> list[Job]:
 
 #: The keys of a job (and the options of the command line) that make its EditOptions.
 OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts")
+
+
+def job_from_json(item, base: Path) -> tuple[Job | None, list[str]]:
+    """A jobs file's entry as a Job, and each problem with it in words (the key named)."""
+    if not isinstance(item, dict):
+        return None, [f"must be an object with keys such as \"blend\" and \"edits\", got {item!r}"]
+    problems = [f"unknown key {key!r}" for key in item
+                if key not in set(Job.__dataclass_fields__) - {"options"} and key not in OPTION_KEYS]
+    for key in (*PATH_KEYS, "object"):
+        if item.get(key) is not None and not isinstance(item[key], str):
+            problems.append(f"{key} must be a string (a file or object name), got {item[key]!r}")
+    edits = item.get("edits", [])
+    if not isinstance(edits, list):
+        problems.append(f"edits must be a list of [first, last, \"text\"], got {edits!r}")
+        edits = []
+    for n, e in enumerate(edits):
+        if not (isinstance(e, list) and len(e) == 3 and all(_is_int(v) for v in e[:2]) and isinstance(e[2], str)):
+            problems.append(f"edits[{n}] must be [first, last, \"text\"] with whole frame numbers, got {e!r}")
+        elif e[0] > e[1]:
+            problems.append(f"edits[{n}]: first frame {e[0]} is after last frame {e[1]}")
+    frame_range = item.get("frame_range")
+    if frame_range is not None and not (isinstance(frame_range, list) and len(frame_range) == 2
+                                        and all(_is_int(v) for v in frame_range) and frame_range[0] <= frame_range[1]):
+        problems.append(f"frame_range must be [first, last] with first <= last, got {frame_range!r}")
+    scale = item.get("bvh_scale", 0.01)
+    if not (isinstance(scale, (int, float)) and not isinstance(scale, bool) and scale > 0):
+        problems.append(f"bvh_scale must be a positive number, got {scale!r}")
+    if not isinstance(item.get("overwrite_inputs", False), bool):
+        problems.append(f"overwrite_inputs must be true or false, got {item['overwrite_inputs']!r}")
+    try:
+        options = edit_options(**{k: item[k] for k in OPTION_KEYS if k in item})
+    except ValueError as err:
+        problems.append(str(err))
+    if problems:
+        return None, problems
+    fields = {k: v for k, v in item.items() if k not in OPTION_KEYS}
+    fields["edits"] = [tuple(e) for e in edits]
+    if frame_range is not None:
+        fields["frame_range"] = tuple(frame_range)
+    for key in PATH_KEYS:
+        if fields.get(key) and not Path(fields[key]).is_absolute():
+            fields[key] = str(base / fields[key])
+    return Job(**fields, options=options), []
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def edit_options(**given) -> EditOptions:
@@ -265,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         jobs = jobs_from(args)
     except JobError as err:
-        print(f"refit_batch: error: {err}", file=sys.stderr)
+        for line in str(err).splitlines():     # one line per problem
+            print(f"refit_batch: error: {line}", file=sys.stderr)
         return 2
     failed = 0
     for i, job in enumerate(jobs):
