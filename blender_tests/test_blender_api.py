@@ -370,3 +370,48 @@ def test_cancel_stops_the_pose_fit_at_its_next_step(refit, walking_rig):
     with pytest.raises(refit.api.Cancelled):
         job.solve()
     assert seen.count("Fitting the rig") == 2 and job._solved is None
+
+
+def test_a_source_renamed_while_working_is_still_the_source(refit, walking_rig, stand_in_engine):
+    """Another action taking the source's name before the result is written does not become it."""
+    import bpy
+
+    job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
+    job.solve()
+    source = bpy.data.actions["walk"]
+    source.name = "walk renamed"
+    impostor = bpy.data.actions.new("walk")
+    result = job.finish()
+    assert result.source == source and result.action["refit_source"] == source
+    assert result.action != impostor and len(refit.compat.fcurves(result.action, job.slot_id)) > 0
+
+
+def test_bones_renamed_while_working_are_reported_and_nothing_changes(refit, walking_rig, stand_in_engine):
+    job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
+    job.solve()
+    walking_rig.pose.bones["R_Elbow"].name = "R_Forearm"
+    before = snapshot(walking_rig)
+    with pytest.raises(ValueError, match="R_Elbow"):
+        job.finish()
+    assert snapshot(walking_rig) == before
+
+
+def test_a_failing_write_leaves_the_armature_on_the_action_it_had(refit, walking_rig, stand_in_engine, monkeypatch):
+    """Editing another action than the assigned one, a failure ends on the assigned one."""
+    import bpy
+
+    other = walking_rig.animation_data.action.copy()
+    other.name = "other take"
+    assigned = walking_rig.animation_data.action
+    job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")], action=other)
+    job.solve()
+
+    def failing(*args, **kwargs):                  # the result is written and assigned, then this fails
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(refit.api.json, "dumps", failing)
+    names = sorted(bpy.data.actions.keys())
+    with pytest.raises(RuntimeError, match="disk full"):
+        job.finish()
+    assert walking_rig.animation_data.action == assigned
+    assert sorted(bpy.data.actions.keys()) == names

@@ -190,3 +190,18 @@ def test_install_operator_modal_polls_pip(refit, tmp_path):
         if str(target) in sys.path:
             sys.path.remove(str(target))
         wm.refit_job.install_status = ""
+
+
+def test_register_and_unregister_twice_are_harmless(refit):
+    """A script that enables or disables the add-on twice gets no 'already registered' error."""
+    import bpy
+
+    package = sys.modules[refit.module_name]
+    package.register()                      # already registered by the install: nothing happens
+    assert "refit" in bpy.types.Scene.bl_rna.properties
+    package.unregister()
+    package.unregister()
+    assert "refit" not in bpy.types.Scene.bl_rna.properties
+    package.register()
+    package.register()
+    assert "refit" in bpy.types.Scene.bl_rna.properties and bpy.ops.refit.edit_motion.poll() in (True, False)

@@ -193,6 +193,9 @@ class EditJob:
                  slot_id: str | None, timings: dict):
         self.object_name = obj.name
         self.action_name = action.name
+        # Found again by identity, not name: a renamed source (or another action taking its
+        # name) must not be mistaken for it.
+        self._uids = (obj.session_uid, action.session_uid)
         self.motion = motion
         self.rig = rig
         self.keypoints = keypoints            # (T, 28, 3) source keypoints, scene units
@@ -294,24 +297,42 @@ class EditJob:
 
         if self._solved is None:
             raise RuntimeError("EditJob.finish() called before solve()")
-        obj = bpy.data.objects.get(self.object_name)
-        source = bpy.data.actions.get(self.action_name)
-        if obj is None or source is None:
-            raise ValueError("the armature or its action was removed while ReFit was working")
+        obj = next((o for o in bpy.data.objects if o.session_uid == self._uids[0]), None)
+        source = next((a for a in bpy.data.actions if a.session_uid == self._uids[1]), None)
+        if obj is None:
+            raise ValueError(f"the armature {self.object_name!r} was deleted while ReFit was working; nothing "
+                             "was written")
+        if source is None:
+            raise ValueError(f"the action {self.action_name!r} was deleted while ReFit was working; nothing "
+                             "was written")
+        missing = [b for b in self.rig.bone_names if b not in obj.pose.bones]
+        if missing:
+            raise ValueError(f"bones were removed or renamed while ReFit was working ({', '.join(missing)}); "
+                             "nothing was written: run the edit again")
         world_rotations, root, written, mean_cm, max_cm = self._solved
         start = time.perf_counter()
-        track = PoseTrack(self.rig.bone_names, world_rotations, self.rig.bone_names[0], root)
-        action = write_action(obj, self.motion, source, track, ~written, slot_id=self.slot_id)
-        # An ID pointer is a user: the source stays in the file as long as its result does,
-        # without touching the source itself (an unassigned action with no users is not saved).
-        action["refit_source"] = source
-        action["refit"] = json.dumps({
-            "source": source.name,
-            "edits": [[e.first, e.last, e.text] for e in self.edits],
-            "options": self.options.to_dict(),
-            "fit_error_cm": round(mean_cm, 3),
-            "created": time.strftime("%Y-%m-%d %H:%M:%S"),
-        })
+        anim = obj.animation_data
+        had = (anim.action, compat.slot_identifier(obj)) if anim is not None else None
+        action = None
+        try:
+            track = PoseTrack(self.rig.bone_names, world_rotations, self.rig.bone_names[0], root)
+            action = write_action(obj, self.motion, source, track, ~written, slot_id=self.slot_id)
+            # An ID pointer is a user: the source stays in the file as long as its result does,
+            # without touching the source itself (an unassigned action with no users is not saved).
+            action["refit_source"] = source
+            action["refit"] = json.dumps({
+                "source": source.name,
+                "edits": [[e.first, e.last, e.text] for e in self.edits],
+                "options": self.options.to_dict(),
+                "fit_error_cm": round(mean_cm, 3),
+                "created": time.strftime("%Y-%m-%d %H:%M:%S"),
+            })
+        except BaseException:   # whatever failed, the armature ends on the action it had
+            if had is not None and obj.animation_data.action != had[0]:
+                compat.assign_action(obj, had[0], had[1])
+            if action is not None:
+                bpy.data.actions.remove(action)
+            raise
         self.timings["write_s"] = time.perf_counter() - start
         span = (int(self.frames[0]), int(self.frames[-1]))
         return EditResult(action, source, mean_cm, max_cm, self.edits, span, dict(self.timings), self.warnings,

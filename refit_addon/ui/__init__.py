@@ -12,12 +12,16 @@ CLASSES = [*props.CLASSES, *ops.CLASSES, *panel.CLASSES, *prefs.CLASSES]
 
 
 def register() -> None:
+    """Register every class once: a second call (a script re-enabling the add-on) does nothing."""
     for cls in CLASSES:
-        bpy.utils.register_class(cls)
+        if not getattr(cls, "is_registered", False):
+            bpy.utils.register_class(cls)
     props.register_pointers()
 
 
 def unregister() -> None:
+    """Unregister what is registered; a second call does nothing."""
     props.unregister_pointers()
     for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+        if getattr(cls, "is_registered", False):
+            bpy.utils.unregister_class(cls)

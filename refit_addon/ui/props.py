@@ -105,12 +105,14 @@ POINTERS = [
 
 def register_pointers() -> None:
     for owner, attr, prop in POINTERS:
-        setattr(owner, attr, prop())
+        if attr not in owner.bl_rna.properties:
+            setattr(owner, attr, prop())
 
 
 def unregister_pointers() -> None:
     for owner, attr, _ in POINTERS:
-        delattr(owner, attr)
+        if attr in owner.bl_rna.properties:
+            delattr(owner, attr)
 
 
 CLASSES = [RefitEdit, RefitBoneSlot, RefitResult, RefitObjectSettings, RefitSceneSettings, RefitJobState]
