@@ -170,6 +170,9 @@ def test_missing_engine_is_reported(refit, walking_rig):
     ([(5, 20, "wave"), (20, 30, "bow")], None, "overlap"),
     ([(12, 5, "wave")], None, "is after last frame"),
     ([], (30, 60), "frame range 30-60 is outside"),
+    (None, None, "edits must be a list"),
+    ([(5, 10, 7)], None, "the instruction must be text"),
+    ([(float("nan"), 10, "wave")], None, "frames must be whole numbers"),
 ])
 def test_bad_requests_change_nothing(refit, walking_rig, stand_in_engine, edits, frame_range, message):
     before = snapshot(walking_rig)
@@ -415,3 +418,10 @@ def test_a_failing_write_leaves_the_armature_on_the_action_it_had(refit, walking
         job.finish()
     assert walking_rig.animation_data.action == assigned
     assert sorted(bpy.data.actions.keys()) == names
+
+
+def test_a_missing_weights_file_is_a_bad_request_not_a_missing_package(refit, walking_rig, tmp_path):
+    before = snapshot(walking_rig)
+    with pytest.raises(ValueError, match="no editing model file at"):
+        refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")], weights=tmp_path / "nope.safetensors")
+    assert snapshot(walking_rig) == before

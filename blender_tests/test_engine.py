@@ -218,11 +218,16 @@ def test_progress_callback_reports_to_one(editor, walk):
 
 
 @pytest.mark.parametrize("edits, message", [
-    ([(10, 20, "  ")], "empty instruction"),
+    ([(10, 20, "  ")], "has no instruction"),
     ([(10, 200, "raise the arm")], "outside the motion's frames 0-89"),
     ([(10, 40, "raise the arm"), (30, 60, "bow")], "overlap"),
-    ([(40, 10, "raise the arm")], "before it starts"),
+    ([(40, 10, "raise the arm")], "is after last frame"),
     ([(10, 20)], "must be"),
+    (None, "edits must be a list"),
+    ([(10, 20, 7)], "the instruction must be text, got 7"),
+    ([(float("nan"), 20, "wave")], "frames must be whole numbers"),
+    ([(None, 20, "wave")], "frames must be whole numbers"),
+    ([(10.5, 20, "wave")], "frames must be whole numbers"),
 ])
 def test_bad_edits_raise_clear_errors(edits, message):
     with pytest.raises(ValueError, match=message):
@@ -245,6 +250,9 @@ def test_bad_motion_raises(editor, walk):
         editor.edit(bad, 30.0, [(0, 10, "bow")])
     with pytest.raises(ValueError, match="sampler"):
         editor.edit(walk, 30.0, [(0, 10, "bow")], sampler="euler")
+    for fps in ("30", float("nan"), 0.0, True):
+        with pytest.raises(ValueError, match="fps must be a positive number"):
+            editor.edit(walk, fps, [(0, 10, "bow")])
 
 
 def test_the_residual_scale_multiplies_what_the_network_predicts(tmp_path, walk, tiny_config):
@@ -380,3 +388,30 @@ def test_the_engine_takes_options_or_their_fields_alike(editor, walk):
     np.testing.assert_array_equal(by_object, by_name)
     with pytest.raises(ValueError, match="guidance must be"):
         editor.edit(walk, 30.0, edits, guidance=-1.0)
+
+
+def test_a_weights_file_that_is_no_editing_model_is_refused_in_words(tmp_path, tiny_config):
+    from refit_addon.core.model import load_checkpoint, save_checkpoint
+
+    garbage = tmp_path / "garbage.safetensors"
+    garbage.write_bytes(b"\x00\x01 not a checkpoint at all" * 10)
+    empty = tmp_path / "empty.safetensors"
+    empty.write_bytes(b"")
+    for path in (garbage, empty):
+        with pytest.raises(ValueError, match="is not a ReFit editing model"):
+            Editor(path)
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    good = tmp_path / "good.safetensors"
+    save_editor(good, MotionDenoiser(tiny_config), None, stats, SchedulerConfig(), window=16, context=2, fp16=False)
+    states, meta = load_checkpoint(good)
+    states["denoiser"]["out.weight"][0, 0] = float("nan")
+    nan = tmp_path / "nan.safetensors"
+    save_checkpoint(nan, {"denoiser": _StateOnly(states["denoiser"])}, meta["config"],
+                    {k: v for k, v in meta.items() if k not in ("format", "modules", "config", "dtype")})
+    with pytest.raises(ValueError, match="not finite numbers"):
+        Editor(nan)
+    bad_window = tmp_path / "window.safetensors"
+    save_editor(bad_window, MotionDenoiser(tiny_config), None, stats, SchedulerConfig(), window=16, context=0,
+                fp16=False)
+    with pytest.raises(ValueError, match="context frames"):
+        Editor(bad_window)

@@ -24,7 +24,7 @@ import json
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import bpy
 import numpy as np
@@ -32,7 +32,7 @@ import numpy as np
 from .blender import compat
 from .blender.deps import MissingDependencyError, require
 from .blender.read import ArmatureMotion, sample_motion
-from .core.options import EditOptions
+from .core.options import EditOptions, check_edits
 
 __all__ = ["Edit", "EditJob", "EditOptions", "EditResult", "Cancelled", "MissingDependencyError",
            "edit_action", "prepare_edit", "detect_rig", "action_frame_range"]
@@ -82,28 +82,8 @@ def action_frame_range(action) -> tuple[int, int]:
     return int(np.floor(start + 1e-6)), int(np.ceil(end - 1e-6))
 
 
-def _normalize_edits(edits: Iterable, span: tuple[int, int]) -> tuple[Edit, ...]:
-    out = []
-    for e in edits:
-        first, last, text = (e.first, e.last, e.text) if isinstance(e, Edit) else e
-        text = (text or "").strip()
-        if not text:
-            raise ValueError(f"the edit over frames {first}-{last} has no instruction: type what to change")
-        if int(first) != first or int(last) != last:
-            raise ValueError(f"edit {text!r}: frames must be whole numbers, got {first}-{last}")
-        first, last = int(first), int(last)
-        if first > last:
-            raise ValueError(f"edit {text!r}: first frame {first} is after last frame {last}")
-        if first < span[0] or last > span[1]:
-            raise ValueError(f"edit {text!r} covers frames {first}-{last}, outside the action's "
-                             f"frames {span[0]}-{span[1]}")
-        out.append(Edit(first, last, text))
-    out.sort(key=lambda e: e.first)
-    for a, b in zip(out, out[1:]):
-        if b.first <= a.last:
-            raise ValueError(f"edits {a.text!r} ({a.first}-{a.last}) and {b.text!r} ({b.first}-{b.last}) "
-                             "overlap: give each frame at most one instruction")
-    return tuple(out)
+def _normalize_edits(edits, span: tuple[int, int]) -> tuple[Edit, ...]:
+    return tuple(Edit(*e) for e in check_edits(edits, span))
 
 
 def _source_action(obj, action):
@@ -157,7 +137,15 @@ def _engine():
 
 
 def _editor(engine, weights=None):
-    """The engine's loaded model (loaded once per process and file; slow the first time)."""
+    """The engine's loaded model (loaded once per process and file; slow the first time).
+
+    A weights file the user names that is not there is their ValueError; the shipped model
+    missing is a MissingDependencyError (a build of ReFit without it)."""
+    from pathlib import Path
+
+    if weights is not None and not Path(weights).is_file():
+        raise ValueError(f"no editing model file at {weights}: name a file scripts/train.py wrote, or leave "
+                         "weights unset for the shipped model")
     try:
         return engine.default_editor(weights) if weights else engine.default_editor()
     except FileNotFoundError as err:

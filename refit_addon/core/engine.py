@@ -41,6 +41,7 @@ Besides the keypoints it says how much of the edit each keypoint took on each fr
 
 from __future__ import annotations
 
+import numbers
 import threading
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -55,7 +56,7 @@ from .canonical import NormalizationStats, blender_to_model, canonicalize_segmen
 from .feet import FEET, ground_height, lock_feet, standing_lift
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
-from .options import ENGINE_DEFAULTS, EditOptions
+from .options import ENGINE_DEFAULTS, EditOptions, check_edits
 from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
 from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor, read_instructions
@@ -99,29 +100,7 @@ class EditCancelled(Exception):
 
 def validate_edits(n_frames: int, edits: Sequence) -> list[Edit]:
     """Check (first, last, text) triples against a clip of n_frames; sorted, or ValueError."""
-    out = []
-    for i, edit in enumerate(edits):
-        try:
-            first, last, text = edit
-        except (TypeError, ValueError):
-            raise ValueError(f"edit {i + 1} must be (first_frame, last_frame, text), got {edit!r}") from None
-        if not isinstance(text, str) or not text.strip():
-            raise ValueError(f"edit {i + 1} has an empty instruction: type what should change")
-        if int(first) != first or int(last) != last:
-            raise ValueError(f"edit {i + 1} frames must be whole numbers, got {first}, {last}")
-        first, last = int(first), int(last)
-        if first > last:
-            raise ValueError(f"edit {i + 1} ('{text}') ends (frame {last}) before it starts (frame {first})")
-        if first < 0 or last >= n_frames:
-            raise ValueError(f"edit {i + 1} ('{text}') covers frames {first}-{last}, outside the motion's "
-                             f"frames 0-{n_frames - 1}")
-        out.append((first, last, text.strip()))
-    out.sort()
-    for (a0, a1, at), (b0, b1, bt) in zip(out, out[1:]):
-        if b0 <= a1:
-            raise ValueError(f"edits '{at}' ({a0}-{a1}) and '{bt}' ({b0}-{b1}) overlap: give each frame "
-                             "at most one instruction")
-    return out
+    return check_edits(edits, (0, n_frames - 1), "the motion")
 
 
 def validate_joints(joints, fps) -> np.ndarray:
@@ -132,8 +111,8 @@ def validate_joints(joints, fps) -> np.ndarray:
         raise ValueError("the motion needs at least 2 frames")
     if not np.isfinite(joints).all():
         raise ValueError("joints contain NaN or infinite values")
-    if not np.isfinite(fps) or fps <= 0:
-        raise ValueError(f"fps must be a positive number, got {fps}")
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not np.isfinite(fps) or fps <= 0:
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
     return joints.astype(np.float64)
 
 
@@ -217,14 +196,27 @@ class Editor:
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"editing model not found at {path}; train it with scripts/train.py")
-        states, meta = load_checkpoint(path)
-        cfg = meta["config"]
-        self.config = DenoiserConfig(**cfg["denoiser"])
-        self.scheduler_config = SchedulerConfig(**cfg["scheduler"])
-        self.window = int(cfg["window"])
-        self.context = int(cfg["context"])
-        self.residual_scale = torch.tensor(cfg["residual_scale"]).repeat(kp.NUM_KEYPOINTS)
-        self.stats = NormalizationStats.from_dict(meta["normalization"])
+        try:
+            states, meta = load_checkpoint(path)
+            cfg = meta["config"]
+            self.config = DenoiserConfig(**cfg["denoiser"])
+            self.scheduler_config = SchedulerConfig(**cfg["scheduler"])
+            self.window = int(cfg["window"])
+            self.context = int(cfg["context"])
+            if not 0 < self.context < self.window <= self.config.max_frames:
+                raise ValueError(f"window {self.window} with {self.context} context frames does not fit the network")
+            self.residual_scale = torch.tensor(cfg["residual_scale"]).repeat(kp.NUM_KEYPOINTS)
+            self.stats = NormalizationStats.from_dict(meta["normalization"])
+            if "denoiser" not in states:
+                raise ValueError("it holds no denoiser")
+        except Exception as err:   # a file of another kind, truncated, or with a config this version cannot run
+            raise ValueError(f"{path} is not a ReFit editing model this version can load "
+                             f"({type(err).__name__}: {err})") from None
+        bad = [k for module in states.values() for k, v in module.items()
+               if v.is_floating_point() and not torch.isfinite(v).all()]
+        if bad:
+            raise ValueError(f"{path} holds weights that are not finite numbers (NaN or infinite), e.g. {bad[0]}: "
+                             "use the shipped model or train again")
         self.denoiser = MotionDenoiser(self.config)
         self.coordinator = BodyPartCoordinator(DenoiserConfig(**cfg["coordinator"])) if "coordinator" in states else None
         for module, name, state in ((self.denoiser, "denoiser", states["denoiser"]),

@@ -51,3 +51,41 @@ class EditOptions:
 
 #: The engine API's defaults (``edit_keypoints``, ``Editor.edit``): the paper's sampler.
 ENGINE_DEFAULTS = EditOptions(sampler="ddpm")
+
+
+def check_edits(edits, span: tuple[int, int], where: str = "the action") -> list[tuple[int, int, str]]:
+    """Edits as sorted (first, last, text) inside ``span`` (inclusive frames), or ValueError
+    saying what to fix. Each edit is (first, last, text) or anything with those attributes."""
+    if edits is None or isinstance(edits, (str, bytes)) or not hasattr(edits, "__iter__"):
+        raise ValueError(f"edits must be a list of (first frame, last frame, instruction), got {edits!r}")
+    out = []
+    for n, edit in enumerate(edits, start=1):
+        if all(hasattr(edit, a) for a in ("first", "last", "text")):
+            first, last, text = edit.first, edit.last, edit.text
+        else:
+            try:
+                first, last, text = edit
+            except (TypeError, ValueError):
+                raise ValueError(f"edit {n} must be (first frame, last frame, instruction), got {edit!r}") from None
+        if not isinstance(text, str):
+            raise ValueError(f"edit {n}: the instruction must be text, got {text!r}")
+        text = text.strip()
+        if not text:
+            raise ValueError(f"the edit over frames {first}-{last} has no instruction: type what to change")
+        for frame in (first, last):
+            if isinstance(frame, bool) or not isinstance(frame, numbers.Real) or not math.isfinite(frame) \
+                    or int(frame) != frame:
+                raise ValueError(f"edit {text!r}: frames must be whole numbers, got {first!r}-{last!r}")
+        first, last = int(first), int(last)
+        if first > last:
+            raise ValueError(f"edit {text!r}: first frame {first} is after last frame {last}")
+        if first < span[0] or last > span[1]:
+            raise ValueError(f"edit {text!r} covers frames {first}-{last}, outside {where}'s frames "
+                             f"{span[0]}-{span[1]}")
+        out.append((first, last, text))
+    out.sort()
+    for (a0, a1, at), (b0, b1, bt) in zip(out, out[1:]):
+        if b0 <= a1:
+            raise ValueError(f"edits {at!r} ({a0}-{a1}) and {bt!r} ({b0}-{b1}) overlap: give each frame at most "
+                             "one instruction")
+    return out
