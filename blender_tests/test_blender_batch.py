@@ -194,3 +194,18 @@ def test_a_reversed_range_on_the_command_line_is_a_bad_argument(tmp_path):
     for args in (["--edit", "30:10:wave"], ["--frame-range", "30:10"]):
         done = _batch("scene.blend", *args)
         assert done.returncode == 2 and "is after LAST" in done.stderr, done.stderr
+
+
+def test_a_corrupt_bvh_is_refused_in_one_line_before_blenders_importer(refit, bandai_bvh, tmp_path):
+    text = bandai_bvh.read_text()
+    cut = tmp_path / "cut.bvh"
+    cut.write_text(text[: len(text) // 2].rsplit("\n", 1)[0] + "\n")       # cut off mid-motion
+    zero = tmp_path / "zero.bvh"
+    zero.write_text(text.replace("Frame Time:", "Frame Time: 0 #", 1).replace("0 # ", "0\n#", 1))
+    for path, words in ((cut, "frame rows (cut off?)"), (zero, "Frame Time")):
+        out = tmp_path / f"{path.stem}_out.bvh"
+        done = _batch("--bvh", path, "--bvh-out", out)
+        assert done.returncode == 1, done.stderr
+        (line,) = done.stderr.strip().splitlines()
+        assert line.startswith(f"refit_batch: error: BVH file {path}: ") and words in line, line
+        assert not out.exists()

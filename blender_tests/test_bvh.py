@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from refit_addon.core import datasets
-from refit_addon.core.bvh import BVH_TO_BLENDER, BvhMotion, read_bvh, read_frame_info, write_bvh
+from refit_addon.core.bvh import BVH_TO_BLENDER, BvhMotion, check_bvh, read_bvh, read_frame_info, write_bvh
 from refit_addon.core.rotations import euler_to_matrix, euler_to_matrix_numpy, matrix_to_euler
 from refit_addon.core.skeleton import forward_kinematics, refit_body
 
@@ -312,3 +312,24 @@ def test_real_cmu_clips():
     auto = read_bvh(io.BytesIO(walk))
     shift = auto.root_positions - absolute.root_positions
     np.testing.assert_allclose(shift, np.broadcast_to([0.0, 0.0, 1.05214226], shift.shape), atol=1e-6)
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda t: "", "the file is empty"),
+    (lambda t: "\x00\xff garbage", "no MOTION"),
+    (lambda t: t[:t.index("MOTION")], "no MOTION"),
+    (lambda t: t.replace("Frames: 2", "Frames: 0"), "holds no motion"),
+    (lambda t: t.replace("Frame Time: 0.04", "Frame Time: 0"), "must be a positive number"),
+    (lambda t: t.replace("Frame Time: 0.04", "Frame Time: -0.04"), "must be a positive number"),
+    (lambda t: t.replace("0 0 0   0 0 0\n5", "0 0 0   0 0 0 7\n5"), "line 33: 16 values, the hierarchy declares 15"),
+    (lambda t: t.rstrip().rsplit("\n", 1)[0] + "\n", "Frames: 2, the file holds 1 frame rows"),
+    (lambda t: t.replace("5 100 -20", "5 nan -20"), "line 34: not every value is a finite number"),
+    (lambda t: t.replace("5 100 -20", "5 abc -20"), "line 34: not every value is a finite number"),
+    (lambda t: t.replace("CHANNELS 3 Xrotation Yrotation Zrotation\n    JOINT", "CHANNELS 3 Xrotation Wrotation Zrotation\n    JOINT"),
+     "the HIERARCHY does not parse"),
+])
+def test_a_corrupt_bvh_is_answered_in_one_line_saying_where(change, words):
+    assert check_bvh(io.StringIO(HAND_BVH)) == (2, 25.0)
+    with pytest.raises(ValueError, match=words) as err:
+        check_bvh(io.StringIO(change(HAND_BVH)))
+    assert "\n" not in str(err.value)

@@ -259,6 +259,12 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
     if job.bvh:
         if not Path(job.bvh).is_file():
             raise JobError(f"no such BVH file: {job.bvh}")
+        from refit_addon.core.bvh import check_bvh
+
+        try:   # before Blender's importer sees it: its errors are tracebacks
+            check_bvh(job.bvh)
+        except (ValueError, OSError) as err:
+            raise JobError(f"BVH file {job.bvh}: {err}") from err
         bpy.ops.import_anim.bvh(filepath=job.bvh, global_scale=job.bvh_scale, update_scene_fps=True,
                                 update_scene_duration=True)
         obj = bpy.context.view_layer.objects.active if not job.object else _pick_armature(bpy, job.object)

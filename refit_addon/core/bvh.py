@@ -211,6 +211,52 @@ def read_frame_info(source) -> tuple[int, float]:
     return int(header.group(1)), _snap_fps(float(header.group(2)))
 
 
+def check_bvh(source) -> tuple[int, float]:
+    """(frames, fps) of a BVH file that a reader can trust, or ValueError saying in one line
+    what is wrong and where: an empty or unreadable file, a hierarchy that does not parse, a
+    missing or impossible MOTION header (no frames, a Frame Time that is not positive), a
+    frame row with another number of values than the hierarchy declares, or values that are
+    not numbers."""
+    data = _read_bytes(source)
+    if not data.strip():
+        raise ValueError("the file is empty")
+    header = _MOTION_HEADER.search(data)
+    if header is None:
+        raise ValueError("no MOTION / Frames / Frame Time header: not a BVH file, or cut off before its motion")
+    try:
+        h = _parse_hierarchy(data[:header.start()].decode("utf-8", errors="replace"))
+        _channel_layout(h)
+    except (ValueError, IndexError, KeyError) as err:
+        raise ValueError(f"the HIERARCHY does not parse: {err}") from None
+    n_channels = sum(len(c) for c in h.channels)
+    n_frames, frame_time = int(header.group(1)), header.group(2).decode(errors="replace")
+    try:
+        frame_time = float(frame_time)
+    except ValueError:
+        raise ValueError(f"Frame Time {frame_time!r} is not a number") from None
+    if not np.isfinite(frame_time) or frame_time <= 0:
+        raise ValueError(f"Frame Time {frame_time:g} must be a positive number of seconds")
+    if n_frames < 1:
+        raise ValueError(f"Frames: {n_frames}: the file holds no motion")
+    first_line = data[:header.end()].count(b"\n") + 1
+    rows = 0
+    for number, line in enumerate(data[header.end():].split(b"\n"), start=first_line):
+        values = line.split()
+        if not values:
+            continue
+        if len(values) != n_channels:
+            raise ValueError(f"line {number}: {len(values)} values, the hierarchy declares {n_channels} channels")
+        try:
+            if not np.isfinite(np.array(values, dtype=np.float64)).all():
+                raise ValueError
+        except ValueError:
+            raise ValueError(f"line {number}: not every value is a finite number") from None
+        rows += 1
+    if rows != n_frames:
+        raise ValueError(f"the header says Frames: {n_frames}, the file holds {rows} frame rows (cut off?)")
+    return n_frames, _snap_fps(frame_time)
+
+
 def read_bvh(source, *, scale: float | None = None, root_position: str = "auto",
              drop_first_frame: bool = False) -> BvhMotion:
     """Read a BVH file (path, or text/binary file object) into Blender world.
