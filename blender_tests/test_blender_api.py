@@ -425,3 +425,8 @@ def test_a_missing_weights_file_is_a_bad_request_not_a_missing_package(refit, wa
     with pytest.raises(ValueError, match="no editing model file at"):
         refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")], weights=tmp_path / "nope.safetensors")
     assert snapshot(walking_rig) == before
+
+
+def test_a_range_shorter_than_its_fades_is_edited_with_a_warning(refit, walking_rig, stand_in_engine):
+    result = refit.api.edit_action(walking_rig, [(20, 22, "raise the right hand")])
+    assert any("shorter than its fades" in w and "20-22" in w for w in result.warnings), result.warnings

@@ -415,3 +415,15 @@ def test_a_weights_file_that_is_no_editing_model_is_refused_in_words(tmp_path, t
                 fp16=False)
     with pytest.raises(ValueError, match="context frames"):
         Editor(bad_window)
+
+
+def test_what_the_engine_cannot_edit_is_refused_and_a_range_its_fades_eat_is_named(editor, walk):
+    from refit_addon.core.engine import faded_ranges
+
+    with pytest.raises(ValueError, match="needs at least 0.2 s"):
+        editor.edit(walk[:5], 30.0, [(0, 4, "bow")])               # 0.13 s
+    with pytest.raises(ValueError, match="convert centimetres"):
+        editor.edit(walk * 100.0, 30.0, [(0, 40, "bow")])
+    assert faded_ranges(90, 30.0, [(40, 43, "wave")])[0][1] < 0.5   # 4 frames between two 0.2 s fades
+    assert faded_ranges(90, 30.0, [(20, 70, "wave"), (0, 3, "bow")]) == [((0, 3, "bow"), pytest.approx(0.606, abs=1e-3))]
+    assert faded_ranges(90, 30.0, [(0, 89, "wave")]) == []             # the whole clip: no fade at all

@@ -44,8 +44,6 @@ DEFAULT_SAMPLER = EditOptions.sampler
 
 #: Frames fitted on each side of an edit range, so the fit's smoothing sees context.
 FIT_MARGIN = 8
-#: Plausible body sizes relative to the ReFit body (about 1.7 m) for the engine, which works in metres.
-BODY_SIZE_RANGE = (0.3, 2.5)
 
 
 @dataclass(frozen=True)
@@ -165,12 +163,17 @@ def _part_notes(editor, edits) -> tuple[str, ...]:
 
 
 def _path_warnings(source, edited, fps, spans, first_frame) -> tuple[str, ...]:
-    from .core.engine import BLEND_SECONDS, path_gaps
+    """What the user should look at: a range ending off the path, a range its fades eat."""
+    from .core.engine import BLEND_SECONDS, faded_ranges, path_gaps
 
-    return tuple(f"'{text}' ends {gap:.2f} m off the original path: over the {BLEND_SECONDS:g} s "
-                 f"before frame {last + first_frame + 1} the character slides back to it; end the range "
-                 "on the action's last frame to keep the new path"
-                 for (_, last, text), gap in path_gaps(source, edited, fps, spans))
+    gaps = [f"'{text}' ends {gap:.2f} m off the original path: over the {BLEND_SECONDS:g} s "
+            f"before frame {last + first_frame + 1} the character slides back to it; end the range "
+            "on the action's last frame to keep the new path"
+            for (_, last, text), gap in path_gaps(source, edited, fps, spans)]
+    short = [f"'{text}' over frames {first + first_frame}-{last + first_frame} is shorter than its fades "
+             f"({BLEND_SECONDS:g} s each side) and reaches only {100 * share:.0f}% of its change: lengthen the range"
+             for (first, last, text), share in faded_ranges(len(source), fps, spans)]
+    return tuple(gaps + short)
 
 
 class EditJob:
@@ -345,7 +348,7 @@ def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, 
         _engine()
     from .blender.write import check_bones
     from .core.posefit import rig_size
-    from .core.rigmaps import KeypointRig
+    from .core.rigmaps import PLAUSIBLE_SIZE, KeypointRig
 
     rig_map = detect_rig(obj, bone_map)
     scene = scene or bpy.context.scene
@@ -359,7 +362,7 @@ def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, 
     unit_scale = float(scene.unit_settings.scale_length) or 1.0
     if edits:
         size = rig_size(rig) * unit_scale
-        if not BODY_SIZE_RANGE[0] <= size <= BODY_SIZE_RANGE[1]:
+        if not PLAUSIBLE_SIZE[0] <= size <= PLAUSIBLE_SIZE[1]:
             raise ValueError(f"the character is {1.7 * size:.2f} m tall in scene units; ReFit's engine "
                              "works in metres: scale the rig (a BVH in centimetres imports at scale 0.01) "
                              "or set Scene > Units > Unit Scale")

@@ -60,6 +60,8 @@ from .options import ENGINE_DEFAULTS, EditOptions, check_edits
 from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
 from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor, read_instructions
+from .rigmaps import PLAUSIBLE_SIZE, body_size
+from .skeleton import refit_rest_keypoints
 from .text import TextEncoder
 
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
@@ -68,6 +70,7 @@ COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appen
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
 PATH_GAP_M = 0.1                         # a range ending further off the source's path is reported
+SHORT_RANGE_SHARE = 0.9                  # a range whose fades leave it less of its change is reported
 #: A style or a speed gets this share of the guidance (1 at w = 3): three times the difference
 #: of two styles is no style (model card, "Design choices, measured").
 RESTYLE_SHARE = 1.0 / 3.0
@@ -78,6 +81,8 @@ CHANGE_SMOOTHING = np.array([-2.0, 3.0, 6.0, 7.0, 6.0, 3.0, -2.0]) / 21.0
 #: What the filter takes off a joint beyond this many times its median is put back: a kick's
 #: peak passes, dense noise does not (model card, "Design choices, measured").
 SHARP_FACTOR = 8.0
+
+_REFIT_REST = refit_rest_keypoints()
 
 Edit = tuple[int, int, str]
 Progress = Callable[[float], None]
@@ -252,6 +257,8 @@ class Editor:
         options = replace(options or ENGINE_DEFAULTS, **overrides)
         joints = validate_joints(joints, fps)
         edits = validate_edits(len(joints), edits)
+        if edits:
+            self._check_motion(joints, fps)
         if not edits:
             still = joints.astype(np.float32)
             return EditedMotion(still, np.zeros(joints.shape[:2]), np.zeros(len(joints)), still)
@@ -261,6 +268,20 @@ class Editor:
         unfaded = unfaded - lift
         faded = joints + weight[:, None, None] * (unfaded - joints)
         return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32))
+
+    def _check_motion(self, joints: np.ndarray, fps: float) -> None:
+        """ValueError for a motion the model cannot edit: too short for one window's context
+        plus a frame at 10 fps, or a body whose size (posture-free: spine and legs) says it is
+        not in metres."""
+        seconds = (len(joints) - 1) / fps
+        if resample(joints[:, :1], fps, MODEL_FPS).shape[0] < self.context + 1:
+            raise ValueError(f"the motion is {seconds:.2f} s long; ReFit edits at {MODEL_FPS:g} fps and needs at "
+                             f"least {self.context / MODEL_FPS:.1f} s ({self.context + 1} frames at {MODEL_FPS:g} fps)")
+        middle = joints[len(joints) // 2]
+        size = body_size(dict(zip(kp.KEYPOINT_NAMES, middle))) / body_size(dict(zip(kp.KEYPOINT_NAMES, _REFIT_REST)))
+        if not PLAUSIBLE_SIZE[0] <= size <= PLAUSIBLE_SIZE[1]:
+            raise ValueError(f"the body is {size:.2f} times the ReFit body's size (about 1.7 m tall): the engine "
+                             "works in metres; convert centimetres (x 0.01) or other units first")
 
     # -- the passes of an edit ------------------------------------------------------------------
 
@@ -429,6 +450,15 @@ def path_gaps(source: np.ndarray, edited: np.ndarray, fps: float, edits: Sequenc
         if gap >= PATH_GAP_M:
             gaps.append(((first, last, text), gap))
     return gaps
+
+
+def faded_ranges(n_frames: int, fps: float, edits: Sequence) -> list[tuple[Edit, float]]:
+    """(edit, share) for each range so short that its fades (BLEND_SECONDS each side) leave it
+    less than SHORT_RANGE_SHARE of its change anywhere: the result is nearly the source."""
+    edits = validate_edits(n_frames, edits)
+    weight = edit_weight(n_frames, fps, edits)
+    return [((first, last, text), float(weight[first:last + 1].max())) for first, last, text in edits
+            if weight[first:last + 1].max() < SHORT_RANGE_SHARE]
 
 
 def smooth_change(change: np.ndarray) -> np.ndarray:

@@ -205,6 +205,10 @@ _REFIT_REST = dict(zip(kp.KEYPOINT_NAMES, refit_rest_keypoints()))
 _REFIT_ANATOMY = rest_anatomy(_REFIT_REST)
 
 
+#: Body sizes relative to the ReFit body (about 1.7 m tall) that can be a person in metres.
+PLAUSIBLE_SIZE = (0.3, 2.5)
+
+
 def body_size(p: dict[str, np.ndarray]) -> float:
     """Pelvis-neck plus leg length of named keypoint positions: a rig's size, posture-free."""
     legs = sum(np.linalg.norm(p[f"{s}_{a}"] - p[f"{s}_{b}"])
