@@ -427,3 +427,12 @@ def test_what_the_engine_cannot_edit_is_refused_and_a_range_its_fades_eat_is_nam
     assert faded_ranges(90, 30.0, [(40, 43, "wave")])[0][1] < 0.5   # 4 frames between two 0.2 s fades
     assert faded_ranges(90, 30.0, [(20, 70, "wave"), (0, 3, "bow")]) == [((0, 3, "bow"), pytest.approx(0.606, abs=1e-3))]
     assert faded_ranges(90, 30.0, [(0, 89, "wave")]) == []             # the whole clip: no fade at all
+
+
+def test_guidance_past_the_measured_useful_range_is_refused():
+    from refit_addon.core.options import MAX_GUIDANCE, EditOptions
+
+    assert EditOptions(guidance=MAX_GUIDANCE).guidance == 10.0
+    for w in (100.0, 1e6):
+        with pytest.raises(ValueError, match="guidance must be a number from 0 to 10"):
+            EditOptions(guidance=w)

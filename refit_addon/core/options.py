@@ -16,6 +16,9 @@ from dataclasses import asdict, dataclass
 SAMPLERS = {"ddim": 10, "ddpm": 100}
 #: The largest seed: torch's generators take a signed 64-bit integer.
 MAX_SEED = 2 ** 63 - 1
+#: The largest guidance: past 3 every measure gets worse, and at 10 a fine-grained edit misses
+#: its target by about twice as much (model card, "Guidance").
+MAX_GUIDANCE = 10.0
 
 
 @dataclass(frozen=True)
@@ -33,8 +36,9 @@ class EditOptions:
             raise ValueError(f"sampler must be 'ddim' (fast, 10 steps) or 'ddpm' (the paper's 100 steps), "
                              f"not {self.sampler!r}")
         if isinstance(self.guidance, bool) or not isinstance(self.guidance, numbers.Real) \
-                or not math.isfinite(self.guidance) or self.guidance < 0:
-            raise ValueError(f"guidance must be a number >= 0 (3 is the default), got {self.guidance!r}")
+                or not math.isfinite(self.guidance) or not 0 <= self.guidance <= MAX_GUIDANCE:
+            raise ValueError(f"guidance must be a number from 0 to {MAX_GUIDANCE:g} (3 is the default), "
+                             f"got {self.guidance!r}")
         for name in ("foot_lock", "keep_other_parts"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")

@@ -20,6 +20,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy.types import Operator
 
+from ..core.options import MAX_GUIDANCE
 from .props import DEFAULTS, SAMPLERS
 
 
@@ -94,7 +95,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     seed: IntProperty(name="Seed", default=DEFAULTS.seed, min=0)
-    guidance: FloatProperty(name="Guidance", default=DEFAULTS.guidance, min=0.0)
+    guidance: FloatProperty(name="Guidance", default=DEFAULTS.guidance, min=0.0, max=MAX_GUIDANCE)
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default=SAMPLERS[0][0])
     foot_lock: BoolProperty(name="Foot Lock", default=DEFAULTS.foot_lock)
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts)

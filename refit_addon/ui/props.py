@@ -8,7 +8,7 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        PointerProperty, StringProperty)
 from bpy.types import PropertyGroup
 
-from ..core.options import SAMPLERS as OPTION_SAMPLERS, EditOptions
+from ..core.options import MAX_GUIDANCE, SAMPLERS as OPTION_SAMPLERS, EditOptions
 
 #: The panel's names for core.options.SAMPLERS, in its order (the first is EditOptions' default).
 _SAMPLER_LABELS = {
@@ -72,7 +72,7 @@ class RefitObjectSettings(PropertyGroup):
 class RefitSceneSettings(PropertyGroup):
     """Engine settings shared by every edit in the scene."""
 
-    guidance: FloatProperty(name="Guidance", default=DEFAULTS.guidance, min=0.0, soft_max=8.0,
+    guidance: FloatProperty(name="Guidance", default=DEFAULTS.guidance, min=0.0, max=MAX_GUIDANCE, soft_max=6.0,
                             description="How strongly the motion follows the instruction "
                                         "(classifier-free guidance scale; a style or a speed, like "
                                         "'walk like an old man' or 'do it slower', gets a third of it)")
