@@ -80,6 +80,21 @@ def action_frame_range(action) -> tuple[int, int]:
     return int(np.floor(start + 1e-6)), int(np.ceil(end - 1e-6))
 
 
+def _frame_pair(frame_range) -> tuple[int, int]:
+    """(first, last) whole scene frames from ``frame_range``, or ValueError in words."""
+    import math
+    import numbers
+
+    try:
+        lo, hi = frame_range
+    except (TypeError, ValueError):
+        raise ValueError(f"frame_range must be (first, last) frames, got {frame_range!r}") from None
+    for f in (lo, hi):
+        if isinstance(f, bool) or not isinstance(f, numbers.Real) or not math.isfinite(f) or int(f) != f:
+            raise ValueError(f"frame_range must be (first, last) whole frame numbers, got {frame_range!r}")
+    return int(lo), int(hi)
+
+
 def _normalize_edits(edits, span: tuple[int, int]) -> tuple[Edit, ...]:
     return tuple(Edit(*e) for e in check_edits(edits, span))
 
@@ -114,6 +129,9 @@ def detect_rig(obj, bone_map=None):
         return detect_rig_map(names)
     if isinstance(bone_map, RigMap):
         return validate_rig_map(bone_map, names)
+    if not isinstance(bone_map, Mapping) or not all(isinstance(k, str) and isinstance(v, (str, type(None)))
+                                                    for k, v in bone_map.items()):
+        raise RigMapError(f"bone_map must map keypoint names to bone names (text), got {bone_map!r}")
     lacking = [n for n in REQUIRED if not bone_map.get(n)]
     if lacking:
         raise RigMapError("the rig map has no bone for " + ", ".join(lacking)
@@ -137,13 +155,8 @@ def _engine():
 def _editor(engine, weights=None):
     """The engine's loaded model (loaded once per process and file; slow the first time).
 
-    A weights file the user names that is not there is their ValueError; the shipped model
-    missing is a MissingDependencyError (a build of ReFit without it)."""
-    from pathlib import Path
-
-    if weights is not None and not Path(weights).is_file():
-        raise ValueError(f"no editing model file at {weights}: name a file scripts/train.py wrote, or leave "
-                         "weights unset for the shipped model")
+    The shipped model missing is a MissingDependencyError (a build of ReFit without it); a
+    weights file the user names was checked by ``prepare_edit``."""
     try:
         return engine.default_editor(weights) if weights else engine.default_editor()
     except FileNotFoundError as err:
@@ -338,12 +351,20 @@ def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, 
     action = _source_action(obj, action)
     span = action_frame_range(action)
     if frame_range is not None:
-        lo, hi = (int(f) for f in frame_range)
+        lo, hi = _frame_pair(frame_range)
         if lo > hi or lo < span[0] or hi > span[1]:
             raise ValueError(f"frame range {lo}-{hi} is outside the action's frames {span[0]}-{span[1]}")
         span = (lo, hi)
     edits = _normalize_edits(edits, span)
     require(edit=bool(edits))
+    if weights is not None:
+        from pathlib import Path
+
+        if not isinstance(weights, (str, Path)):
+            raise ValueError(f"weights must be the path of an editing model file, got {weights!r}")
+        if not Path(weights).is_file():
+            raise ValueError(f"no editing model file at {weights}: name a file scripts/train.py wrote, or leave "
+                             "weights unset for the shipped model")
     if edits and editor is None:
         _engine()
     from .blender.write import check_bones

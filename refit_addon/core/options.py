@@ -32,7 +32,7 @@ class EditOptions:
     def __post_init__(self):
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or not 0 <= self.seed <= MAX_SEED:
             raise ValueError(f"seed must be a whole number from 0 to {MAX_SEED}, got {self.seed!r}")
-        if self.sampler not in SAMPLERS:
+        if not isinstance(self.sampler, str) or self.sampler not in SAMPLERS:
             raise ValueError(f"sampler must be 'ddim' (fast, 10 steps) or 'ddpm' (the paper's 100 steps), "
                              f"not {self.sampler!r}")
         if isinstance(self.guidance, bool) or not isinstance(self.guidance, numbers.Real) \
