@@ -295,10 +295,11 @@ def test_modal_edit_cancels_with_escape(refit, walking_rig, stand_in_engine):
     _add_edit(walking_rig, 10, 20, "raise the right arm")
     harness = _ModalHarness(refit, walking_rig)
     before = snapshot(walking_rig)
-    assert harness.event('ESC', 'PRESS') == {'CANCELLED'}
-    assert harness.op._job.cancelled
-    assert ({'WARNING'}, "ReFit edit cancelled: nothing was changed") in harness.op.reports
     harness.op._thread.start()
+    assert harness.event('ESC', 'PRESS') == {'RUNNING_MODAL'}     # asked to stop: waits for the worker
+    assert harness.op._job.cancelled and not harness.op.reports
     harness.op._thread.join(60)
+    assert harness.event('TIMER', 'NOTHING') == {'CANCELLED'}      # stopped: now it says so
     assert harness.op._error is None  # the worker stopped on the cancel flag
+    assert ({'WARNING'}, "ReFit edit cancelled: nothing was changed") in harness.op.reports
     assert snapshot(walking_rig) == before and not walking_rig.refit.history

@@ -178,19 +178,25 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         self._end(context)
 
     def modal(self, context, event):
+        state = context.window_manager.refit_job
         if event.type == 'ESC' and event.value == 'PRESS':
+            # The worker stops at its next step (an engine window, a fit step); "cancelled" is
+            # said once it has, and nothing it made is written.
             self._job.cancel()
-            self._end(context)
-            self.report({'WARNING'}, "ReFit edit cancelled: nothing was changed")
-            return {'CANCELLED'}
+            state.status = "Cancelling"
+            _redraw(context, ('VIEW_3D',))
+            return {'RUNNING_MODAL'}
         if event.type != 'TIMER':  # any timer: polling more often is harmless
             return {'PASS_THROUGH'}
-        state = context.window_manager.refit_job
-        state.progress, state.status = self._job.progress
+        if not self._job.cancelled:
+            state.progress, state.status = self._job.progress
         _redraw(context, ('VIEW_3D',))
         if self._thread.is_alive():
             return {'PASS_THROUGH'}
         self._end(context)
+        if self._job.cancelled:
+            self.report({'WARNING'}, "ReFit edit cancelled: nothing was changed")
+            return {'CANCELLED'}
         try:
             if self._error is not None:
                 raise self._error
