@@ -430,3 +430,13 @@ def test_a_missing_weights_file_is_a_bad_request_not_a_missing_package(refit, wa
 def test_a_range_shorter_than_its_fades_is_edited_with_a_warning(refit, walking_rig, stand_in_engine):
     result = refit.api.edit_action(walking_rig, [(20, 22, "raise the right hand")])
     assert any("shorter than its fades" in w and "20-22" in w for w in result.warnings), result.warnings
+
+
+def test_frames_the_rig_cannot_follow_are_named(refit):
+    from importlib import import_module
+
+    api = import_module(refit.package.__name__ + ".api")
+    worst = np.array([1.0, 2.0, 17.0, 19.5, 3.0, 16.0, 1.0])
+    (warning,) = api._fit_warnings(worst, np.arange(10, 17))
+    assert "frames 12-13, 15" in warning and "worst 19.5 cm at frame 13" in warning
+    assert api._fit_warnings(np.ones(5), np.arange(5)) == ()

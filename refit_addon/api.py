@@ -44,6 +44,8 @@ DEFAULT_SAMPLER = EditOptions.sampler
 
 #: Frames fitted on each side of an edit range, so the fit's smoothing sees context.
 FIT_MARGIN = 8
+#: A written frame with a keypoint further than this from the edit is named in a warning.
+FIT_WARNING_CM = 15.0
 
 
 @dataclass(frozen=True)
@@ -189,6 +191,20 @@ def _path_warnings(source, edited, fps, spans, first_frame) -> tuple[str, ...]:
     return tuple(gaps + short)
 
 
+def _fit_warnings(worst_cm: np.ndarray, frames: np.ndarray) -> tuple[str, ...]:
+    """A warning naming the frames where a keypoint of the written pose is more than
+    FIT_WARNING_CM off the edit: where the rig cannot follow it, the user should look."""
+    bad = np.flatnonzero(worst_cm > FIT_WARNING_CM)
+    if not len(bad):
+        return ()
+    runs = np.split(frames[bad], np.flatnonzero(np.diff(frames[bad]) > 1) + 1)
+    spans = ", ".join(f"{r[0]}" if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in runs[:5])
+    spans += f" and {len(runs) - 5} more" if len(runs) > 5 else ""
+    worst = int(np.argmax(worst_cm))
+    return (f"the rig follows the edit to within {FIT_WARNING_CM:g} cm except on frames {spans} (worst "
+            f"{worst_cm[worst]:.1f} cm at frame {frames[worst]}): look there",)
+
+
 class EditJob:
     """An edit read from Blender: arrays in, arrays out. ``solve`` never touches bpy."""
 
@@ -293,6 +309,7 @@ class EditJob:
         root[fit_frames] = fit_root
         on_written = written[fit_frames]
         error_cm = fit.error[on_written] * self.unit_scale * 100.0
+        self.warnings += _fit_warnings(error_cm.max(axis=1), self.frames[fit_frames][on_written])
         self._solved = (world_rotations, root, written, float(error_cm.mean()), float(error_cm.max()))
 
     def finish(self) -> EditResult:
