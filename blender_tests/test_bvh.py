@@ -333,3 +333,19 @@ def test_a_corrupt_bvh_is_answered_in_one_line_saying_where(change, words):
     with pytest.raises(ValueError, match=words) as err:
         check_bvh(io.StringIO(change(HAND_BVH)))
     assert "\n" not in str(err.value)
+
+
+def test_every_shared_bvh_file_passes_the_check():
+    """No false alarm: the check refuses none of the real files (about 30 s for all 3,113)."""
+    archives = [DATA_DIR / name for name in ("bandai-namco.tar.xz", "cmu-iclone.tar.xz")]
+    if not all(a.exists() for a in archives):
+        pytest.skip(f"shared mocap not found in {DATA_DIR}")
+    checked = 0
+    for archive in archives:
+        with tarfile.open(archive, "r:xz") as tf:
+            for member in tf:
+                if member.name.endswith(".bvh"):
+                    frames, fps = check_bvh(io.BytesIO(tf.extractfile(member).read()))
+                    assert frames >= 1 and fps > 0, member.name
+                    checked += 1
+    assert checked >= 3000
