@@ -209,3 +209,20 @@ def test_a_corrupt_bvh_is_refused_in_one_line_before_blenders_importer(refit, ba
         (line,) = done.stderr.strip().splitlines()
         assert line.startswith(f"refit_batch: error: BVH file {path}: ") and words in line, line
         assert not out.exists()
+
+
+def test_jobs_run_in_worker_processes_and_report_in_order(refit, walk_blend, tmp_path):
+    """--workers 2: the same lines as one process, in the jobs file's order; a failing job
+    is reported and the others finish."""
+    jobs = tmp_path / "jobs.json"
+    jobs.write_text(json.dumps([
+        {"blend": walk_blend.name, "frame_range": [1, 12], "save": "a.blend"},
+        {"blend": walk_blend.name, "object": "Nope"},
+        {"blend": walk_blend.name, "frame_range": [1, 12], "save": "c.blend"},
+    ]))
+    done = _batch("--jobs", jobs, "--workers", "2")
+    assert done.returncode == 1, done.stderr
+    out = [line for line in done.stdout.splitlines() if line.startswith("refit_batch:")]   # not Blender's own
+    assert [line.split(":")[1].strip() for line in out] == ["job 1", "job 3"]
+    assert done.stderr.strip() == "refit_batch: error: job 2: there is no object named 'Nope'"
+    assert (tmp_path / "a.blend").exists() and (tmp_path / "c.blend").exists()

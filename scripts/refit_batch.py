@@ -105,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite-inputs", action="store_true",
                    help="allow --save / --bvh-out to replace the job's own .blend or BVH (refused otherwise)")
     p.add_argument("--jobs", help="JSON list of jobs, each with the keys of these options")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="run the jobs in N processes on this machine, one torch thread each (default 1)")
     p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
     return p
 
@@ -317,20 +319,58 @@ def main(argv: list[str] | None = None) -> int:
         for line in str(err).splitlines():     # one line per problem
             print(f"refit_batch: error: {line}", file=sys.stderr)
         return 2
+    if args.workers > 1 and opened_by_blender:
+        parser.error("--workers runs jobs in processes of the bpy module: run "
+                     "python scripts/refit_batch.py --jobs ... --workers N, not inside Blender")
     failed = 0
-    for i, job in enumerate(jobs):
+    for i, (ok, line) in enumerate(_run_all(jobs, args, opened_by_blender)):
         label = f"job {i + 1}: " if len(jobs) > 1 else ""
-        try:
-            print(f"refit_batch: {label}{run_job(job, opened_by_blender=opened_by_blender and not args.jobs)}")
-        except (JobError, RuntimeError, OSError) as err:  # RuntimeError: a Blender operator's report
+        if ok:
+            print(f"refit_batch: {label}{line}", flush=True)
+        else:
             failed += 1
-            print(f"refit_batch: error: {label}{_one_line(err)}", file=sys.stderr)
-        except Exception as err:  # a bug: still one line (and the traceback on request), never silent
-            failed += 1
-            print(f"refit_batch: error: {label}unexpected {type(err).__name__}: {_one_line(err)}", file=sys.stderr)
-            if args.traceback:
-                traceback.print_exc()
+            print(f"refit_batch: error: {label}{line}", file=sys.stderr, flush=True)
     return 1 if failed else 0
+
+
+def run_reported(job: Job, opened_by_blender: bool = False, show_traceback: bool = False) -> tuple[bool, str]:
+    """(True, the result line) or (False, the one-line reason): a job never raises, so the
+    others always run."""
+    try:
+        return True, run_job(job, opened_by_blender=opened_by_blender)
+    except (JobError, RuntimeError, OSError) as err:  # RuntimeError: a Blender operator's report
+        return False, _one_line(err)
+    except Exception as err:  # a bug: still one line (and the traceback on request), never silent
+        if show_traceback:
+            traceback.print_exc()
+        return False, f"unexpected {type(err).__name__}: {_one_line(err)}"
+
+
+def _run_all(jobs: list[Job], args, opened_by_blender: bool):
+    """Each job's (ok, line), in the jobs' order: here, or in ``--workers`` processes that
+    each load the model once and use one torch thread."""
+    if args.workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield run_reported(job, opened_by_blender and not args.jobs, args.traceback)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("spawn")   # a fresh interpreter: bpy is not fork-safe
+    with ProcessPoolExecutor(max_workers=min(args.workers, len(jobs)), mp_context=context,
+                             initializer=_worker_start) as pool:
+        futures = [pool.submit(run_reported, job, False, args.traceback) for job in jobs]
+        for future in futures:
+            try:
+                yield future.result()
+            except Exception as err:   # the worker process died (killed, out of memory)
+                yield False, f"the worker running this job stopped: {type(err).__name__}: {_one_line(err)}"
+
+
+def _worker_start() -> None:
+    import torch
+
+    torch.set_num_threads(1)
 
 
 if __name__ == "__main__":
