@@ -226,3 +226,19 @@ def test_jobs_run_in_worker_processes_and_report_in_order(refit, walk_blend, tmp
     assert [line.split(":")[1].strip() for line in out] == ["job 1", "job 3"]
     assert done.stderr.strip() == "refit_batch: error: job 2: there is no object named 'Nope'"
     assert (tmp_path / "a.blend").exists() and (tmp_path / "c.blend").exists()
+
+
+def test_shards_split_a_jobs_file_deterministically(refit, walk_blend, tmp_path):
+    """--shard K/N runs jobs K, K+N, ...: the shards together run every job once."""
+    jobs = tmp_path / "jobs.json"
+    jobs.write_text(json.dumps([{"blend": walk_blend.name, "frame_range": [1, 8], "save": f"{i}.blend"}
+                                for i in range(1, 6)]))
+    seen = []
+    for k in (1, 2):
+        done = _batch("--jobs", jobs, "--shard", f"{k}/2")
+        assert done.returncode == 0, done.stderr
+        seen += [line.split(":")[1].strip() for line in done.stdout.splitlines() if line.startswith("refit_batch:")]
+    assert sorted(seen) == [f"job {i}" for i in range(1, 6)] and seen[:3] == ["job 1", "job 3", "job 5"]
+    assert sorted(p.name for p in tmp_path.glob("[0-9].blend")) == [f"{i}.blend" for i in range(1, 6)]
+    done = _batch("--jobs", jobs, "--shard", "3/2")
+    assert done.returncode == 2 and "K must be from 1 to N" in done.stderr

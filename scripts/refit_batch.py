@@ -80,6 +80,17 @@ def parse_range(text: str) -> tuple[int, int]:
     return first, last
 
 
+def parse_shard(text: str) -> tuple[int, int]:
+    """'2/8' -> (2, 8): the second of eight slices."""
+    try:
+        k, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--shard {text!r}: expected K/N, e.g. 2/8") from None
+    if not 1 <= k <= n:
+        raise argparse.ArgumentTypeError(f"--shard {text!r}: K must be from 1 to N")
+    return k, n
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="refit_batch", description="Edit armature animation from text instructions.")
     p.add_argument("blend", nargs="?", help=".blend file to open (inside Blender: the file Blender opened)")
@@ -105,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite-inputs", action="store_true",
                    help="allow --save / --bvh-out to replace the job's own .blend or BVH (refused otherwise)")
     p.add_argument("--jobs", help="JSON list of jobs, each with the keys of these options")
+    p.add_argument("--shard", type=parse_shard, metavar="K/N",
+                   help="run only the K-th of N slices of the jobs (jobs K, K+N, K+2N, ... counting from 1), "
+                        "so a farm manager can fan one jobs file out over N tasks")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="run the jobs in N processes on this machine, one torch thread each (default 1)")
     p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
@@ -322,9 +336,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers > 1 and opened_by_blender:
         parser.error("--workers runs jobs in processes of the bpy module: run "
                      "python scripts/refit_batch.py --jobs ... --workers N, not inside Blender")
+    numbers = list(range(1, len(jobs) + 1))
+    if args.shard:     # a deterministic slice; lines keep the jobs file's numbers
+        k, n = args.shard
+        numbers = numbers[k - 1::n]
+        jobs = [jobs[i - 1] for i in numbers]
     failed = 0
-    for i, (ok, line) in enumerate(_run_all(jobs, args, opened_by_blender)):
-        label = f"job {i + 1}: " if len(jobs) > 1 else ""
+    for number, (ok, line) in zip(numbers, _run_all(jobs, args, opened_by_blender)):
+        label = f"job {number}: " if len(numbers) > 1 or args.shard else ""
         if ok:
             print(f"refit_batch: {label}{line}", flush=True)
         else:
