@@ -163,7 +163,7 @@ def test_outputs_are_written_whole_and_leave_no_temporary_files(refit, walk_blen
     done = _batch(walk_blend, "--frame-range", "1:12", "--save", out)
     assert done.returncode == 0, done.stderr
     assert [p.name for p in out.parent.iterdir()] == ["result.blend"]       # no .blend1, no temporary
-    assert out.read_bytes()[:7] == b"BLENDER"
+    assert out.read_bytes()[:7] == b"BLENDER" or out.read_bytes()[:4] == b"\x28\xb5\x2f\xfd"   # zstd (Blender 5)
 
 
 def test_a_bad_jobs_file_is_answered_in_full_before_any_job_runs(tmp_path):
