@@ -37,7 +37,7 @@ from torch import nn
 from . import WEIGHTS_DIR
 from . import keypoints as kp
 from .feet import CONTACT_MARGIN, FEET
-from .rigspace import angle_deg
+from .rigspace import angle_deg, local_deltas
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
 from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
                         rotation_6d_to_matrix, rotation_between, slerp)
@@ -319,11 +319,10 @@ def fade_to_source(rig: KeypointRig, deltas: np.ndarray, root: np.ndarray, sourc
     forearm turned 160 degrees in one frame."""
     w = np.asarray(weight, np.float64)[:, None]
     src = np.asarray(source.deltas, np.float64)
+    local_src, local_fit = local_deltas(rig.parents, src), local_deltas(rig.parents, deltas)
     out = np.empty_like(src)
     for j, p in enumerate(rig.parents):
-        local_src = src[:, j] if p < 0 else np.swapaxes(src[:, p], -1, -2) @ src[:, j]
-        local_fit = deltas[:, j] if p < 0 else np.swapaxes(deltas[:, p], -1, -2) @ deltas[:, j]
-        q = slerp(matrix_to_quaternion(local_src), matrix_to_quaternion(local_fit), w)
+        q = slerp(matrix_to_quaternion(local_src[:, j]), matrix_to_quaternion(local_fit[:, j]), w)
         local = quaternion_to_matrix(q)
         out[:, j] = local if p < 0 else out[:, p] @ local
     return out, (1 - w) * np.asarray(source.root) + w * root

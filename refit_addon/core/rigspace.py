@@ -41,6 +41,13 @@ def basis_rotations(pose: np.ndarray, rest: np.ndarray, parents: np.ndarray) -> 
     return np.swapaxes(frame, -1, -2) @ rot
 
 
+def local_deltas(parents: np.ndarray, deltas: np.ndarray) -> np.ndarray:
+    """(T, J, 3, 3) each joint's world delta relative to its parent's (the root's as it is):
+    a fit tree's local rotations, what the parent-relative measures and fades work on."""
+    up = np.asarray(parents).clip(min=0)
+    return np.where((np.asarray(parents) < 0)[:, None, None], deltas, np.swapaxes(deltas[:, up], -1, -2) @ deltas)
+
+
 def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(...) angle in degrees between rotations a and b (..., 3, 3)."""
     trace = np.einsum("...ij,...ij->...", a, b)      # trace(a^T b)
@@ -137,10 +144,8 @@ def keypoint_rig_report(rig, source_deltas: np.ndarray, result_deltas: np.ndarra
     at rest, feet at the ankle and ball keypoints."""
     from . import keypoints as kp
 
-    parents = rig.parents.clip(min=0)
-
     def local(deltas):
-        return np.where((rig.parents < 0)[:, None, None], deltas, np.swapaxes(deltas[:, parents], -1, -2) @ deltas)
+        return local_deltas(rig.parents, deltas)
 
     rest = rig.rest_keypoints()
     axes = np.tile([0.0, 0.0, 1.0], (rig.num_joints, 1))

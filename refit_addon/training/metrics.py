@@ -26,16 +26,13 @@ import numpy as np
 from scipy import linalg
 
 from ..core import keypoints as kp
-from ..core.canonical import resample
+from ..core.rigspace import foot_sliding
 from . import adjustments
 from .evaluation import AdjustmentSpec, Triplet
 
 FEET = (kp.KEYPOINT_INDEX["left_foot"], kp.KEYPOINT_INDEX["right_foot"])
 PELVIS = kp.KEYPOINT_INDEX["pelvis"]
 HORIZONTAL = np.array([1.0, 1.0, 0.0])   # Blender world, Z up
-SKATING_FPS = 20.0
-CONTACT_HEIGHT_M = 0.05
-SKATING_SPEED_MS = 0.5
 RANKS_AT = (1, 2, 3)
 DIFFERS_M = 1e-4   # a target frame farther than this from the source is an edited frame
 
@@ -58,13 +55,7 @@ def pose_cm(a: np.ndarray, b: np.ndarray, joints: np.ndarray | None = None) -> f
 
 def foot_skating_ratio(joints: np.ndarray, fps: float = 10.0) -> float:
     """Share of 20 fps frame steps in which a foot on the ground slides faster than 0.5 m/s."""
-    feet = resample(np.asarray(joints)[:, FEET], fps, SKATING_FPS)         # (T20, 2, 3)
-    if len(feet) < 2:
-        return 0.0
-    low = feet[..., 2] < CONTACT_HEIGHT_M
-    contact = low[1:] & low[:-1]                                          # (T20 - 1, 2)
-    speed = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * SKATING_FPS
-    return float((contact & (speed > SKATING_SPEED_MS)).any(axis=1).mean())
+    return foot_sliding(np.asarray(joints)[:, FEET], fps, ground=0.0)    # the training data's floor is Z = 0
 
 
 def mean_acceleration(joints: np.ndarray, fps: float = 10.0) -> float:
