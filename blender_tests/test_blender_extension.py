@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -14,17 +15,98 @@ import pytest
 from helpers import EXTENSION_MODULE, ROOT
 
 
+#: Shipped files that only training reads: never in a zip.
+TRAINING_ONLY = ("refit_addon/weights/retrieval_encoder.safetensors", "refit_addon/weights/RETRIEVAL.md")
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_zip_holds_only_what_runs(extension_zip):
     names = zipfile.ZipFile(extension_zip).namelist()
-    assert "__init__.py" in names and "blender_manifest.toml" in names
+    assert "__init__.py" in names and "blender_manifest.toml" in names and "LICENSE" in names
     assert "refit_addon/api.py" in names and "refit_addon/ui/ops.py" in names
     assert "refit_addon/core/posefit.py" in names
-    for weights in (ROOT / "refit_addon" / "weights").glob("*"):  # shipped checkpoints travel along
-        if weights.is_file():
-            assert f"refit_addon/weights/{weights.name}" in names
+    weights = ROOT / "refit_addon" / "weights"
+    for path in weights.rglob("*"):  # shipped checkpoints and the text encoder travel along
+        name = path.relative_to(ROOT).as_posix()
+        if path.is_file() and name not in TRAINING_ONLY:
+            assert name in names, name
+    assert "refit_addon/weights/minilm/model.safetensors" in names
     for name in names:
-        assert not name.startswith(("blender_tests/", "scripts/", "docs/", ".")), name
+        assert not name.startswith(("blender_tests/", "scripts/", "docs/", ".", "refit_addon/training/")), name
+        assert name not in TRAINING_ONLY, name
         assert "__pycache__" not in name and not name.endswith(".pyc"), name
+
+
+def test_license_file_is_the_manifests():
+    assert "GNU GENERAL PUBLIC LICENSE" in (ROOT / "LICENSE").read_text()
+    manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
+    assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
+    assert any("CC BY-NC 4.0" in line for line in manifest["copyright"])
+    assert any("all-MiniLM-L6-v2 (Apache-2.0)" in line for line in manifest["copyright"])
+
+
+@pytest.fixture(scope="module")
+def bundled_zip(tmp_path_factory):
+    """The linux-x64 platform zip, its wheels from the machine's wheel cache (fetched once)."""
+    if sys.platform != "linux" or os.uname().machine != "x86_64":
+        pytest.skip("the bundled zip is checked on linux-x64")
+    build = _script("build_extension")
+    zips, failed = build.build_bundles(tmp_path_factory.mktemp("bundle"), ["linux-x64"], build.DEFAULT_CACHE)
+    assert not failed, failed
+    return zips[0]
+
+
+def test_bundled_zip_lists_its_wheels(bundled_zip):
+    """Built and validated by Blender's tool; its manifest carries the engine's wheels for one
+    platform (none of Blender's own), names each in its copyright, and asks for no network."""
+    assert bundled_zip.name.endswith("-linux-x64.zip")
+    with zipfile.ZipFile(bundled_zip) as zf:
+        manifest = tomllib.loads(zf.read("blender_manifest.toml").decode())
+        names = set(zf.namelist())
+    assert manifest["platforms"] == ["linux-x64"]
+    wheels = [w.rsplit("/", 1)[1] for w in manifest["wheels"]]
+    assert {w[2:] for w in manifest["wheels"]} <= names
+    dists = {w.split("-")[0].lower() for w in wheels}
+    assert {"torch", "safetensors", "tokenizers"} <= dists
+    assert not dists & {"numpy", "requests", "urllib3", "idna", "certifi", "zstandard", "cython"}
+    assert all(("manylinux" in w and "x86_64" in w) or w.endswith("-none-any.whl") or "abi3-manylinux" in w
+               for w in wheels), wheels
+    torch_wheel = next(w for w in wheels if w.startswith("torch-"))
+    assert "+cpu" in torch_wheel or "nvidia" not in " ".join(wheels)
+    for w in wheels:
+        dist, version = w.split("-")[:2]
+        assert any(f"{dist.lower().replace('_', '-')} {version}" in line for line in manifest["copyright"]), w
+    assert set(manifest["permissions"]) == {"files"}
+    assert not any(n.startswith("refit_addon/training/") for n in names)
+
+
+def test_bundled_zip_installs_and_edits_offline(bundled_zip):
+    """The real path: a Python with bpy and no torch, a fresh user folder, the network refused;
+    install from disk, enable, edit the demo walk; restart and edit again (scripts/check_bundle.py)."""
+    figures = _script("check_bundle").check(bundled_zip)
+    assert figures["online_access"] is False
+    assert figures["install_to_first_edit_s"] > 0 and figures["first_edit_after_restart_s"] > 0
+
+
+def test_install_dependencies_is_for_the_plain_zip_only(refit, tmp_path, monkeypatch):
+    import bpy
+
+    assert not refit.deps.bundled()
+    assert bpy.ops.refit.install_dependencies.poll()
+    bundled = tmp_path / "blender_manifest.toml"
+    bundled.write_text('wheels = ["./wheels/x-1-py3-none-any.whl"]\n' + (ROOT / "blender_manifest.toml").read_text())
+    monkeypatch.setattr(refit.deps, "MANIFEST", str(bundled))
+    assert refit.deps.bundled()
+    assert not bpy.ops.refit.install_dependencies.poll()
+    monkeypatch.setattr(refit.deps, "missing", lambda edit=True: ["torch==2.13.0"])
+    with pytest.raises(refit.deps.MissingDependencyError, match="install its zip for this platform again"):
+        refit.deps.require()
 
 
 def test_manifest_versions():

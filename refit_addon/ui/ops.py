@@ -432,7 +432,9 @@ class REFIT_OT_install_dependencies(Operator):
 
     @classmethod
     def poll(cls, context):
-        return not context.window_manager.refit_job.installing
+        from ..blender import deps
+
+        return not context.window_manager.refit_job.installing and not deps.bundled()
 
     def _installer(self):
         from ..addon import ADDON_PACKAGE

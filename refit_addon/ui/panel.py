@@ -12,13 +12,19 @@ def _armature(context):
 
 
 def draw_missing_dependencies(layout, missing: list[str]) -> None:
-    """The box that says which engine packages are missing and offers to install them."""
+    """The box that says which engine packages are missing and how to get them: Install
+    Dependencies for the plain zip, a reinstall for a platform zip (it carries them)."""
+    from ..blender import deps
+
     box = layout.box()
     box.alert = True
     box.label(text="ReFit needs packages that are not installed:", icon='ERROR')
     box.alert = False
     box.label(text=", ".join(missing))
-    box.operator("refit.install_dependencies", icon='IMPORT')
+    if deps.bundled():
+        box.label(text="They come with ReFit's zip for this platform: remove ReFit and install it again")
+    else:
+        box.operator("refit.install_dependencies", icon='IMPORT')
 
 
 class REFIT_UL_edits(UIList):

@@ -25,9 +25,14 @@ class RefitPreferences(AddonPreferences):
         missing = deps.missing(edit=True)
         if missing:
             draw_missing_dependencies(layout, missing)
+        elif deps.bundled():
+            layout.label(text="The engine's packages came with this zip", icon='CHECKMARK')
+            return
         else:
             layout.label(text="All engine packages are available", icon='CHECKMARK')
             layout.operator("refit.install_dependencies", text="Reinstall Dependencies", icon='IMPORT')
+        if deps.bundled():
+            return
         state = context.window_manager.refit_job
         if state.install_status:
             layout.label(text=state.install_status, icon='SORTTIME' if state.installing else 'INFO')
