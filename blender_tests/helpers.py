@@ -111,16 +111,22 @@ class StandInEngine:
         for first, last, _text in edits:
             weight[first:last + 1] = 1.0
         moves = weight[:, None] * self.kp.part_mask("right_arm")[None]
-        return types.SimpleNamespace(joints=out, moves=moves, weight=weight, unfaded=out)
+        return types.SimpleNamespace(joints=out, moves=moves, weight=weight, unfaded=out,
+                                     shift=np.zeros((len(joints), 3)))
 
-    def moved_parts(self, text):
-        return "the right arm"      # what this stand-in moves, whatever the text
+    def understand(self, texts):
+        """Readings as the real engine's: this stand-in moves the right arm, whatever the text."""
+        from importlib import import_module
+
+        reading = import_module(self.kp.__name__.rsplit(".", 1)[0] + ".understanding").Reading
+        return [reading(t, "adjustment", "the right arm", (("raise the right hand higher", 0.9),), True)
+                for t in texts]
 
     def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
-                       keep_other_parts=True):
+                       keep_other_parts=True, continue_path=False):
         self.calls.append(dict(shape=joints.shape, dtype=joints.dtype, fps=fps, edits=list(edits),
                                seed=seed, sampler=sampler, guidance=guidance, foot_lock=foot_lock,
-                               keep_other_parts=keep_other_parts))
+                               keep_other_parts=keep_other_parts, continue_path=continue_path))
         out = joints.copy()
         c, s = np.cos(self.angle), np.sin(self.angle)
         turn = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)  # the right arm (-X) goes up

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -440,3 +442,56 @@ def test_frames_the_rig_cannot_follow_are_named(refit):
     (warning,) = api._fit_warnings(worst, np.arange(10, 17))
     assert "frames 12-13, 15" in warning and "worst 19.5 cm at frame 13" in warning
     assert api._fit_warnings(np.ones(5), np.arange(5)) == ()
+
+
+def test_an_instruction_refit_does_not_know_is_said_before_and_after(refit, walking_rig):
+    """The real engine: ``api.understand`` reads text before any edit; an edit of unknown text
+    still runs, with a warning naming the closest known instruction, and the result and the
+    action's record carry how each instruction was read."""
+    noise, arm = refit.api.understand(["asdfgh", "raise the right hand higher"])
+    assert not noise.known and arm.known and arm.parts == "the right arm"
+    with pytest.raises(ValueError, match="texts must be a list"):
+        refit.api.understand("asdfgh")
+    result = refit.api.edit_action(walking_rig, [(5, 20, "asdfgh")], sampler="ddim")
+    (reading,) = result.readings
+    assert reading.text == "asdfgh" and not reading.known
+    assert any(w.startswith("ReFit does not know 'asdfgh'; closest: '") for w in result.warnings), result.warnings
+    (record,) = json.loads(result.action["refit"])["understood"]
+    assert record["known"] is False and record["nearest"][0]["similarity"] < 0.55
+
+
+def test_continue_path_writes_the_rest_of_the_action_carried(refit, walking_rig, stand_in_engine, monkeypatch):
+    """The engine's shift (continue_path) reaches the bones: the frames after the range are
+    written as the source moved by it (the root bone's location moves, every other bone keeps
+    its rotation), and a note says the rest of the action continues from there."""
+    import types
+
+    import bpy
+
+    plain = stand_in_engine.edit_motion
+
+    def carried(joints, fps, edits, options=None, **kwargs):
+        m = plain(joints, fps, edits, options, **kwargs)
+        shift = np.zeros((len(joints), 3))
+        shift[24:] = [0.3, 0.0, 0.0]                    # from the fade of frames 10-30 on: 30 cm along X
+        unfaded = np.where((m.weight > 0)[:, None, None], m.unfaded, joints + shift[:, None])
+        return types.SimpleNamespace(joints=m.joints + shift[:, None], moves=m.moves, weight=m.weight,
+                                     unfaded=unfaded, shift=shift)
+
+    monkeypatch.setattr(stand_in_engine, "edit_motion", carried)
+    source = walking_rig.animation_data.action
+    result = refit.api.edit_action(walking_rig, [(10, 30, "walk like an old man")], continue_path=True)
+    assert any("continues from there (Continue Path)" in n for n in result.notes), result.notes
+    assert not any("slides back" in w for w in result.warnings)
+    scene = bpy.context.scene
+    poses = {}
+    for action in (source, result.action):
+        walking_rig.animation_data.action = action
+        scene.frame_set(40)
+        poses[action.name] = ({b.name: np.array(b.matrix_basis) for b in walking_rig.pose.bones},
+                              np.array(walking_rig.matrix_world @ walking_rig.pose.bones["Pelvis"].head))
+    (src_basis, src_pelvis), (new_basis, new_pelvis) = poses[source.name], poses[result.action.name]
+    np.testing.assert_allclose(new_pelvis - src_pelvis, [0.3, 0.0, 0.0], atol=2e-3)
+    for name, basis in src_basis.items():
+        if name != "Pelvis":
+            np.testing.assert_allclose(new_basis[name][:3, :3], basis[:3, :3], atol=1e-4, err_msg=name)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -88,9 +89,12 @@ def test_engine_switches_reach_the_job(monkeypatch):
     parser = batch.build_parser()
     (default,) = batch.jobs_from(parser.parse_args(["scene.blend", "--edit", "0:10:raise the right arm"]))
     (off,) = batch.jobs_from(parser.parse_args(["scene.blend", "--edit", "0:10:raise the right arm",
-                                                "--no-keep-other-parts", "--no-foot-lock"]))
+                                                "--no-keep-other-parts", "--no-foot-lock", "--rejoin-path"]))
     assert (default.options.keep_other_parts, default.options.foot_lock) == (True, True)
-    assert (off.options.keep_other_parts, off.options.foot_lock) == (False, False)
+    assert default.options.continue_path is True                   # the add-on's default for locomotion
+    assert (off.options.keep_other_parts, off.options.foot_lock, off.options.continue_path) == (False, False, False)
+    job, problems = batch.job_from_json({"blend": "a.blend", "continue_path": False}, Path("."))
+    assert not problems and job.options.continue_path is False
     assert default.options.sampler == "ddim"                       # the add-on's default
 
 
@@ -242,3 +246,12 @@ def test_shards_split_a_jobs_file_deterministically(refit, walk_blend, tmp_path)
     assert sorted(p.name for p in tmp_path.glob("[0-9].blend")) == [f"{i}.blend" for i in range(1, 6)]
     done = _batch("--jobs", jobs, "--shard", "3/2")
     assert done.returncode == 2 and "K must be from 1 to N" in done.stderr
+
+
+def test_the_batch_prints_how_it_read_each_instruction(refit, walk_blend):
+    """Each job's line says how the instruction was read, and warns about text ReFit does not know."""
+    done = _batch(walk_blend, "--object", "Armature", "--edit", "5:20:asdfgh", "--sampler", "ddim")
+    assert done.returncode == 0, done.stderr
+    line = done.stdout.strip().splitlines()[-1]
+    assert "; understood 'asdfgh': " in line and ", like '" in line
+    assert "; warning: ReFit does not know 'asdfgh'; closest: '" in line

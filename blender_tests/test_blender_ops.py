@@ -43,6 +43,7 @@ def test_edit_history_compare_refine_delete(refit, walking_rig, stand_in_engine)
     assert call["edits"] == [(9, 19, "raise the right arm")]
     assert (call["seed"], call["guidance"], call["sampler"], call["foot_lock"], call["keep_other_parts"]) == \
         (3, 2.0, "ddim", False, False)
+    assert call["continue_path"] is True      # the panel's default: the rest of the action follows the edit
     settings = obj.refit
     assert len(settings.history) == 1
     first = settings.history[0]
@@ -251,7 +252,7 @@ class _ModalHarness:
         self.op.reports = []
         self.op.report = lambda kind, msg: self.op.reports.append((set(kind), msg))
         self.op.armature = ""
-        for name in ("seed", "guidance", "sampler", "foot_lock", "keep_other_parts", "refit_only"):
+        for name in ("seed", "guidance", "sampler", "foot_lock", "keep_other_parts", "continue_path", "refit_only"):
             setattr(self.op, name, props[name].default)
         wm = bpy.context.window_manager
         self.removed = []

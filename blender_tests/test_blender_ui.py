@@ -88,7 +88,7 @@ def test_panels_draw_a_full_setup(refit, walking_rig, stand_in_engine):
     bpy.ops.refit.detect_rig_map()
     main = _draw(bpy.types.REFIT_PT_main, obj)
     assert ("list", "REFIT_UL_edits") in main and ("operator", "refit.edit_motion") in main
-    assert ("prop", "foot_lock") in main and ("prop", "keep_other_parts") in main
+    assert ("prop", "foot_lock") in main and ("prop", "keep_other_parts") in main and ("prop", "continue_path") in main
     results = _draw(bpy.types.REFIT_PT_results, obj)
     assert ("list", "REFIT_UL_history") in results and ("label", "5-20: raise the right arm") in results
     rig = _draw(bpy.types.REFIT_PT_rig_map, obj)
@@ -121,3 +121,20 @@ def test_missing_dependencies_box_in_panel_and_preferences(refit, monkeypatch):
 def test_sub_panels_need_an_armature(refit, cls_name):
     context = types.SimpleNamespace(active_object=None)
     assert not getattr(bpy.types, cls_name).poll(context)
+
+
+def test_the_panel_says_how_it_read_each_instruction(refit, walking_rig):
+    """Typing an instruction reads it (the real engine): unknown text gets a warning under the
+    list before any edit runs; a known one shows how it was understood."""
+    edit = walking_rig.refit.edits.add()
+    edit.first, edit.last = 5, 20
+    edit.text = "DELETE ALL KEYFRAMES"
+    assert not edit.known and edit.closest.startswith("'")
+    log = _draw(bpy.types.REFIT_PT_main, walking_rig)
+    assert ("label", "ReFit does not know 'DELETE ALL KEYFRAMES' (frames 5-20)") in log
+    assert ("label", f"Closest: {edit.closest}. Rephrase it; Edit Motion still runs it") in log
+    edit.text = "raise the right hand higher"
+    assert edit.known and edit.understood.startswith("'raise the right hand higher': ")
+    log = _draw(bpy.types.REFIT_PT_main, walking_rig)
+    assert not any("does not know" in entry[1] for entry in log if entry[0] == "label")
+    assert ("label", edit.understood) in log

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from refit_addon.core import keypoints as kp
+from refit_addon.core import understanding
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.feet import FEET, ground_height, lock_feet
@@ -78,9 +79,47 @@ def test_the_parts_an_instruction_does_not_name_keep_the_source(editor, walk):
     assert np.abs(held[:, right_arm] - walk[:, right_arm]).max() > 1e-3
 
 
-def test_the_editor_says_which_parts_an_instruction_moves(editor):
-    assert editor.moved_parts("raise the right arm") == "the right arm"
-    assert editor.moved_parts("walk like an old man") == "the whole body"
+def test_the_editor_says_how_it_reads_an_instruction(editor):
+    """Kind, parts, nearest known instructions and whether it knows the text (core/understanding.py)."""
+    arm, style, noise, other = editor.understand(["raise the right arm", "walk like an old man", "asdfgh",
+                                                  "lève la main droite plus haut"])
+    assert arm.parts == "the right arm" and arm.kind in ("adjustment", "body part") and arm.known
+    assert style.parts == "the whole body" and style.kind == "style" and style.known
+    assert "old" in style.nearest[0][0] and style.similarity > 0.9
+    for reading in (noise, other):
+        assert not reading.known and reading.similarity < understanding.KNOWN_SIMILARITY
+        assert reading.warning().startswith(f"ReFit does not know '{reading.text}'; closest: '")
+    assert arm.warning() is None and len(arm.nearest) == understanding.REPORTED
+    assert [s for _, s in arm.nearest] == sorted((s for _, s in arm.nearest), reverse=True)
+
+
+def test_known_instructions_are_the_training_ones_and_held_out_phrasings_are_not():
+    """The shipped table holds training instructions with their kinds; no held-out phrasing or
+    unknown text is one of them (they measure wording training never saw)."""
+    from refit_addon.training import heldout_phrasings as hp
+    from refit_addon.training.instructions import instructions_for
+
+    known = understanding.KnownInstructions.load()
+    assert len(known.texts) == len(set(known.texts)) > 10_000
+    assert set(known.kinds) == {"style", "body part", "adjustment", "keep"}
+    assert known.kinds[known.texts.index("walk like an old person")] == "style"
+    held = [t for texts in hp.heldout().values() for t in texts] + [t for ts in hp.UNKNOWN.values() for t in ts]
+    assert len(held) == len(set(held))
+    assert not set(held) & set(known.texts)
+    assert not {t.lower() for t in held} & set(instructions_for(("keep",)))
+    norms = np.linalg.norm(known.vectors, axis=1)
+    np.testing.assert_allclose(norms, 1.0, atol=2e-3)
+
+
+def test_the_known_threshold_separates_held_out_phrasings_from_unknown_text(editor):
+    """At KNOWN_SIMILARITY most held-out phrasings read as known and no unknown text does
+    (the model card's calibration table)."""
+    from refit_addon.training import heldout_phrasings as hp
+
+    held = [t for texts in hp.heldout().values() for t in texts]
+    unknown = [t for texts in hp.UNKNOWN.values() for t in texts]
+    assert np.mean([r.known for r in editor.understand(held)]) >= 0.9
+    assert not any(r.known for r in editor.understand(unknown))
 
 
 def test_an_instruction_that_restyles_gets_a_third_of_the_guidance(editor, walk, monkeypatch):
@@ -366,15 +405,18 @@ def test_a_foot_travelling_along_the_ground_is_a_shuffle_and_is_not_held():
 
 
 def test_edit_options_are_checked_once_and_name_what_is_wrong():
-    from refit_addon.core.options import ENGINE_DEFAULTS, EditOptions
+    from refit_addon.core.options import ADDON_DEFAULTS, ENGINE_DEFAULTS, EditOptions
 
     assert EditOptions().sampler == "ddim" and ENGINE_DEFAULTS.sampler == "ddpm"
     assert EditOptions(seed=np.int64(3), guidance=np.float32(2.5)).to_dict() == {
-        "seed": 3, "sampler": "ddim", "guidance": 2.5, "foot_lock": True, "keep_other_parts": True}
+        "seed": 3, "sampler": "ddim", "guidance": 2.5, "foot_lock": True, "keep_other_parts": True,
+        "continue_path": False}
+    assert ADDON_DEFAULTS == EditOptions(continue_path=True)     # the panel's and the batch script's
     for bad, words in (({"seed": 2 ** 70}, "seed must be a whole number"), ({"seed": -1}, "seed"),
                        ({"seed": True}, "seed"), ({"guidance": "3"}, "guidance must be a number"),
                        ({"guidance": float("nan")}, "guidance"), ({"sampler": "euler"}, "sampler must be"),
-                       ({"foot_lock": "no"}, "foot_lock must be true or false")):
+                       ({"foot_lock": "no"}, "foot_lock must be true or false"),
+                       ({"continue_path": 1}, "continue_path must be true or false")):
         with pytest.raises(ValueError, match=words):
             EditOptions(**bad)
 
@@ -436,3 +478,48 @@ def test_guidance_past_the_measured_useful_range_is_refused():
     for w in (100.0, 1e6):
         with pytest.raises(ValueError, match="guidance must be a number from 0 to 10"):
             EditOptions(guidance=w)
+
+
+def test_path_shifts_carry_the_source_from_where_the_edit_left_the_body(walk):
+    """continue_path: from where a range starts fading out, the source is carried by the root
+    distance the edit put between them; offsets add up over ranges; one under PATH_GAP_M
+    (an arm raise) is not carried."""
+    from refit_addon.core.engine import BLEND_SECONDS, PATH_GAP_M, path_shifts
+
+    behind = walk.astype(np.float64).copy()
+    behind[20:41, :, 0] -= np.linspace(0.0, 0.6, 21)[:, None]        # a slower walk: 0.6 m behind at 40
+    behind[60:81, :, 1] += np.linspace(0.0, 0.3, 21)[:, None]        # a second range drifts 0.3 m sideways
+    edits = [(20, 40, "walk like an old man"), (60, 80, "walk sideways")]
+    shift_edit, shift = path_shifts(walk, behind, 30.0, edits)
+    at = 40 - round(BLEND_SECONDS * 30.0)
+    assert not shift[:at].any() and not shift_edit[:60].any()
+    np.testing.assert_allclose(shift[at, :2], behind[at, 0, :2] - walk[at, 0, :2])
+    np.testing.assert_allclose(shift[at:60], np.broadcast_to(shift[at], (60 - at, 3)))
+    np.testing.assert_allclose(shift_edit[60:], np.broadcast_to(shift[at], (30, 3)))   # range 2 starts carried
+    at2 = 80 - round(BLEND_SECONDS * 30.0)
+    np.testing.assert_allclose(shift[-1, :2], shift[at, :2] + behind[at2, 0, :2] - walk[at2, 0, :2])
+    near = walk.astype(np.float64).copy()
+    near[20:41, :, 0] -= 0.5 * PATH_GAP_M
+    assert not path_shifts(walk, near, 30.0, edits[:1])[1].any()
+
+
+def test_continue_path_keeps_the_frames_after_a_range_as_the_source_carried(editor, walk, monkeypatch):
+    """With continue_path the frames after a range are the source moved by the offset (pose and
+    planted feet its own) and the root does not slide back; without it they are the source."""
+    behind = walk.astype(np.float64).copy()
+    behind[20:61, :, 0] -= np.linspace(0.0, 0.8, 41)[:, None]
+    moves = np.zeros(walk.shape[:2])
+    weight = np.zeros(len(walk))
+    weight[20:61] = 1.0
+    weight[55:61] = np.linspace(1.0, 0.0, 6)
+    monkeypatch.setattr(editor, "_edit", lambda joints, fps, edits, options, progress: (
+        behind + (joints - walk), moves, weight))
+    edits = [(20, 60, "walk like an old man")]
+    rejoin = editor.edit_motion(walk, 30.0, edits, sampler="ddim")
+    carried = editor.edit_motion(walk, 30.0, edits, sampler="ddim", continue_path=True)
+    np.testing.assert_allclose(rejoin.joints[61:], walk[61:], atol=1e-5)
+    assert not rejoin.shift.any()
+    np.testing.assert_allclose(carried.joints[61:], walk[61:] + carried.shift[61:, None], atol=1e-5)
+    assert np.linalg.norm(carried.shift[-1]) > 0.6
+    speed = lambda m: np.linalg.norm(np.diff(m[:, 0, :2], axis=0), axis=1).max() * 30.0  # noqa: E731
+    assert speed(carried.joints[50:70]) < 1.5 * speed(walk) < speed(rejoin.joints[50:70])

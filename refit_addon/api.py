@@ -70,6 +70,7 @@ class EditResult:
     timings: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()   # things the user should look at (an edit ending off the path)
     notes: tuple[str, ...] = ()      # what the edit did, for the record (the parts an instruction moved)
+    readings: tuple = ()             # core.understanding.Reading per instruction: how ReFit read it
 
 
 class Cancelled(Exception):
@@ -165,30 +166,43 @@ def _editor(engine, weights=None):
         raise MissingDependencyError(f"the editing engine is not installed/trained: {err}") from err
 
 
-def _part_notes(editor, edits) -> tuple[str, ...]:
+def _part_notes(readings) -> tuple[str, ...]:
     """For each instruction that names only some parts: which, and that the rest was kept."""
     from .core.parts import WHOLE_BODY
 
-    notes = []
-    for text in dict.fromkeys(e.text for e in edits):
-        parts = editor.moved_parts(text)
-        if parts != WHOLE_BODY:
-            notes.append(f"'{text}' moved {parts}; the rest kept its pose (Keep Other Parts)")
-    return tuple(notes)
+    return tuple(f"'{r.text}' moved {r.parts}; the rest kept its pose (Keep Other Parts)"
+                 for r in readings if r.parts != WHOLE_BODY)
 
 
-def _path_warnings(source, edited, fps, spans, first_frame) -> tuple[str, ...]:
-    """What the user should look at: a range ending off the path, a range its fades eat."""
-    from .core.engine import BLEND_SECONDS, faded_ranges, path_gaps
+def understand(texts: Sequence[str], weights=None, editor=None) -> list:
+    """How ReFit reads each instruction (``core.understanding.Reading``: kind, parts, the
+    nearest known instructions, whether it knows it), without editing anything. Loads the
+    editing model the first time (a second or two)."""
+    require(edit=True)
+    if isinstance(texts, str) or not all(isinstance(t, str) for t in texts):
+        raise ValueError(f"texts must be a list of instructions (text), got {texts!r}")
+    editor = editor or _editor(_engine(), weights)
+    return editor.understand([t.strip() for t in texts if t.strip()])
 
+
+def _path_messages(source, edited, fps, spans, first_frame) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(warnings, notes) on the path: a range ending off it slides back to it (a warning), or
+    with continue_path the rest of the clip continues from there (a note); a range its fades
+    eat (a warning)."""
+    from .core.engine import BLEND_SECONDS, PATH_GAP_M, faded_ranges, path_gaps
+
+    shift = np.asarray(edited.shift)
+    carried = [(text, float(np.linalg.norm(shift[last] - shift[first]))) for first, last, text in spans]
+    notes = tuple(f"'{text}' ends {gap:.2f} m off the original path: the rest of the action continues from "
+                  "there (Continue Path)" for text, gap in carried if gap >= PATH_GAP_M)
     gaps = [f"'{text}' ends {gap:.2f} m off the original path: over the {BLEND_SECONDS:g} s "
             f"before frame {last + first_frame + 1} the character slides back to it; end the range "
-            "on the action's last frame to keep the new path"
-            for (_, last, text), gap in path_gaps(source, edited, fps, spans)]
+            "on the action's last frame, or turn on Continue Path, to keep the new path"
+            for (_, last, text), gap in path_gaps(source, edited.joints, fps, spans)] if not shift.any() else []
     short = [f"'{text}' over frames {first + first_frame}-{last + first_frame} is shorter than its fades "
              f"({BLEND_SECONDS:g} s each side) and reaches only {100 * share:.0f}% of its change: lengthen the range"
              for (first, last, text), share in faded_ranges(len(source), fps, spans)]
-    return tuple(gaps + short)
+    return tuple(gaps + short), notes
 
 
 def _fit_warnings(worst_cm: np.ndarray, frames: np.ndarray) -> tuple[str, ...]:
@@ -229,6 +243,7 @@ class EditJob:
         self.timings = timings
         self.warnings: tuple[str, ...] = ()
         self.notes: tuple[str, ...] = ()
+        self.readings: tuple = ()
         self.progress = (0.0, "Ready")
         self._cancel = threading.Event()
         self._solved = None
@@ -267,6 +282,8 @@ class EditJob:
         if self.edits:
             self._step(0.02, "Loading the editing model")
             editor = self.editor or _editor(_engine(), self.weights)
+            self.readings = tuple(editor.understand(list(dict.fromkeys(e.text for e in self.edits))))
+            self.warnings = tuple(r.warning() for r in self.readings if not r.known)
             self._step(0.1, "Editing the motion")
             start = time.perf_counter()
             f0 = int(self.frames[0])
@@ -277,14 +294,17 @@ class EditJob:
             if np.shape(edited.unfaded) != self.keypoints.shape or np.shape(edited.moves) != self.keypoints.shape[:2]:
                 raise RuntimeError(f"the engine returned keypoints of shape {np.shape(edited.unfaded)}, "
                                    f"expected {self.keypoints.shape}")
-            self.warnings = _path_warnings(self.keypoints * self.unit_scale, edited.joints, self.fps, spans, f0)
+            path_warnings, path_notes = _path_messages(self.keypoints * self.unit_scale, edited, self.fps, spans, f0)
+            self.warnings += path_warnings
             unfaded = np.asarray(edited.unfaded, np.float64) / self.unit_scale
             moves, weight = np.asarray(edited.moves), np.asarray(edited.weight)
-            if self.options.keep_other_parts:
-                self.notes = _part_notes(editor, self.edits)
+            shift = np.asarray(edited.shift, np.float64) / self.unit_scale
+            written |= np.abs(shift).max(axis=1) > 0   # continue_path: the frames after follow the edit
+            self.notes = (_part_notes(self.readings) if self.options.keep_other_parts else ()) + path_notes
             self.timings["engine_s"] = time.perf_counter() - start
         else:   # a re-fit fits every bone to the source's own keypoints
             unfaded, moves, weight = self.keypoints, np.ones(self.keypoints.shape[:2]), np.ones(len(self.frames))
+            shift = np.zeros((len(self.frames), 3))
         self._step(0.6, "Fitting the rig")
         start = time.perf_counter()
         near = np.zeros_like(written)
@@ -295,7 +315,7 @@ class EditJob:
         index = {b: i for i, b in enumerate(self.motion.bone_names)}
         sel = [index[b] for b in self.rig.bone_names]
         world_rotations = self.motion.world_rotations()[:, sel]
-        root = self.motion.world_heads()[:, sel[0]].copy()
+        root = self.motion.world_heads()[:, sel[0]] + shift   # the source, carried where continue_path says
         source_deltas = world_rotations[fit_frames] @ np.swapaxes(self.rig.rest_rotations, -1, -2)
         with single_threaded_torch():   # the feet stay above the lowest the source's feet go
             deltas, fit_root, fit = fit_edit(self.rig, source_deltas, root[fit_frames], unfaded[fit_frames],
@@ -346,6 +366,7 @@ class EditJob:
                 "edits": [[e.first, e.last, e.text] for e in self.edits],
                 "options": self.options.to_dict(),
                 "fit_error_cm": round(mean_cm, 3),
+                "understood": [r.to_dict() for r in self.readings],
                 "created": time.strftime("%Y-%m-%d %H:%M:%S"),
             })
         except BaseException:   # whatever failed, the armature ends on the action it had
@@ -357,7 +378,7 @@ class EditJob:
         self.timings["write_s"] = time.perf_counter() - start
         span = (int(self.frames[0]), int(self.frames[-1]))
         return EditResult(action, source, mean_cm, max_cm, self.edits, span, dict(self.timings), self.warnings,
-                          self.notes)
+                          self.notes, self.readings)
 
 
 def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, *,
@@ -439,7 +460,7 @@ def edit_action(obj, edits: Sequence = (), options: EditOptions | None = None, *
     frame_range: (first, last) scene frames to work on (default: the action's range).
     weights: an editing model file (scripts/train.py's output) instead of the shipped one.
     editor: a loaded ``engine.Editor`` (or anything with its ``edit_motion`` and
-        ``moved_parts``) to edit with, instead of loading the model.
+        ``understand``) to edit with, instead of loading the model.
 
     Raises ValueError (bad request; the message says what to fix) or MissingDependencyError;
     either way the scene is left as it was.

@@ -108,6 +108,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
     ap.add_argument("--sampler", default="ddim")
+    ap.add_argument("--continue-path", action="store_true",
+                    help="edits that end mid-clip carry the rest of the clip along (the panel's default)")
     ap.add_argument("--repo", type=Path, default=ROOT, help="the checkout whose refit_addon is measured")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     ap.add_argument("--only", help="run only rigs whose name contains this")
@@ -142,7 +144,8 @@ def main(argv=None) -> int:
             obj = build_rig(rig_name, clip, args.data, Path(tmp))
             source = obj.animation_data.action
             start = time.perf_counter()
-            result = api.edit_action(obj, edits, sampler=args.sampler, frame_range=frame_range)
+            extra = {"continue_path": True} if args.continue_path else {}
+            result = api.edit_action(obj, edits, sampler=args.sampler, frame_range=frame_range, **extra)
             seconds = time.perf_counter() - start
             report = edit_in_bones(obj, source, result.action, edits, moves_of)
             row = {"rig": rig_name, "clip": clip, "edit": edits[0][2], **vars(report),

@@ -27,14 +27,14 @@ import argparse
 import json
 import sys
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.options import SAMPLERS, EditOptions  # noqa: E402  (plain Python: cheap before any job)
+from refit_addon.core.options import ADDON_DEFAULTS, SAMPLERS, EditOptions  # noqa: E402  (plain Python: cheap before any job)
 
 
 class JobError(Exception):
@@ -51,7 +51,7 @@ class Job:
     bvh_out: str | None = None
     bvh_scale: float = 0.01
     frame_range: tuple[int, int] | None = None
-    options: EditOptions | None = None   # seed, sampler, guidance, foot_lock, keep_other_parts
+    options: EditOptions | None = None   # seed, sampler, guidance, foot_lock, keep_other_parts, continue_path
     preview: str | None = None
     overwrite_inputs: bool = False       # allow an output to replace one of the job's input files
 
@@ -111,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-keep-other-parts", dest="keep_other_parts", action="store_false",
                    help="let the edit move body parts the instruction does not name (by default they keep "
                         "the source's pose)")
+    p.add_argument("--rejoin-path", dest="continue_path", action="store_false", default=None,
+                   help="an edit that ends mid-clip off the original path slides back to it (by default the "
+                        "rest of the clip continues from where the edit left the character)")
     p.add_argument("--preview", metavar="SHEET.png",
                    help="also write a contact sheet: the character before and after, at four frames of each edit")
     p.add_argument("--overwrite-inputs", action="store_true",
@@ -155,7 +158,7 @@ def jobs_from(args) -> list[Job]:
 
 
 #: The keys of a job (and the options of the command line) that make its EditOptions.
-OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts")
+OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts", "continue_path")
 
 
 def job_from_json(item, base: Path) -> tuple[Job | None, list[str]]:
@@ -207,7 +210,7 @@ def _is_int(value) -> bool:
 
 def edit_options(**given) -> EditOptions:
     """EditOptions from a job's keys; a key left out (or None) keeps the add-on's default."""
-    return EditOptions(**{k: v for k, v in given.items() if v is not None})
+    return replace(ADDON_DEFAULTS, **{k: v for k, v in given.items() if v is not None})
 
 
 def _pick_armature(bpy, name: str | None):
@@ -312,6 +315,7 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
     what = "; ".join(f"{e.first}-{e.last}: {e.text}" for e in result.edits) or "re-fit"
     return (f"{obj.name}: {result.action.name} ({what}), fit error {result.fit_error_cm:.2f} cm"
             + (f" -> {', '.join(outputs)}" if outputs else "")
+            + "".join(f"; understood {r.summary()}" for r in result.readings)
             + "".join(f"; warning: {w}" for w in result.warnings))
 
 

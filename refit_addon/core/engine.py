@@ -59,10 +59,11 @@ from .threads import single_threaded_torch
 from .options import ENGINE_DEFAULTS, EditOptions, check_edits
 from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
-from .parts import PARTS_PATH, describe_moves, hold_parts, load_part_predictor, read_instructions
+from .parts import PARTS_PATH, hold_parts, load_part_predictor, read_instructions
 from .rigmaps import PLAUSIBLE_SIZE, body_size
 from .skeleton import refit_rest_keypoints
 from .text import TextEncoder
+from .understanding import KnownInstructions, Reading, understand
 
 EDITOR_PATH = WEIGHTS_DIR / "refit_editor.safetensors"
 MODEL_FPS = 10.0
@@ -96,6 +97,7 @@ class EditedMotion:
     moves: np.ndarray       # (T, 28) in [0, 1]: 0 = the source's own pose (held or unedited)
     weight: np.ndarray      # (T,) the fade: how much of the edit each frame gets
     unfaded: np.ndarray     # (T, 28, 3) the whole edit on every frame of a range (weight > 0)
+    shift: np.ndarray       # (T, 3) how far the source is carried on each frame (continue_path; else 0)
 
 
 
@@ -236,14 +238,18 @@ class Editor:
                 raise ValueError(f"{file} was trained with text encoder {info.get('text_encoder')!r}")
         self.text = TextEncoder()
         self.metadata = meta
+        self._known: KnownInstructions | None = None   # loaded on the first ``understand``
         self._lock = threading.Lock()
 
     # -- the API --------------------------------------------------------------------------------
 
-    def moved_parts(self, text: str) -> str:
-        """The body parts ``text`` names, as ``keep_other_parts`` reads them ("the right arm")."""
+    def understand(self, texts: Sequence[str]) -> list[Reading]:
+        """How each instruction reads: its kind, the parts it moves, the nearest known
+        instructions, and whether ReFit knows it (``core/understanding.py``)."""
         with self._lock, torch.no_grad():
-            return describe_moves(read_instructions(self.parts, self.text, [text])[0][0])
+            if self._known is None:
+                self._known = KnownInstructions.load()
+            return understand(self.parts, self.text, self._known, list(texts))
 
     def edit(self, joints, fps: float, edits: Sequence, options: EditOptions | None = None, **overrides) -> np.ndarray:
         """See `edit_keypoints`; the keypoints of ``edit_motion``."""
@@ -261,13 +267,18 @@ class Editor:
             self._check_motion(joints, fps)
         if not edits:
             still = joints.astype(np.float32)
-            return EditedMotion(still, np.zeros(joints.shape[:2]), np.zeros(len(joints)), still)
+            return EditedMotion(still, np.zeros(joints.shape[:2]), np.zeros(len(joints)), still,
+                                np.zeros((len(joints), 3)))
         lift = np.array([0.0, 0.0, standing_lift(joints)])
         with self._lock, torch.no_grad(), single_threaded_torch():
             unfaded, moves, weight = self._edit(joints + lift, float(fps), edits, options, progress)
         unfaded = unfaded - lift
-        faded = joints + weight[:, None, None] * (unfaded - joints)
-        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32))
+        shift_edit = shift = np.zeros((len(joints), 3))
+        if options.continue_path:
+            shift_edit, shift = path_shifts(joints, unfaded, fps, edits)
+        unfaded = np.where((weight > 0)[:, None, None], unfaded + shift_edit[:, None], joints + shift[:, None])
+        faded = joints + shift[:, None] + weight[:, None, None] * (unfaded - joints - shift[:, None])
+        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift)
 
     def _check_motion(self, joints: np.ndarray, fps: float) -> None:
         """ValueError for a motion the model cannot edit: too short for one window's context
@@ -432,6 +443,32 @@ def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
     return weight
 
 
+def path_shifts(source: np.ndarray, unfaded: np.ndarray, fps: float,
+                edits: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3) horizontal offsets for ``continue_path``: what each frame's edit is carried by
+    (the offsets of the ranges before it), and what the source under it is carried by.
+
+    Where a range starts fading out (BLEND_SECONDS before its end), the source is carried by
+    the horizontal root distance the edit has put between them, from there to the clip's end
+    (adding up over ranges): the fade blends the edit into the source as it continues from
+    where the edited body is, so a slower walk does not slide back to the old path, and the
+    frames after keep their own pose and planted feet. An offset under PATH_GAP_M (an arm
+    raise) is not carried: the fade rejoins it, and the frames after stay the source's."""
+    edits = validate_edits(len(source), edits)
+    blend = max(int(round(BLEND_SECONDS * fps)), 1)
+    shift_edit, shift = np.zeros((len(source), 3)), np.zeros((len(source), 3))
+    for first, last, _ in _merged(edits):
+        shift_edit[first:] = shift[first]
+        if last >= len(source) - 1:
+            continue
+        at = max(last - blend, first)
+        offset = np.zeros(3)
+        offset[:2] = unfaded[at, 0, :2] - source[at, 0, :2]
+        if np.linalg.norm(offset) >= PATH_GAP_M:   # nearer, the fade rejoins without a slide worth seeing
+            shift[at:] = shift[at] + offset
+    return shift_edit, shift
+
+
 def path_gaps(source: np.ndarray, edited: np.ndarray, fps: float, edits: Sequence) -> list[tuple[Edit, float]]:
     """(edit, metres) for each range that ends before the clip does and whose edit moved the
     body off the source's path: the horizontal root distance where the range starts fading
@@ -528,7 +565,8 @@ def edit_keypoints(joints, fps, edits, options: EditOptions | None = None, **ove
     ``edits``: (first_frame, last_frame, text) with 0-based inclusive frame indices into
     ``joints``. ``options``: an EditOptions (default ``ENGINE_DEFAULTS``: the paper's DDPM),
     or its fields by name (``seed=1, sampler="ddim"``). Returns (T, 28, 3) at the same fps;
-    frames outside every edit are the source exactly. Same seed, same result.
+    frames outside every edit are the source exactly (with ``continue_path``, moved along with
+    the edit). Same seed, same result.
     Bad input raises ValueError with a message to act on.
     """
     return default_editor().edit(joints, fps, edits, options, **overrides)

@@ -28,6 +28,7 @@ class EditOptions:
     guidance: float = 3.0            # classifier-free guidance scale w (appendix C.1)
     foot_lock: bool = True           # planted feet stay where they were put down (core/feet.py)
     keep_other_parts: bool = True    # parts the instruction does not name keep the source's pose (core/parts.py)
+    continue_path: bool = False      # frames after a range follow from where the edit left the body (engine.py)
 
     def __post_init__(self):
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or not 0 <= self.seed <= MAX_SEED:
@@ -39,7 +40,7 @@ class EditOptions:
                 or not math.isfinite(self.guidance) or not 0 <= self.guidance <= MAX_GUIDANCE:
             raise ValueError(f"guidance must be a number from 0 to {MAX_GUIDANCE:g} (3 is the default), "
                              f"got {self.guidance!r}")
-        for name in ("foot_lock", "keep_other_parts"):
+        for name in ("foot_lock", "keep_other_parts", "continue_path"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         object.__setattr__(self, "seed", int(self.seed))
@@ -55,6 +56,10 @@ class EditOptions:
 
 #: The engine API's defaults (``edit_keypoints``, ``Editor.edit``): the paper's sampler.
 ENGINE_DEFAULTS = EditOptions(sampler="ddpm")
+#: The panel's and the batch script's defaults: an animator's locomotion edit that ends
+#: mid-clip carries the rest of the clip along (the API keeps its promise: frames outside
+#: every range are the source's).
+ADDON_DEFAULTS = EditOptions(continue_path=True)
 
 
 def check_edits(edits, span: tuple[int, int], where: str = "the action") -> list[tuple[int, int, str]]:

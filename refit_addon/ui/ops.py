@@ -99,6 +99,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default=SAMPLERS[0][0])
     foot_lock: BoolProperty(name="Foot Lock", default=DEFAULTS.foot_lock)
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts)
+    continue_path: BoolProperty(name="Continue Path", default=DEFAULTS.continue_path)
     refit_only: BoolProperty(name="Re-fit Only", default=False,
                              description="Ignore the edits: re-fit the source to check the rig map and the fit")
 
@@ -115,7 +116,8 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         settings = obj.refit
         edits = [] if self.refit_only else [(e.first, e.last, e.text) for e in settings.edits if e.enabled]
         options = api.EditOptions(seed=self.seed, sampler=self.sampler, guidance=self.guidance,
-                                  foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts)
+                                  foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts,
+                                  continue_path=self.continue_path)
         return api.prepare_edit(obj, edits, options,
                                 bone_map=bone_map_of(settings),
                                 action=settings.source_action or _current_action(obj))

@@ -27,13 +27,28 @@ def draw_missing_dependencies(layout, missing: list[str]) -> None:
         box.operator("refit.install_dependencies", icon='IMPORT')
 
 
+def draw_readings(layout, edits, active: int) -> None:
+    """Under the list: a warning for each enabled instruction ReFit does not know, and how it
+    read the selected one."""
+    for i, edit in enumerate(edits):
+        if edit.enabled and edit.text.strip() and not edit.known:
+            box = layout.box()
+            box.alert = True
+            box.label(text=f"ReFit does not know '{edit.text.strip()}' (frames {edit.first}-{edit.last})",
+                      icon='ERROR')
+            box.alert = False
+            box.label(text=f"Closest: {edit.closest}. Rephrase it; Edit Motion still runs it")
+    if 0 <= active < len(edits) and edits[active].understood and edits[active].known:
+        layout.label(text=edits[active].understood, icon='INFO')
+
+
 class REFIT_UL_edits(UIList):
     """Edits: enabled, instruction, frame range."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
         row = layout.row(align=True)
         row.prop(item, "enabled", text="")
-        row.prop(item, "text", text="")
+        row.prop(item, "text", text="", icon='NONE' if item.known else 'ERROR')
         sub = row.row(align=True)
         sub.scale_x = 0.45
         sub.prop(item, "first", text="")
@@ -83,12 +98,14 @@ class REFIT_PT_main(Panel):
         side = row.column(align=True)
         side.operator("refit.edit_add", icon='ADD', text="")
         side.operator("refit.edit_remove", icon='REMOVE', text="")
+        draw_readings(layout, settings.edits, settings.edit_index)
 
         col = layout.column(align=True)
         col.prop(scene_settings, "guidance")
         col.prop(scene_settings, "seed")
         col.prop(scene_settings, "foot_lock")
         col.prop(scene_settings, "keep_other_parts")
+        col.prop(scene_settings, "continue_path")
         layout.row().prop(scene_settings, "sampler", expand=True)
 
         job = context.window_manager.refit_job
@@ -101,6 +118,7 @@ class REFIT_PT_main(Panel):
             op = row.operator("refit.edit_motion", text=text, icon='ARMATURE_DATA' if refit_only else 'PLAY')
             op.seed, op.guidance, op.sampler = scene_settings.seed, scene_settings.guidance, scene_settings.sampler
             op.foot_lock, op.keep_other_parts = scene_settings.foot_lock, scene_settings.keep_other_parts
+            op.continue_path = scene_settings.continue_path
             op.refit_only = refit_only
 
 

@@ -8,7 +8,7 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        PointerProperty, StringProperty)
 from bpy.types import PropertyGroup
 
-from ..core.options import MAX_GUIDANCE, SAMPLERS as OPTION_SAMPLERS, EditOptions
+from ..core.options import ADDON_DEFAULTS as DEFAULTS, MAX_GUIDANCE, SAMPLERS as OPTION_SAMPLERS
 
 #: The panel's names for core.options.SAMPLERS, in its order (the first is EditOptions' default).
 _SAMPLER_LABELS = {
@@ -18,13 +18,39 @@ _SAMPLER_LABELS = {
                      "paper: about 10x slower, and each seed varies more"),
 }
 SAMPLERS = tuple((name, *_SAMPLER_LABELS[name]) for name in OPTION_SAMPLERS)
-DEFAULTS = EditOptions()
+
+
+def read_instruction(edit) -> None:
+    """Fill ``edit``'s reading of its text (the panel shows it under the list before the edit
+    runs); left empty while the engine's packages are missing. Loads the model once (1-2 s)."""
+    from .. import api
+    from ..blender import deps
+
+    edit.understood, edit.closest, edit.known = "", "", True
+    text = edit.text.strip()
+    if not text or deps.missing(edit=True):
+        return
+    try:
+        (reading,) = api.understand([text])
+    except Exception as err:   # the panel must draw whatever happens: say it instead
+        edit.understood = f"not read: {err}"
+        return
+    edit.understood, edit.known = reading.summary(), reading.known
+    edit.closest = f"'{reading.nearest[0][0]}' ({reading.similarity:.2f})"
+
+
+def _text_changed(self, context):
+    read_instruction(self)
 
 
 class RefitEdit(PropertyGroup):
-    """One instruction over a frame range."""
+    """One instruction over a frame range, and how ReFit read it."""
 
-    text: StringProperty(name="Instruction", description="What to change, e.g. 'raise the right hand higher'")
+    text: StringProperty(name="Instruction", description="What to change, e.g. 'raise the right hand higher'",
+                         update=_text_changed)
+    understood: StringProperty(name="Understood As", description="How ReFit read the instruction")
+    closest: StringProperty(name="Closest", description="The known instruction nearest to it, and its similarity")
+    known: BoolProperty(name="Known", default=True, description="ReFit knows an instruction like it")
     first: IntProperty(name="First", description="First frame of the edit (inclusive)")
     last: IntProperty(name="Last", description="Last frame of the edit (inclusive)")
     enabled: BoolProperty(name="Enabled", default=True, description="Include this edit in Edit Motion")
@@ -83,6 +109,11 @@ class RefitSceneSettings(PropertyGroup):
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts,
                                    description="Body parts an instruction does not name keep their original "
                                                "pose (\"raise the right hand\" leaves the legs as they were)")
+    continue_path: BoolProperty(name="Continue Path", default=DEFAULTS.continue_path,
+                                description="An edit that ends before the action does and leaves the character "
+                                            "elsewhere (a slower walk ends behind): the rest of the action "
+                                            "continues from there, its pose and planted feet as they were. Off: "
+                                            "it slides back to the original path at the range's end")
 
 
 class RefitJobState(PropertyGroup):

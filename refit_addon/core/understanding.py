@@ -1,0 +1,114 @@
+"""How ReFit read an instruction, said before and after the edit.
+
+An edit follows whatever vector the sentence encoder makes of the text, so a typo, a request
+that is no motion edit ("DELETE ALL KEYFRAMES") or a language the encoder does not read gets
+edited anyway, in silence. ``read_instructions`` tells the user instead:
+
+- the nearest instructions ReFit was trained on (``known_instructions.safetensors``, written
+  by ``scripts/export_instructions.py``: every training instruction with its kind), with the
+  cosine similarity;
+- the kind of edit: the similarity-weighted vote of the nearest ``VOTERS`` known ones;
+- the parts it will move (the part predictor's reading, ``parts.describe_moves``);
+- whether ReFit knows it: the nearest similarity at least ``KNOWN_SIMILARITY``, a threshold
+  calibrated on held-out phrasings against nonsense and other languages
+  (``scripts/calibrate_understanding.py``; the figures are in the model card).
+
+Never imports bpy.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import WEIGHTS_DIR
+from .parts import describe_moves, read_instructions
+
+KNOWN_PATH = WEIGHTS_DIR / "known_instructions.safetensors"
+KINDS = ("style", "body part", "adjustment", "keep")
+#: Below this cosine to the nearest known instruction, ReFit says it does not know the text
+#: (model card, "Instructions ReFit knows": calibrated on held-out phrasings and unknown text).
+KNOWN_SIMILARITY = 0.55
+#: How many of the nearest known instructions vote on the kind, and how many are reported.
+VOTERS, REPORTED = 5, 3
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What ReFit made of one instruction."""
+
+    text: str
+    kind: str                                   # one of KINDS
+    parts: str                                  # "the right arm", "the whole body"
+    nearest: tuple[tuple[str, float], ...]      # known instructions and their cosine, nearest first
+    known: bool
+
+    @property
+    def similarity(self) -> float:
+        return self.nearest[0][1]
+
+    def summary(self) -> str:
+        """One line for a report: "'raise ...': adjustment of the right arm, like 'raise the right hand higher' (0.93)"."""
+        closest, similarity = self.nearest[0]
+        return f"'{self.text}': {self.kind} edit of {self.parts}, like '{closest}' ({similarity:.2f})"
+
+    def warning(self) -> str | None:
+        """What the panel shows under the row, the API returns and the batch prints; None if known."""
+        if self.known:
+            return None
+        closest, similarity = self.nearest[0]
+        return (f"ReFit does not know '{self.text}'; closest: '{closest}' ({similarity:.2f}). The edit may do "
+                "nothing useful: rephrase it")
+
+    def to_dict(self) -> dict:
+        return {"text": self.text, "kind": self.kind, "parts": self.parts, "known": self.known,
+                "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest]}
+
+
+class KnownInstructions:
+    """The table of known instructions: texts, kinds, unit vectors (N, 384)."""
+
+    def __init__(self, texts: list[str], kinds: list[str], vectors: np.ndarray):
+        if not (len(texts) == len(kinds) == len(vectors)) or not set(kinds) <= set(KINDS):
+            raise ValueError("a known-instruction table needs one text, kind and vector per row")
+        self.texts, self.kinds, self.vectors = list(texts), list(kinds), np.asarray(vectors, np.float32)
+
+    @classmethod
+    def load(cls, path: str | Path = KNOWN_PATH) -> "KnownInstructions":
+        from safetensors import safe_open
+
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"no known-instruction table at {path}: reinstall ReFit, or write it with "
+                                    "scripts/export_instructions.py")
+        with safe_open(str(path), framework="np") as f:
+            meta = f.metadata()
+            vectors = f.get_tensor("vectors").astype(np.float32)
+        return cls(json.loads(meta["texts"]), json.loads(meta["kinds"]), vectors)
+
+    def nearest(self, vectors: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(N, k) indices and cosines of each vector's k nearest known instructions."""
+        sims = np.asarray(vectors, np.float32) @ self.vectors.T
+        order = np.argsort(-sims, axis=1)[:, :k]
+        return order, np.take_along_axis(sims, order, axis=1)
+
+
+def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -> list[Reading]:
+    """A Reading of each instruction (the part predictor, the text encoder, the known table)."""
+    texts = list(texts)
+    if not texts:
+        return []
+    order, sims = known.nearest(encoder.encode(texts), max(VOTERS, REPORTED))
+    moves, _ = read_instructions(predictor, encoder, texts)
+    readings = []
+    for text, idx, sim, move in zip(texts, order, sims, moves):
+        votes = {}
+        for i, s in zip(idx[:VOTERS], sim[:VOTERS]):
+            votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + float(s)
+        readings.append(Reading(text, max(votes, key=votes.get), describe_moves(move),
+                                tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
+                                bool(sim[0] >= KNOWN_SIMILARITY)))
+    return readings

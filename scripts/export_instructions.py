@@ -1,0 +1,77 @@
+"""Write the table of instructions ReFit knows, for telling the user how it read theirs.
+
+    python scripts/export_instructions.py [--cache /work/cache/refit_data]
+
+Every instruction the training sampler can draw from a prepared cache
+(``scripts/prepare_data.py``), labelled with its kind (a style, a body-part swap, an
+adjustment, keep) and written with its sentence vector (fp16) to
+``refit_addon/weights/known_instructions.safetensors``, texts and kinds in the metadata. All
+of them, not a covering subset: the nearest one a user is shown should be the instruction
+itself or its closest paraphrase, not a mirror image that happened to cover it. ``core/understanding.py`` reads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from refit_addon.core.understanding import KINDS, KNOWN_PATH  # noqa: E402
+
+#: The sampler's task of a case -> the kind a user reads.
+KIND_OF_TASK = {"style": "style", "part": "body part", "fine": "adjustment", "keep": "keep"}
+
+
+def known_instructions(cache_dir: Path) -> dict[str, str]:
+    """Every training instruction -> its kind, mirror images included."""
+    from refit_addon.core.text import mirror_text
+    from refit_addon.training import instructions
+    from refit_addon.training.motion_cache import MotionCache, instruction_cases
+
+    cache = MotionCache.load(cache_dir)
+    kinds: dict[str, str] = {}
+    for case in sorted(instruction_cases(cache.clips, cache.pairs, cache.segments), key=repr):
+        for text in instructions.instructions_for(case):
+            for t in (text, mirror_text(text)):
+                kinds.setdefault(t, KIND_OF_TASK[case[0]])
+    return dict(sorted(kinds.items()))
+
+
+def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
+    import torch
+    from safetensors.torch import save_file
+
+    from refit_addon.core.text import TextEncoder
+
+    kinds = known_instructions(cache_dir)
+    assert set(KINDS) >= set(kinds.values())
+    texts = list(kinds)
+    vectors = torch.from_numpy(TextEncoder().encode(texts))
+    tmp = out.with_suffix(".tmp")
+    save_file({"vectors": vectors.half().contiguous()}, str(tmp),
+              metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t] for t in texts]),
+                        "text_encoder": TextEncoder.ENCODER_ID})
+    tmp.chmod(0o644)
+    tmp.replace(out)
+    return len(texts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cache", type=Path, default=Path("/work/cache/refit_data"))
+    parser.add_argument("--out", type=Path, default=KNOWN_PATH)
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(2)
+    n = export(args.cache, args.out)
+    print(f"{args.out}: {n} instructions")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
