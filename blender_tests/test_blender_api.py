@@ -28,9 +28,11 @@ def test_refit_reproduces_the_source(refit, walking_rig):
     for key, co in fcurve_table(refit, source, refit.compat.slot_identifier(obj)).items():
         np.testing.assert_array_equal(co, before[key])
     assert fcurve_table(refit, result.action, refit.compat.slot_identifier(obj)).keys() == before.keys()
-    # Numbered names, one suffix only when a result is refined.
+    # A result edited again names its generation; another take of the same source is numbered.
     again = refit.api.edit_action(obj, [], action=result.action, frame_range=(1, 12))
-    assert again.action.name == "walk.refit.001"
+    assert again.action.name == "walk.refit2"
+    assert refit.api.edit_action(obj, [], action=source, frame_range=(1, 12)).action.name == "walk.refit.001"
+    assert json.loads(again.action["refit"])["chain"] == [[], []]
 
 
 def test_bandai_bvh_refit(refit, bandai_bvh):

@@ -39,6 +39,11 @@ def test_blend_in_blend_out(refit, walk_blend, tmp_path):
     obj = bpy.data.objects["Armature"]
     assert obj.animation_data.action.name == "walk.refit"
     assert "walk" in bpy.data.actions  # the source is kept
+    # The panel's history, as if edited there: Results, Source and Compare work on it.
+    (item,) = obj.refit.history
+    assert item.action == obj.animation_data.action and item.source == bpy.data.actions["walk"]
+    assert obj.refit.source_action == bpy.data.actions["walk"] and item.summary == "Re-fit (no edits)"
+    assert bpy.ops.refit.compare() == {'FINISHED'} and obj.animation_data.action.name == "walk"
 
 
 def test_failures_are_one_line(refit, walk_blend, tmp_path):

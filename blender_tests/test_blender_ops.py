@@ -60,16 +60,69 @@ def test_edit_history_compare_refine_delete(refit, walking_rig, stand_in_engine)
     assert bpy.ops.refit.refine() == {'FINISHED'} and settings.source_action == first.action
     assert bpy.ops.refit.edit_motion() == {'FINISHED'}
     second = settings.history[1]
-    assert second.source == first.action and second.action.name == "walk.refit.001"
+    assert second.source == first.action and second.action.name == "walk.refit2"   # the chain shows
+    assert second.summary == "10-20: raise the right arm -> 10-20: raise the right arm"
     assert settings.history_index == 1
+    # Show Source goes back to the original, not to the refined source.
+    assert bpy.ops.refit.show_action(source=True) == {'FINISHED'} and obj.animation_data.action == source
+    assert bpy.ops.refit.show_action(index=1) == {'FINISHED'}
+
+    # A parent of another result is only deleted when confirmed; its child then points at its source.
+    bpy.ops.refit.refine()      # walk.refit2 is the source now: walk.refit can be deleted
+    with pytest.raises(RuntimeError, match="is the source of walk.refit2: confirm"):
+        bpy.ops.refit.delete_result(index=0)
+    assert bpy.ops.refit.delete_result(index=0, force=True) == {'FINISHED'}
+    (second,) = settings.history
+    assert "walk.refit" not in bpy.data.actions and second.source == source
+    assert second.action["refit_source"] == source
+    assert bpy.ops.refit.show_action(source=True) == {'FINISHED'} and obj.animation_data.action == source
+    bpy.ops.refit.show_action(index=0)
 
     # A result that is the current source cannot be deleted; another can, action and all.
+    settings.source_action = second.action
     with pytest.raises(RuntimeError, match="is the current source"):
         bpy.ops.refit.delete_result(index=0)
+    settings.source_action = source
     name = second.action.name
-    assert bpy.ops.refit.delete_result(index=1) == {'FINISHED'}
-    assert name not in bpy.data.actions and len(settings.history) == 1
-    assert obj.animation_data.action == first.action  # fell back to the deleted result's source
+    assert bpy.ops.refit.delete_result(index=0) == {'FINISHED'}
+    assert name not in bpy.data.actions and len(settings.history) == 0
+    assert obj.animation_data.action == source  # fell back to the deleted result's source
+
+
+def test_clear_results_keeps_sources(refit, walking_rig, stand_in_engine):
+    import bpy
+
+    obj = walking_rig
+    source = obj.animation_data.action
+    _add_edit(obj, 10, 20, "raise the right arm")
+    for _ in range(3):
+        assert bpy.ops.refit.edit_motion() == {'FINISHED'}
+    bpy.ops.refit.show_action(index=0)
+    bpy.ops.refit.refine()
+    assert bpy.ops.refit.edit_motion() == {'FINISHED'}       # made from result 0
+    settings = obj.refit
+    kept = settings.history[0].action
+    assert bpy.ops.refit.clear_results() == {'FINISHED'}
+    assert [h.action for h in settings.history] == [kept]     # the source and parent survives
+    assert sorted(a.name for a in bpy.data.actions) == sorted([source.name, kept.name])
+
+
+def test_edit_motion_with_every_row_disabled_says_so(refit, walking_rig, stand_in_engine):
+    import bpy
+
+    _add_edit(walking_rig, 10, 20, "raise the right arm", enabled=False)
+    with pytest.raises(RuntimeError, match="no edit is enabled: tick one"):
+        bpy.ops.refit.edit_motion()
+    assert not stand_in_engine.calls
+    assert bpy.ops.refit.edit_motion(refit_only=True) == {'FINISHED'}
+
+
+def test_show_source_before_any_edit_is_no_error(refit, walking_rig):
+    import bpy
+
+    action = walking_rig.animation_data.action
+    assert bpy.ops.refit.show_action(source=True) == {'CANCELLED'}
+    assert walking_rig.animation_data.action == action
 
 
 def test_add_edit_uses_preview_or_scene_range(refit, walking_rig):
@@ -80,12 +133,20 @@ def test_add_edit_uses_preview_or_scene_range(refit, walking_rig):
     assert bpy.ops.refit.edit_add(text="wave") == {'FINISHED'}
     edit = walking_rig.refit.edits[0]
     assert (edit.first, edit.last, edit.text) == (1, 48, "wave")  # clamped to the action
+    assert bpy.ops.refit.edit_remove() == {'FINISHED'} and len(walking_rig.refit.edits) == 0
     scene.use_preview_range = True
     scene.frame_preview_start, scene.frame_preview_end = 12, 30
+    rows = []
+    for _ in range(3):   # "+" again offers frames no row has: after the last row, then the gap before
+        assert bpy.ops.refit.edit_add() == {'FINISHED'}
+        rows.append((walking_rig.refit.edits[-1].first, walking_rig.refit.edits[-1].last))
+    assert rows == [(12, 30), (31, 48), (1, 11)] and walking_rig.refit.edit_index == 2
+    with pytest.raises(RuntimeError, match="every frame of the action already has an edit row"):
+        bpy.ops.refit.edit_add()
+    walking_rig.refit.edits.clear()
+    scene.frame_preview_start, scene.frame_preview_end = 300, 320     # outside the action's 1-48
     assert bpy.ops.refit.edit_add() == {'FINISHED'}
-    assert (walking_rig.refit.edits[1].first, walking_rig.refit.edits[1].last) == (12, 30)
-    assert walking_rig.refit.edit_index == 1
-    assert bpy.ops.refit.edit_remove() == {'FINISHED'} and len(walking_rig.refit.edits) == 1
+    assert (walking_rig.refit.edits[0].first, walking_rig.refit.edits[0].last) == (1, 48)
 
 
 def test_rig_map_detect_and_custom(refit, walking_rig):
@@ -109,6 +170,45 @@ def test_rig_map_detect_and_custom(refit, walking_rig):
     settings.rig_bones["right_wrist"].bone = "R_Wrist"
     assert bpy.ops.refit.use_custom_rig_map() == {'FINISHED'} and not settings.rig_error
     assert bpy.ops.refit.clear_rig_map() == {'FINISHED'} and not settings.rig_bones
+
+
+def test_detect_on_a_rig_with_one_renamed_bone_keeps_what_matched(refit, walking_rig):
+    """Detect fills every slot that matched and leaves only the missing one empty, marked."""
+    import bpy
+
+    obj = walking_rig
+    obj.pose.bones["R_Knee"].name = "KneeR_renamed"
+    assert bpy.ops.refit.detect_rig_map() == {'FINISHED'}
+    slots = obj.refit.rig_bones
+    assert slots["right_knee"].bone == "" and slots["right_knee"].required
+    assert slots["right_wrist"].bone == "R_Wrist" and slots["left_knee"].bone == "L_Knee"
+    assert sum(bool(s.bone) for s in slots) == 21 and "right_knee" in obj.refit.rig_error
+    slots["right_knee"].bone = "KneeR_renamed"
+    assert bpy.ops.refit.use_custom_rig_map() == {'FINISHED'} and not obj.refit.rig_error
+
+
+def test_a_bone_used_twice_is_named():
+    from refit_addon.core.rigmaps import RigMapError, detect_rig_map, rig_map_from_dict
+    from refit_addon.core.skeleton import REFIT_BONE_NAMES
+
+    bones = dict(detect_rig_map(REFIT_BONE_NAMES).bones)
+    bones["left_wrist"] = bones["right_wrist"]
+    with pytest.raises(RigMapError, match="uses one bone for two keypoints: 'R_Wrist' for left_wrist and right_wrist"):
+        rig_map_from_dict("Custom", bones, REFIT_BONE_NAMES)
+
+
+def test_edit_motion_says_when_other_selected_armatures_were_not_edited(refit, walking_rig, stand_in_engine, capfd):
+    import bpy
+
+    other = build_refit_armature(refit, "Second")
+    walking_rig.select_set(True)
+    other.select_set(True)
+    bpy.context.view_layer.objects.active = walking_rig
+    _add_edit(walking_rig, 10, 20, "raise the right arm")
+    capfd.readouterr()
+    assert bpy.ops.refit.edit_motion() == {'FINISHED'}
+    out = capfd.readouterr().out
+    assert "ReFit edited only the active armature 'Armature'; also selected and not edited: Second" in out
 
 
 def _mesh_active():

@@ -174,6 +174,25 @@ def _part_notes(readings) -> tuple[str, ...]:
                  for r in readings if r.parts != WHOLE_BODY)
 
 
+def lineage(action) -> list[list[list]]:
+    """The edits of every generation that made ``action``, oldest first ([] for an original):
+    what ``action["refit"]["chain"]`` records, so a refined result's history shows them all."""
+    try:
+        record = json.loads(action.get("refit", "{}")) if action is not None else {}
+    except (TypeError, ValueError):
+        return []
+    return record.get("chain") or ([record["edits"]] if "edits" in record else [])
+
+
+def original_action(action):
+    """The action at the root of ``action``'s chain of results (``refit_source``), itself if none."""
+    seen = set()
+    while action is not None and action.get("refit_source") is not None and action.name not in seen:
+        seen.add(action.name)
+        action = action["refit_source"]
+    return action
+
+
 def understand(texts: Sequence[str], weights=None, editor=None) -> list:
     """How ReFit reads each instruction (``core.understanding.Reading``: kind, parts, the
     nearest known instructions, whether it knows it), without editing anything. Loads the
@@ -364,6 +383,7 @@ class EditJob:
             action["refit"] = json.dumps({
                 "source": source.name,
                 "edits": [[e.first, e.last, e.text] for e in self.edits],
+                "chain": lineage(source) + [[[e.first, e.last, e.text] for e in self.edits]],
                 "options": self.options.to_dict(),
                 "fit_error_cm": round(mean_cm, 3),
                 "understood": [r.to_dict() for r in self.readings],

@@ -262,6 +262,35 @@ def _written_atomically(path: Path, write) -> None:
             os.remove(tmp)
 
 
+def _record_history(bpy, obj, result) -> None:
+    """The same history the panel keeps (Results, Source, Compare), so a saved .blend opens in
+    the panel as if edited there. The add-on's properties (only those) are registered for it
+    when no enabled ReFit extension has done so; ``_unregister_history`` takes them away."""
+    if not hasattr(bpy.types.Object, "refit"):
+        from refit_addon.ui import props
+
+        for cls in props.CLASSES:
+            bpy.utils.register_class(cls)
+        props.register_pointers()
+        _REGISTERED.append(props)
+    from refit_addon.ui.ops import record_result
+
+    record_result(obj, result)
+
+
+_REGISTERED: list = []
+
+
+def _unregister_history() -> None:
+    import bpy
+
+    while _REGISTERED:
+        props = _REGISTERED.pop()
+        props.unregister_pointers()
+        for cls in reversed(props.CLASSES):
+            bpy.utils.unregister_class(cls)
+
+
 def run_job(job: Job, *, opened_by_blender: bool) -> str:
     import bpy
 
@@ -293,6 +322,7 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
         result = api.edit_action(obj, job.edits, job.options, frame_range=job.frame_range)
     except (ValueError, MissingDependencyError) as err:
         raise JobError(str(err)) from err
+    _record_history(bpy, obj, result)
     outputs = []
     if job.preview:
         from refit_addon.blender.preview import contact_sheet
@@ -367,6 +397,8 @@ def run_reported(job: Job, opened_by_blender: bool = False, show_traceback: bool
         if show_traceback:
             traceback.print_exc()
         return False, f"unexpected {type(err).__name__}: {_one_line(err)}"
+    finally:
+        _unregister_history()
 
 
 def _run_all(jobs: list[Job], args, opened_by_blender: bool):

@@ -1,4 +1,4 @@
-"""Write a fitted pose back as a new action: ``<source>.refit`` (``.refit.001`` ...), the source untouched.
+"""Write a fitted pose back as a new action: ``<source>.refit`` (``.refit.001`` ..., ``.refit2`` for a result edited again), the source untouched.
 
 Three named passes over plain arrays, then one pass over F-curves:
 
@@ -33,7 +33,7 @@ from . import compat
 from .read import ArmatureMotion
 
 REFIT_SUFFIX = ".refit"
-_REFIT_NAME = re.compile(r"\.refit(\.\d{3})?$")
+_REFIT_NAME = re.compile(r"\.refit(\d*)(\.\d{3})?$")
 
 
 @dataclass
@@ -55,8 +55,14 @@ class BoneBasis:
 
 
 def refit_action_name(source_name: str) -> str:
-    """``walk`` -> ``walk.refit``; a result refined again keeps one suffix (Blender numbers it)."""
-    return _REFIT_NAME.sub("", source_name) + REFIT_SUFFIX
+    """``walk`` -> ``walk.refit``; a result edited again counts its generation, so the chain
+    shows: ``walk.refit`` (or a second take, ``walk.refit.001``) -> ``walk.refit2`` -> ``walk.refit3``.
+    Another take of the same generation gets Blender's number (``walk.refit2.001``)."""
+    match = _REFIT_NAME.search(source_name)
+    if match is None:
+        return source_name + REFIT_SUFFIX
+    generation = int(match.group(1) or 1) + 1
+    return source_name[:match.start()] + f"{REFIT_SUFFIX}{generation}"
 
 
 def check_bones(obj, motion: ArmatureMotion, bone_names) -> None:

@@ -37,7 +37,12 @@ REQUIRED = tuple(n for n in BODY_NAMES if n not in OPTIONAL)
 
 
 class RigMapError(ValueError):
-    """A rig cannot be mapped: the message lists what is missing."""
+    """A rig cannot be mapped: the message lists what is missing; ``partial`` is the closest
+    scheme's map of what did match (None when nothing is to be kept)."""
+
+    def __init__(self, message: str, partial: "RigMap | None" = None):
+        super().__init__(message)
+        self.partial = partial
 
 
 def _sided(left: Mapping[str, tuple[str, ...]], sides: tuple[tuple[str, str], ...]) -> dict[str, tuple[str, ...]]:
@@ -171,9 +176,14 @@ def validate_rig_map(rig_map: RigMap, bone_names: Iterable[str]) -> RigMap:
         expected = ", ".join(f"{n} ({'/'.join(names[n])})" if n in names else n for n in missing)
         raise RigMapError(
             f"cannot map this rig: closest naming scheme is {rig_map.scheme}, but it lacks bones for "
-            f"{expected}. Rename those bones or set them in the rig map.")
-    if len(set(rig_map.bones.values())) != len(rig_map.bones):
-        raise RigMapError("the rig map uses one bone for two keypoints")
+            f"{expected}. Rename those bones or set them in the rig map.", partial=rig_map)
+    shared = {}
+    for key, bone in rig_map.bones.items():
+        shared.setdefault(bone, []).append(key)
+    twice = [f"{bone!r} for {' and '.join(keys)}" for bone, keys in shared.items() if len(keys) > 1]
+    if twice:
+        raise RigMapError("the rig map uses one bone for two keypoints: " + "; ".join(twice)
+                          + ". Give each keypoint its own bone", partial=rig_map)
     return rig_map
 
 

@@ -59,6 +59,12 @@ def bone_map_of(settings) -> dict[str, str] | None:
     return {slot.name: slot.bone for slot in settings.rig_bones if slot.bone}
 
 
+def chain_summary(chain: list) -> str:
+    """Every generation's edits, oldest first: "10-20: raise the right arm -> 30-60: walk like an old man"."""
+    return " -> ".join("; ".join(f"{a}-{b}: {t}" for a, b, t in edits) or "Re-fit (no edits)"
+                       for edits in chain) or "Re-fit (no edits)"
+
+
 def record_result(obj, result) -> None:
     """Add an edit result to the armature's history and select it."""
     settings = obj.refit
@@ -67,7 +73,9 @@ def record_result(obj, result) -> None:
     item = settings.history.add()
     item.action = result.action
     item.source = result.source
-    item.summary = "; ".join(f"{e.first}-{e.last}: {e.text}" for e in result.edits) or "Re-fit (no edits)"
+    from ..api import lineage
+
+    item.summary = chain_summary(lineage(result.action))
     item.created = time.strftime("%Y-%m-%d %H:%M")
     item.fit_error_cm = result.fit_error_cm
     settings.history_index = len(settings.history) - 1
@@ -115,6 +123,11 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
 
         settings = obj.refit
         edits = [] if self.refit_only else [(e.first, e.last, e.text) for e in settings.edits if e.enabled]
+        if not self.refit_only and not edits and (settings.source_action or _current_action(obj)) is not None:
+            raise ValueError("no edit is enabled: tick one in the list (or add one with +), or press "
+                             "Re-fit Only to re-fit the source unchanged" if len(settings.edits) else
+                             "there is no edit yet: add one with + and type an instruction, or press "
+                             "Re-fit Only to re-fit the source unchanged")
         options = api.EditOptions(seed=self.seed, sampler=self.sampler, guidance=self.guidance,
                                   foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts,
                                   continue_path=self.continue_path)
@@ -126,6 +139,11 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
         result = job.finish()
         record_result(bpy.data.objects[job.object_name], result)
         self.report({'INFO'}, f"ReFit: {result.action.name} (fit error {result.fit_error_cm:.2f} cm)")
+        others = sorted(o.name for o in getattr(context, "selected_objects", ()) or ()
+                        if o.type == 'ARMATURE' and o.name != job.object_name)
+        if others:
+            self.report({'WARNING'}, f"ReFit edited only the active armature {job.object_name!r}; also selected "
+                                     f"and not edited: {', '.join(others)}")
         for note in result.notes:
             self.report({'INFO'}, f"ReFit: {note}")
         for warning in result.warnings:
@@ -223,19 +241,39 @@ class REFIT_OT_edit_add(_ArmatureOperator, Operator):
     def run(self, context, obj):
         from ..api import action_frame_range
 
-        scene = context.scene
-        if scene.use_preview_range:
-            first, last = scene.frame_preview_start, scene.frame_preview_end
-        else:
-            first, last = scene.frame_start, scene.frame_end
-        source = obj.refit.source_action or _current_action(obj)
-        if source is not None:
-            lo, hi = action_frame_range(source)
-            first, last = max(first, lo), min(last, hi)
+        first, last = new_edit_range(context.scene, obj.refit.edits, obj.refit.source_action or _current_action(obj),
+                                     action_frame_range)
         edit = obj.refit.edits.add()
-        edit.first, edit.last, edit.text = first, max(first, last), self.text
+        edit.first, edit.last, edit.text = first, last, self.text
         obj.refit.edit_index = len(obj.refit.edits) - 1
         return {'FINISHED'}
+
+
+def new_edit_range(scene, edits, source, frame_range_of) -> tuple[int, int]:
+    """The frames a new row gets, never frames another row has: the preview range (or the
+    scene's) within the source action (the action's own range where it misses it); if a row
+    has some of those, the frames after the last row; else the first frames no row has.
+    ValueError when every frame has a row."""
+    if scene.use_preview_range:
+        first, last = scene.frame_preview_start, scene.frame_preview_end
+    else:
+        first, last = scene.frame_start, scene.frame_end
+    lo, hi = frame_range_of(source) if source is not None else (min(first, last), max(first, last))
+    first, last = max(first, lo), min(last, hi)
+    if first > last:                      # the range misses the action: use the action's
+        first, last = lo, hi
+    rows = sorted((e.first, e.last) for e in edits)
+    if not any(a <= last and first <= b for a, b in rows):
+        return first, last
+    after = max(b for _, b in rows)
+    if after < hi:
+        return after + 1, last if last > after else hi
+    start = lo
+    for a, b in rows:                     # the first gap between rows
+        if a > start:
+            return start, a - 1
+        start = max(start, b + 1)
+    raise ValueError("every frame of the action already has an edit row: shorten or remove one first")
 
 
 class REFIT_OT_edit_remove(_ArmatureOperator, Operator):
@@ -270,14 +308,19 @@ class REFIT_OT_show_action(_ArmatureOperator, Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     index: IntProperty(name="Index", default=-1, description="History entry; -1: the selected one")
-    source: BoolProperty(name="Source", default=False, description="Show the source action instead")
+    source: BoolProperty(name="Source", default=False,
+                         description="Show the original action instead (the first source of the chain)")
 
     def run(self, context, obj):
+        from ..api import original_action
         from ..blender import compat
 
         settings = obj.refit
-        if self.source:
-            action = settings.source_action
+        if self.source:   # the original: the root of the chain, however often it was refined
+            action = original_action(settings.source_action)
+            if action is None:   # nothing edited yet: what is shown is the source
+                self.report({'INFO'}, "ReFit: nothing has been edited yet; the action shown is the source")
+                return {'CANCELLED'}
         else:
             index = _result_index(settings, self.index)
             action = settings.history[index].action if 0 <= index < len(settings.history) else None
@@ -329,34 +372,99 @@ class REFIT_OT_refine(_ArmatureOperator, Operator):
         return {'FINISHED'}
 
 
+def _children(action) -> list:
+    """Actions made from ``action`` (their ``refit_source``)."""
+    return [a for a in bpy.data.actions if a is not action and a.get("refit_source") == action]
+
+
+def delete_result(obj, index: int) -> str:
+    """Remove history entry ``index`` and its action; results made from it are re-pointed at its
+    source, so their lineage survives. -> the deleted action's name. ValueError when it is the
+    current source."""
+    from ..blender import compat
+
+    settings = obj.refit
+    item = settings.history[index]
+    action, source = item.action, item.source
+    if action is not None and action == settings.source_action:
+        raise ValueError(f"{action.name} is the current source; make another action the source first")
+    name = action.name if action is not None else "(deleted)"
+    if action is not None and _current_action(obj) == action:
+        compat.assign_action(obj, source or settings.source_action, compat.slot_identifier(obj))
+    for child in (_children(action) if action is not None else []):
+        child["refit_source"] = source
+    for entry in settings.history:
+        if action is not None and entry.source == action:
+            entry.source = source
+    settings.history.remove(index)
+    settings.history_index = min(index, len(settings.history) - 1)
+    if action is not None:
+        bpy.data.actions.remove(action)
+    return name
+
+
 class REFIT_OT_delete_result(_ArmatureOperator, Operator):
-    """Delete a result: its history entry and its action"""
+    """Delete a result: its history entry and its action (results made from it keep their lineage)"""
 
     bl_idname = "refit.delete_result"
     bl_label = "Delete Result"
     bl_options = {'REGISTER', 'UNDO'}
 
     index: IntProperty(name="Index", default=-1, description="History entry; -1: the selected one")
+    force: BoolProperty(name="Delete a Parent", default=False, options={'SKIP_SAVE'},
+                        description="Delete it even though other results were made from it")
+
+    def invoke(self, context, event):
+        try:
+            obj = _armature(context, self.armature)
+        except ValueError as err:
+            self.report({'ERROR'}, str(err))
+            return {'CANCELLED'}
+        index = _result_index(obj.refit, self.index)
+        action = obj.refit.history[index].action if 0 <= index < len(obj.refit.history) else None
+        if action is not None and _children(action) and not self.force:
+            self.force = True
+            names = ", ".join(a.name for a in _children(action))
+            return context.window_manager.invoke_confirm(
+                self, event, title=f"Delete {action.name}?", message=f"Results were made from it: {names}",
+                confirm_text="Delete")
+        return self.execute(context)
 
     def run(self, context, obj):
-        from ..blender import compat
-
         settings = obj.refit
         index = _result_index(settings, self.index)
         if not 0 <= index < len(settings.history):
             self.report({'ERROR'}, "no result to delete")
             return {'CANCELLED'}
-        item = settings.history[index]
-        action, source = item.action, item.source
-        if action is not None and action == settings.source_action:
-            self.report({'ERROR'}, f"{action.name} is the current source; make another action the source first")
+        action = settings.history[index].action
+        children = _children(action) if action is not None else []
+        if children and not self.force:
+            self.report({'ERROR'}, f"{action.name} is the source of {', '.join(a.name for a in children)}: "
+                                   "confirm to delete it (force=True in a script); they then point at its source")
             return {'CANCELLED'}
-        if action is not None and _current_action(obj) == action:
-            compat.assign_action(obj, source or settings.source_action, compat.slot_identifier(obj))
-        settings.history.remove(index)
-        settings.history_index = min(index, len(settings.history) - 1)
-        if action is not None:
-            bpy.data.actions.remove(action)
+        name = delete_result(obj, index)
+        self.report({'INFO'}, f"ReFit: deleted {name}")
+        return {'FINISHED'}
+
+
+class REFIT_OT_clear_results(_ArmatureOperator, Operator):
+    """Delete every result of this armature that is neither the current source nor one other results were made from"""
+
+    bl_idname = "refit.clear_results"
+    bl_label = "Clear Results"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj):
+        settings = obj.refit
+        kept, deleted = [], []
+        for index in reversed(range(len(settings.history))):
+            action = settings.history[index].action
+            if action is not None and (action == settings.source_action or _children(action)):
+                kept.append(action.name)
+                continue
+            deleted.append(delete_result(obj, index))
+        self.report({'INFO'}, f"ReFit: deleted {len(deleted)} result(s)"
+                    + (f"; kept {', '.join(sorted(kept))} (a source)" if kept else ""))
         return {'FINISHED'}
 
 
@@ -370,18 +478,21 @@ class REFIT_OT_detect_rig_map(_ArmatureOperator, Operator):
     def run(self, context, obj):
         from .. import api
         from ..core.keypoints import KEYPOINT_NAMES
+        from ..core.rigmaps import REQUIRED
 
         settings = obj.refit
         try:
             rig_map = api.detect_rig(obj)
-        except _user_errors() as err:
-            scheme, synthesized, error, bones = "Custom", "", str(err), {}
+        except _user_errors() as err:   # keep what matched: only the missing slots are left to set
+            partial = getattr(err, "partial", None)
+            scheme, synthesized, error = "Custom", "", str(err)
+            bones = dict(partial.bones) if partial is not None else {}
         else:
             scheme, synthesized, error, bones = rig_map.scheme, ", ".join(rig_map.missing), "", rig_map.bones
         settings.rig_bones.clear()
         for name in KEYPOINT_NAMES:
             slot = settings.rig_bones.add()
-            slot.name, slot.bone = name, bones.get(name, "")
+            slot.name, slot.bone, slot.required = name, bones.get(name, ""), name in REQUIRED
         # After the slots: setting a bone marks the map as hand-made.
         settings.rig_scheme, settings.rig_synthesized, settings.rig_error = scheme, synthesized, error
         if error:
@@ -528,7 +639,7 @@ class REFIT_OT_use_external_python(Operator):
 
 CLASSES = [
     REFIT_OT_edit_motion, REFIT_OT_edit_add, REFIT_OT_edit_remove, REFIT_OT_show_action,
-    REFIT_OT_compare, REFIT_OT_refine, REFIT_OT_delete_result, REFIT_OT_detect_rig_map,
+    REFIT_OT_compare, REFIT_OT_refine, REFIT_OT_delete_result, REFIT_OT_clear_results, REFIT_OT_detect_rig_map,
     REFIT_OT_use_custom_rig_map, REFIT_OT_clear_rig_map, REFIT_OT_install_dependencies,
     REFIT_OT_use_external_python,
 ]

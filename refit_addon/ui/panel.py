@@ -145,6 +145,7 @@ class REFIT_PT_results(Panel):
         row.operator("refit.show_action", text="Show Source", icon='LOOP_BACK').source = True
         row.operator("refit.refine", icon='MODIFIER')
         row.operator("refit.delete_result", text="", icon='TRASH').index = -1
+        layout.operator("refit.clear_results", icon='X')
 
 
 class REFIT_PT_rig_map(Panel):
@@ -178,7 +179,9 @@ class REFIT_PT_rig_map(Panel):
             return
         col = layout.column(align=True)
         for slot in settings.rig_bones:
-            col.prop_search(slot, "bone", obj.data, "bones", text=slot.name)
+            row = col.row(align=True)
+            row.alert = slot.required and not slot.bone        # what Detect could not match
+            row.prop_search(slot, "bone", obj.data, "bones", text=slot.name)
         row = layout.row(align=True)
         row.operator("refit.use_custom_rig_map", icon='CHECKMARK')
         row.operator("refit.clear_rig_map", icon='FILE_REFRESH')

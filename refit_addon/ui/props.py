@@ -66,6 +66,8 @@ class RefitBoneSlot(PropertyGroup):
 
     bone: StringProperty(name="Bone", description="Bone for this keypoint; empty: synthesized or unmapped",
                          update=_bone_changed)
+    required: BoolProperty(name="Required", default=False,
+                           description="ReFit needs a bone here: an empty slot is marked in the panel")
 
 
 class RefitResult(PropertyGroup):
