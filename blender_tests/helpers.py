@@ -112,7 +112,7 @@ class StandInEngine:
             weight[first:last + 1] = 1.0
         moves = weight[:, None] * self.kp.part_mask("right_arm")[None]
         return types.SimpleNamespace(joints=out, moves=moves, weight=weight, unfaded=out,
-                                     shift=np.zeros((len(joints), 3)))
+                                     shift=np.zeros((len(joints), 3)), kept_in_place=False)
 
     def understand(self, texts):
         """Readings as the real engine's: this stand-in moves the right arm, whatever the text."""
@@ -123,10 +123,11 @@ class StandInEngine:
                 for t in texts]
 
     def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
-                       keep_other_parts=True, continue_path=False):
+                       keep_other_parts=True, continue_path=False, allow_travel=False):
         self.calls.append(dict(shape=joints.shape, dtype=joints.dtype, fps=fps, edits=list(edits),
                                seed=seed, sampler=sampler, guidance=guidance, foot_lock=foot_lock,
-                               keep_other_parts=keep_other_parts, continue_path=continue_path))
+                               keep_other_parts=keep_other_parts, continue_path=continue_path,
+                               allow_travel=allow_travel))
         out = joints.copy()
         c, s = np.cos(self.angle), np.sin(self.angle)
         turn = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)  # the right arm (-X) goes up

@@ -478,7 +478,7 @@ def test_continue_path_writes_the_rest_of_the_action_carried(refit, walking_rig,
         shift[24:] = [0.3, 0.0, 0.0]                    # from the fade of frames 10-30 on: 30 cm along X
         unfaded = np.where((m.weight > 0)[:, None, None], m.unfaded, joints + shift[:, None])
         return types.SimpleNamespace(joints=m.joints + shift[:, None], moves=m.moves, weight=m.weight,
-                                     unfaded=unfaded, shift=shift)
+                                     unfaded=unfaded, shift=shift, kept_in_place=False)
 
     monkeypatch.setattr(stand_in_engine, "edit_motion", carried)
     source = walking_rig.animation_data.action
@@ -497,3 +497,19 @@ def test_continue_path_writes_the_rest_of_the_action_carried(refit, walking_rig,
     for name, basis in src_basis.items():
         if name != "Pelvis":
             np.testing.assert_allclose(new_basis[name][:3, :3], basis[:3, :3], atol=1e-4, err_msg=name)
+
+
+def test_an_edit_kept_on_the_spot_says_so(refit, walking_rig, stand_in_engine, monkeypatch):
+    """When the engine kept an in-place source on the spot (allow_travel off), a note says so."""
+    import dataclasses
+    import types
+
+    plain = stand_in_engine.edit_motion
+
+    def on_the_spot(*args, **kwargs):
+        return types.SimpleNamespace(**{**vars(plain(*args, **kwargs)), "kept_in_place": True})
+
+    monkeypatch.setattr(stand_in_engine, "edit_motion", on_the_spot)
+    result = refit.api.edit_action(walking_rig, [(10, 30, "walk faster")])
+    assert any("stays on the spot, so the edit was kept there (Allow Travel" in n for n in result.notes)
+    assert "allow_travel" in {f.name for f in dataclasses.fields(refit.api.EditOptions)}

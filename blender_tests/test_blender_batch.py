@@ -100,6 +100,9 @@ def test_engine_switches_reach_the_job(monkeypatch):
     assert (off.options.keep_other_parts, off.options.foot_lock, off.options.continue_path) == (False, False, False)
     job, problems = batch.job_from_json({"blend": "a.blend", "continue_path": False}, Path("."))
     assert not problems and job.options.continue_path is False
+    assert default.options.allow_travel is False
+    (travel,) = batch.jobs_from(parser.parse_args(["scene.blend", "--allow-travel"]))
+    assert travel.options.allow_travel is True
     assert default.options.sampler == "ddim"                       # the add-on's default
 
 

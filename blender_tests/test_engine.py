@@ -410,7 +410,7 @@ def test_edit_options_are_checked_once_and_name_what_is_wrong():
     assert EditOptions().sampler == "ddim" and ENGINE_DEFAULTS.sampler == "ddpm"
     assert EditOptions(seed=np.int64(3), guidance=np.float32(2.5)).to_dict() == {
         "seed": 3, "sampler": "ddim", "guidance": 2.5, "foot_lock": True, "keep_other_parts": True,
-        "continue_path": False}
+        "continue_path": False, "allow_travel": False}
     assert ADDON_DEFAULTS == EditOptions(continue_path=True)     # the panel's and the batch script's
     for bad, words in (({"seed": 2 ** 70}, "seed must be a whole number"), ({"seed": -1}, "seed"),
                        ({"seed": True}, "seed"), ({"guidance": "3"}, "guidance must be a number"),
@@ -523,3 +523,25 @@ def test_continue_path_keeps_the_frames_after_a_range_as_the_source_carried(edit
     assert np.linalg.norm(carried.shift[-1]) > 0.6
     speed = lambda m: np.linalg.norm(np.diff(m[:, 0, :2], axis=0), axis=1).max() * 30.0  # noqa: E731
     assert speed(carried.joints[50:70]) < 1.5 * speed(walk) < speed(rejoin.joints[50:70])
+
+
+def test_an_in_place_motion_is_kept_in_place_unless_travel_is_allowed(editor, walk, monkeypatch):
+    """A walk cycle on the spot edited into travel (as "walk faster" does) stays on the spot,
+    its own sway kept; with allow_travel it travels; a walk that travels is not in place."""
+    from refit_addon.core.engine import IN_PLACE_M, in_place
+
+    cycle = walk.astype(np.float64).copy()
+    cycle[..., :2] -= walk[:, :1, :2] - walk[:1, :1, :2]
+    assert in_place(cycle) and not in_place(walk)
+    travelled = cycle.copy()
+    travelled[:, :, 0] += np.linspace(0.0, 2.0, len(cycle))[:, None]       # 2 m of travel added
+    moves = np.ones(cycle.shape[:2])
+    monkeypatch.setattr(editor, "_edit", lambda joints, fps, edits, options, progress: (
+        travelled + (joints - cycle), moves, np.ones(len(cycle))))
+    edits = [(0, len(cycle) - 1, "walk faster")]
+    kept = editor.edit_motion(cycle.astype(np.float32), 30.0, edits, sampler="ddim")
+    free = editor.edit_motion(cycle.astype(np.float32), 30.0, edits, sampler="ddim", allow_travel=True)
+    spread = lambda m: np.linalg.norm(m[:, 0, :2] - m[:, 0, :2].mean(0), axis=1).max()  # noqa: E731
+    assert kept.kept_in_place and not free.kept_in_place
+    assert spread(kept.joints) <= IN_PLACE_M and spread(free.joints) > 0.9
+    np.testing.assert_allclose(kept.joints[:, :, 2], free.joints[:, :, 2], atol=1e-6)   # heights untouched

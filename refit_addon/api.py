@@ -320,6 +320,9 @@ class EditJob:
             shift = np.asarray(edited.shift, np.float64) / self.unit_scale
             written |= np.abs(shift).max(axis=1) > 0   # continue_path: the frames after follow the edit
             self.notes = (_part_notes(self.readings) if self.options.keep_other_parts else ()) + path_notes
+            if edited.kept_in_place:
+                self.notes += ("the source stays on the spot, so the edit was kept there (Allow Travel lets "
+                               "it move the character)",)
             self.timings["engine_s"] = time.perf_counter() - start
         else:   # a re-fit fits every bone to the source's own keypoints
             unfaded, moves, weight = self.keypoints, np.ones(self.keypoints.shape[:2]), np.ones(len(self.frames))

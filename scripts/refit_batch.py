@@ -114,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rejoin-path", dest="continue_path", action="store_false", default=None,
                    help="an edit that ends mid-clip off the original path slides back to it (by default the "
                         "rest of the clip continues from where the edit left the character)")
+    p.add_argument("--allow-travel", action="store_true", default=None,
+                   help="let an edit move a motion that stays on the spot (a walk cycle) across the floor")
     p.add_argument("--preview", metavar="SHEET.png",
                    help="also write a contact sheet: the character before and after, at four frames of each edit")
     p.add_argument("--overwrite-inputs", action="store_true",
@@ -158,7 +160,7 @@ def jobs_from(args) -> list[Job]:
 
 
 #: The keys of a job (and the options of the command line) that make its EditOptions.
-OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts", "continue_path")
+OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts", "continue_path", "allow_travel")
 
 
 def job_from_json(item, base: Path) -> tuple[Job | None, list[str]]:

@@ -71,6 +71,9 @@ COORDINATOR_STEPS = 20                   # guidance in the final 20 steps (appen
 COORDINATOR_SCALE = 1.0
 BLEND_SECONDS = 0.2                      # fade in / out at each range boundary
 PATH_GAP_M = 0.1                         # a range ending further off the source's path is reported
+#: A source whose root stays this close to its mean position (horizontally) is in place: an
+#: edit keeps it there unless allow_travel (its drift averaged over IN_PLACE_SECONDS is taken off).
+IN_PLACE_M, IN_PLACE_SECONDS = 0.25, 1.0
 SHORT_RANGE_SHARE = 0.9                  # a range whose fades leave it less of its change is reported
 #: A style or a speed gets this share of the guidance (1 at w = 3): three times the difference
 #: of two styles is no style (model card, "Design choices, measured").
@@ -98,6 +101,7 @@ class EditedMotion:
     weight: np.ndarray      # (T,) the fade: how much of the edit each frame gets
     unfaded: np.ndarray     # (T, 28, 3) the whole edit on every frame of a range (weight > 0)
     shift: np.ndarray       # (T, 3) how far the source is carried on each frame (continue_path; else 0)
+    kept_in_place: bool = False   # the source stays on the spot, and so was the edit (allow_travel off)
 
 
 
@@ -273,12 +277,15 @@ class Editor:
         with self._lock, torch.no_grad(), single_threaded_torch():
             unfaded, moves, weight = self._edit(joints + lift, float(fps), edits, options, progress)
         unfaded = unfaded - lift
+        stay = not options.allow_travel and in_place(joints)
+        if stay:
+            unfaded = kept_in_place(joints, unfaded, fps)
         shift_edit = shift = np.zeros((len(joints), 3))
         if options.continue_path:
             shift_edit, shift = path_shifts(joints, unfaded, fps, edits)
         unfaded = np.where((weight > 0)[:, None, None], unfaded + shift_edit[:, None], joints + shift[:, None])
         faded = joints + shift[:, None] + weight[:, None, None] * (unfaded - joints - shift[:, None])
-        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift)
+        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift, stay)
 
     def _check_motion(self, joints: np.ndarray, fps: float) -> None:
         """ValueError for a motion the model cannot edit: too short for one window's context
@@ -441,6 +448,27 @@ def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
         ramp = np.minimum(np.minimum(fade_in, fade_out) / (blend + 1), 1.0)
         weight[idx] = ramp * ramp * (3 - 2 * ramp)                     # smoothstep
     return weight
+
+
+def in_place(source: np.ndarray) -> bool:
+    """True for a motion that stays on the spot (a walk cycle without root travel): its root
+    never goes further than IN_PLACE_M horizontally from where it is on average."""
+    xy = np.asarray(source)[:, 0, :2]
+    return bool(np.linalg.norm(xy - xy.mean(axis=0), axis=1).max() <= IN_PLACE_M)
+
+
+def kept_in_place(source: np.ndarray, edited: np.ndarray, fps: float) -> np.ndarray:
+    """``edited`` without the travel the edit added to an in-place source: the root's drift
+    from the source, averaged over IN_PLACE_SECONDS (so the body's own sway stays), taken off
+    every keypoint horizontally. "walk faster" on a cycle walks faster on the spot."""
+    drift = np.asarray(edited)[:, 0, :2] - np.asarray(source)[:, 0, :2]
+    half = max(int(round(IN_PLACE_SECONDS * fps / 2)), 1)
+    padded = np.pad(drift, ((half, half), (0, 0)), mode="edge")
+    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    travel = np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(2)], axis=1)
+    out = np.array(edited, dtype=np.float64)
+    out[..., :2] -= travel[:, None]
+    return out
 
 
 def path_shifts(source: np.ndarray, unfaded: np.ndarray, fps: float,

@@ -108,6 +108,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     foot_lock: BoolProperty(name="Foot Lock", default=DEFAULTS.foot_lock)
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts)
     continue_path: BoolProperty(name="Continue Path", default=DEFAULTS.continue_path)
+    allow_travel: BoolProperty(name="Allow Travel", default=DEFAULTS.allow_travel)
     refit_only: BoolProperty(name="Re-fit Only", default=False,
                              description="Ignore the edits: re-fit the source to check the rig map and the fit")
 
@@ -130,7 +131,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
                              "Re-fit Only to re-fit the source unchanged")
         options = api.EditOptions(seed=self.seed, sampler=self.sampler, guidance=self.guidance,
                                   foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts,
-                                  continue_path=self.continue_path)
+                                  continue_path=self.continue_path, allow_travel=self.allow_travel)
         return api.prepare_edit(obj, edits, options,
                                 bone_map=bone_map_of(settings),
                                 action=settings.source_action or _current_action(obj))

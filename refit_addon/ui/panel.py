@@ -106,6 +106,7 @@ class REFIT_PT_main(Panel):
         col.prop(scene_settings, "foot_lock")
         col.prop(scene_settings, "keep_other_parts")
         col.prop(scene_settings, "continue_path")
+        col.prop(scene_settings, "allow_travel")
         layout.row().prop(scene_settings, "sampler", expand=True)
 
         job = context.window_manager.refit_job
@@ -118,7 +119,7 @@ class REFIT_PT_main(Panel):
             op = row.operator("refit.edit_motion", text=text, icon='ARMATURE_DATA' if refit_only else 'PLAY')
             op.seed, op.guidance, op.sampler = scene_settings.seed, scene_settings.guidance, scene_settings.sampler
             op.foot_lock, op.keep_other_parts = scene_settings.foot_lock, scene_settings.keep_other_parts
-            op.continue_path = scene_settings.continue_path
+            op.continue_path, op.allow_travel = scene_settings.continue_path, scene_settings.allow_travel
             op.refit_only = refit_only
 
 

@@ -111,6 +111,10 @@ class RefitSceneSettings(PropertyGroup):
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts,
                                    description="Body parts an instruction does not name keep their original "
                                                "pose (\"raise the right hand\" leaves the legs as they were)")
+    allow_travel: BoolProperty(name="Allow Travel", default=DEFAULTS.allow_travel,
+                               description="Let an edit move a motion that stays on the spot (a walk cycle) "
+                                           "across the floor. Off: \"walk faster\" on a cycle walks faster "
+                                           "on the spot")
     continue_path: BoolProperty(name="Continue Path", default=DEFAULTS.continue_path,
                                 description="An edit that ends before the action does and leaves the character "
                                             "elsewhere (a slower walk ends behind): the rest of the action "
