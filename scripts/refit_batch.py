@@ -332,14 +332,12 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
         spans = [(e.first, e.last, e.text) for e in result.edits] or [(*result.frame_range, "re-fit")]
         contact_sheet(obj, result.source, result.action, spans, Path(job.preview).resolve())
         outputs.append(job.preview)
-    if job.bvh_out:
-        first, last = api.action_frame_range(result.action)
-        bpy.ops.object.select_all(action='DESELECT')
-        obj.select_set(True)
-        bpy.context.view_layer.objects.active = obj
-        _written_atomically(job.bvh_out, lambda tmp: bpy.ops.export_anim.bvh(
-            filepath=tmp, global_scale=1.0 / job.bvh_scale, frame_start=first, frame_end=last,
-            rotate_mode='NATIVE', root_transform_only=False))
+    if job.bvh_out:   # in the input's convention (Y up, its end sites and frame time), not Blender's Z up
+        from refit_addon.blender.bvh import export_bvh
+
+        frames = api.action_frame_range(result.action)
+        _written_atomically(job.bvh_out, lambda tmp: export_bvh(obj, result.action, tmp, scale=1.0 / job.bvh_scale,
+                                                                frames=frames, like=job.bvh))
         outputs.append(job.bvh_out)
     if job.save:   # a copy: the open file keeps its own path, and no .blend1 is left beside the result
         _written_atomically(job.save, lambda tmp: bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True))
