@@ -103,6 +103,9 @@ def test_known_instructions_are_the_training_ones_and_held_out_phrasings_are_not
     assert len(known.texts) == len(set(known.texts)) > 10_000
     assert set(known.kinds) == {"style", "body part", "adjustment", "keep"}
     assert known.kinds[known.texts.index("walk like an old person")] == "style"
+    assert known.adjustments[known.texts.index("raise the right arm by 30 degrees")] == "arm_raise"
+    assert known.amounts["arm_raise"] == {"unit": "deg", "largest": 45.0}
+    assert known.amounts["crouch"] == {"unit": "m", "largest": 0.2}
     held = [t for texts in hp.heldout().values() for t in texts] + [t for ts in hp.UNKNOWN.values() for t in ts]
     assert len(held) == len(set(held))
     assert not set(held) & set(known.texts)
@@ -545,3 +548,16 @@ def test_an_in_place_motion_is_kept_in_place_unless_travel_is_allowed(editor, wa
     assert kept.kept_in_place and not free.kept_in_place
     assert spread(kept.joints) <= IN_PLACE_M and spread(free.joints) > 0.9
     np.testing.assert_allclose(kept.joints[:, :, 2], free.joints[:, :, 2], atol=1e-6)   # heights untouched
+
+
+def test_an_amount_past_the_trained_ones_is_said(editor):
+    """'by 90 degrees' on an arm raise trained up to 45 (scripts/evaluate_amounts.py: the edit
+    stops near 45) gets a warning in words; a trained amount, or none, does not."""
+    far, trained, plain, metres = editor.understand(["raise the right arm by 90 degrees",
+                                                     "raise the right arm by 30 degrees", "raise the right arm higher",
+                                                     "crouch lower by 0.3 m"])
+    assert far.known and far.warning() == ("'raise the right arm by 90 degrees' asks for 90 degrees; ReFit learned "
+                                           "this edit up to 45 degrees, and the result stays near that: edit again "
+                                           "from the result for more")
+    assert trained.warning() is None and plain.warning() is None
+    assert "asks for 30 cm; ReFit learned this edit up to 20 cm" in metres.warning()

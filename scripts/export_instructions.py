@@ -4,8 +4,9 @@
 
 Every instruction the training sampler can draw from a prepared cache
 (``scripts/prepare_data.py``), labelled with its kind (a style, a body-part swap, an
-adjustment, keep) and written with its sentence vector (fp16) to
-``refit_addon/weights/known_instructions.safetensors``, texts and kinds in the metadata. All
+adjustment, keep; which adjustment) and written with its sentence vector (fp16) to
+``refit_addon/weights/known_instructions.safetensors``, texts and kinds in the metadata, with
+the largest amount training asked of each adjustment. All
 of them, not a covering subset: the nearest one a user is shown should be the instruction
 itself or its closest paraphrase, not a mirror image that happened to cover it. ``core/understanding.py`` reads it.
 """
@@ -26,19 +27,28 @@ from refit_addon.core.understanding import KINDS, KNOWN_PATH  # noqa: E402
 KIND_OF_TASK = {"style": "style", "part": "body part", "fine": "adjustment", "keep": "keep"}
 
 
-def known_instructions(cache_dir: Path) -> dict[str, str]:
-    """Every training instruction -> its kind, mirror images included."""
+def known_instructions(cache_dir: Path) -> dict[str, tuple[str, str]]:
+    """Every training instruction -> its kind and, for an adjustment, which one ("arm_raise"),
+    mirror images included."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
     from refit_addon.training.motion_cache import MotionCache, instruction_cases
 
     cache = MotionCache.load(cache_dir)
-    kinds: dict[str, str] = {}
+    kinds: dict[str, tuple[str, str]] = {}
     for case in sorted(instruction_cases(cache.clips, cache.pairs, cache.segments), key=repr):
         for text in instructions.instructions_for(case):
             for t in (text, mirror_text(text)):
-                kinds.setdefault(t, KIND_OF_TASK[case[0]])
+                kinds.setdefault(t, (KIND_OF_TASK[case[0]], case[1] if case[0] == "fine" else ""))
     return dict(sorted(kinds.items()))
+
+
+def trained_amounts() -> dict[str, dict]:
+    """Adjustment -> its unit and the largest amount training asked for (degrees or metres)."""
+    from refit_addon.training.adjustments import KINDS
+
+    return {name: {"unit": k.unit, "largest": max(abs(a) for a in k.amounts)}
+            for name, k in KINDS.items() if k.unit in ("deg", "m")}
 
 
 def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
@@ -48,13 +58,14 @@ def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
     from refit_addon.core.text import TextEncoder
 
     kinds = known_instructions(cache_dir)
-    assert set(KINDS) >= set(kinds.values())
+    assert set(KINDS) >= {kind for kind, _ in kinds.values()}
     texts = list(kinds)
     vectors = torch.from_numpy(TextEncoder().encode(texts))
     tmp = out.with_suffix(".tmp")
     save_file({"vectors": vectors.half().contiguous()}, str(tmp),
-              metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t] for t in texts]),
-                        "text_encoder": TextEncoder.ENCODER_ID})
+              metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t][0] for t in texts]),
+                        "adjustments": json.dumps([kinds[t][1] for t in texts]),
+                        "amounts": json.dumps(trained_amounts()), "text_encoder": TextEncoder.ENCODER_ID})
     tmp.chmod(0o644)
     tmp.replace(out)
     return len(texts)

@@ -11,7 +11,10 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
 - the parts it will move (the part predictor's reading, ``parts.describe_moves``);
 - whether ReFit knows it: the nearest similarity at least ``KNOWN_SIMILARITY``, a threshold
   calibrated on held-out phrasings against nonsense and other languages
-  (``scripts/calibrate_understanding.py``; the figures are in the model card).
+  (``scripts/calibrate_understanding.py``; the figures are in the model card);
+- an amount past what training asked of that adjustment ("raise the right arm by 90 degrees",
+  trained up to 45): the edit stops near the largest trained amount
+  (``scripts/evaluate_amounts.py``), so the reading says so.
 
 Never imports bpy.
 """
@@ -19,6 +22,7 @@ Never imports bpy.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +38,8 @@ KINDS = ("style", "body part", "adjustment", "keep")
 KNOWN_SIMILARITY = 0.55
 #: How many of the nearest known instructions vote on the kind, and how many are reported.
 VOTERS, REPORTED = 5, 3
+#: An amount with its unit in an instruction: "by 90 degrees", "20 cm", "0.3 m".
+_AMOUNT = re.compile(r"(\d+(?:\.\d+)?)\s*(degrees?|deg\b|°|centimet(?:re|er)s?|cm\b|met(?:re|er)s?\b|m\b)")
 
 
 @dataclass(frozen=True)
@@ -45,6 +51,7 @@ class Reading:
     parts: str                                  # "the right arm", "the whole body"
     nearest: tuple[tuple[str, float], ...]      # known instructions and their cosine, nearest first
     known: bool
+    beyond_training: str | None = None          # an amount past the trained ones, said in words
 
     @property
     def similarity(self) -> float:
@@ -56,25 +63,30 @@ class Reading:
         return f"'{self.text}': {self.kind} edit of {self.parts}, like '{closest}' ({similarity:.2f})"
 
     def warning(self) -> str | None:
-        """What the panel shows under the row, the API returns and the batch prints; None if known."""
+        """What the panel shows under the row, the API returns and the batch prints; None if known
+        (and no amount is past the trained ones)."""
         if self.known:
-            return None
+            return self.beyond_training
         closest, similarity = self.nearest[0]
         return (f"ReFit does not know '{self.text}'; closest: '{closest}' ({similarity:.2f}). The edit may do "
                 "nothing useful: rephrase it")
 
     def to_dict(self) -> dict:
         return {"text": self.text, "kind": self.kind, "parts": self.parts, "known": self.known,
-                "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest]}
+                "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest],
+                "beyond_training": self.beyond_training}
 
 
 class KnownInstructions:
     """The table of known instructions: texts, kinds, unit vectors (N, 384)."""
 
-    def __init__(self, texts: list[str], kinds: list[str], vectors: np.ndarray):
+    def __init__(self, texts: list[str], kinds: list[str], vectors: np.ndarray, adjustments: list[str] | None = None,
+                 amounts: dict | None = None):
         if not (len(texts) == len(kinds) == len(vectors)) or not set(kinds) <= set(KINDS):
             raise ValueError("a known-instruction table needs one text, kind and vector per row")
         self.texts, self.kinds, self.vectors = list(texts), list(kinds), np.asarray(vectors, np.float32)
+        self.adjustments = list(adjustments) if adjustments is not None else [""] * len(texts)
+        self.amounts = dict(amounts or {})     # adjustment -> {"unit": "deg" | "m", "largest": trained}
 
     @classmethod
     def load(cls, path: str | Path = KNOWN_PATH) -> "KnownInstructions":
@@ -87,7 +99,27 @@ class KnownInstructions:
         with safe_open(str(path), framework="np") as f:
             meta = f.metadata()
             vectors = f.get_tensor("vectors").astype(np.float32)
-        return cls(json.loads(meta["texts"]), json.loads(meta["kinds"]), vectors)
+        return cls(json.loads(meta["texts"]), json.loads(meta["kinds"]), vectors,
+                   json.loads(meta.get("adjustments", "null")), json.loads(meta.get("amounts", "{}")))
+
+    def beyond_training(self, text: str, nearest: int) -> str | None:
+        """Words for an amount in ``text`` past the largest training asked of the adjustment
+        its ``nearest`` known instruction is, in that adjustment's unit; else None."""
+        trained = self.amounts.get(self.adjustments[nearest])
+        found = _AMOUNT.search(text.lower())
+        if trained is None or found is None:
+            return None
+        value, unit = float(found.group(1)), found.group(2)
+        in_degrees = unit.startswith(("deg", "°"))
+        if in_degrees != (trained["unit"] == "deg"):
+            return None
+        asked = value if in_degrees else value / 100.0 if unit.startswith(("cm", "centi")) else value
+        largest = trained["largest"]
+        if asked <= largest * 1.05:
+            return None
+        shown = (lambda v: f"{v:g} degrees") if in_degrees else (lambda v: f"{v * 100:g} cm")
+        return (f"'{text}' asks for {shown(asked)}; ReFit learned this edit up to {shown(largest)}, and the "
+                f"result stays near that: edit again from the result for more")
 
     def nearest(self, vectors: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(N, k) indices and cosines of each vector's k nearest known instructions."""
@@ -110,5 +142,5 @@ def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -
             votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + float(s)
         readings.append(Reading(text, max(votes, key=votes.get), describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
-                                bool(sim[0] >= KNOWN_SIMILARITY)))
+                                bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0]))))
     return readings

@@ -38,6 +38,10 @@ def draw_readings(layout, edits, active: int) -> None:
                       icon='ERROR')
             box.alert = False
             box.label(text=f"Closest: {edit.closest}. Rephrase it; Edit Motion still runs it")
+        elif edit.enabled and edit.caution:
+            box = layout.box()
+            for line in _wrap(edit.caution, 70):
+                box.label(text=line, icon='INFO' if line is edit.caution else 'NONE')
     if 0 <= active < len(edits) and edits[active].understood and edits[active].known:
         layout.label(text=edits[active].understood, icon='INFO')
 

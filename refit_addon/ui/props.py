@@ -26,7 +26,7 @@ def read_instruction(edit) -> None:
     from .. import api
     from ..blender import deps
 
-    edit.understood, edit.closest, edit.known = "", "", True
+    edit.understood, edit.closest, edit.known, edit.caution = "", "", True, ""
     text = edit.text.strip()
     if not text or deps.missing(edit=True):
         return
@@ -36,6 +36,7 @@ def read_instruction(edit) -> None:
         edit.understood = f"not read: {err}"
         return
     edit.understood, edit.known = reading.summary(), reading.known
+    edit.caution = reading.beyond_training or ""
     edit.closest = f"'{reading.nearest[0][0]}' ({reading.similarity:.2f})"
 
 
@@ -51,6 +52,7 @@ class RefitEdit(PropertyGroup):
     understood: StringProperty(name="Understood As", description="How ReFit read the instruction")
     closest: StringProperty(name="Closest", description="The known instruction nearest to it, and its similarity")
     known: BoolProperty(name="Known", default=True, description="ReFit knows an instruction like it")
+    caution: StringProperty(name="Caution", description="An amount past what ReFit learned, in words")
     first: IntProperty(name="First", description="First frame of the edit (inclusive)")
     last: IntProperty(name="Last", description="Last frame of the edit (inclusive)")
     enabled: BoolProperty(name="Enabled", default=True, description="Include this edit in Edit Motion")
