@@ -170,3 +170,19 @@ def test_a_keypoint_that_jumps_for_a_frame_does_not_flip_the_bone():
     raised[20, hand] = 2 * elbow - raised[20, hand]            # frame 20: the forearm reversed
     fit = fit_pose(RIG, raised, source=SourcePose(g, root, np.zeros(g.shape[:2], bool)))
     assert rigspace.flips(_local(g), _local(fit.deltas), np.ones(len(g), bool)).sum() == 0
+
+
+def test_the_step_limit_starts_again_where_an_edit_starts():
+    """The fit follows the unfaded edit, which jumps at a range's first frame (the fade comes
+    after, on the bones): there the arm reaches the edit at once instead of being held back
+    by the step limit, which still cuts a jump inside the range."""
+    targets, g, root = _source(n_frames=40)
+    raised = targets.copy()
+    raised[20:] = _raise_right_arm(targets, 2.4)[20:]                 # the edit starts at frame 20
+    free = np.zeros(g.shape[:2], bool)
+    starts = np.zeros(len(g), bool)
+    starts[20] = True
+    held = fit_pose(RIG, raised, source=SourcePose(g, root, free))
+    restarted = fit_pose(RIG, raised, source=SourcePose(g, root, free, starts))
+    wrist = kp.KEYPOINT_INDEX["right_wrist"]
+    assert held.error[20, wrist] > 0.1 > 0.02 > restarted.error[20, wrist]

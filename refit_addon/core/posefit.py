@@ -213,6 +213,7 @@ class SourcePose:
     deltas: np.ndarray      # (T, J, 3, 3) world deltas of the source
     root: np.ndarray        # (T, 3) the source's pelvis position
     keep: np.ndarray        # (T, J) bool: keep this joint's local rotation (joint 0: and the root position)
+    starts: np.ndarray | None = None   # (T,) bool: an edit's first frame, where its targets jump from the source's
 
 
 def _driven(rig: KeypointRig) -> list[tuple[np.ndarray, np.ndarray, list[int]]]:
@@ -271,8 +272,9 @@ def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> t
                     before = carried[t - 1] if p < 0 else deltas[t, p] @ deltas[t - 1, p].T @ carried[t - 1]
                     carried[t] = _turn_onto((before @ vectors.T).T[None], b[t:t + 1], False)[0] @ before
         if not keep[:, j].all():
+            free = ~keep[:, j] if source.starts is None else ~keep[:, j] & ~np.asarray(source.starts, bool)
             carried = _limit_steps(carried, deltas[:, p] if p >= 0 else None, src[:, j],
-                                   src[:, p] if p >= 0 else None, ~keep[:, j])
+                                   src[:, p] if p >= 0 else None, free)
         deltas[:, j] = carried
     return deltas, root
 
@@ -335,7 +337,11 @@ def fit_edit(rig: KeypointRig, source_deltas: np.ndarray, source_root: np.ndarra
     ``unfaded``, ``moves`` and ``weight``): the fit from the source, faded in and out on the
     bones. -> deltas (T, J, 3, 3), root (T, 3), and the fit (its error is to ``unfaded``)."""
     joint_keypoints = [kp.KEYPOINT_INDEX[n] for n in rig.joint_names]
-    source = SourcePose(source_deltas, source_root, np.asarray(moves)[:, joint_keypoints] == 0)
+    weight = np.asarray(weight, np.float64)
+    # The fit follows the unfaded edit, which jumps at a range's first frame (the fade comes
+    # after, on the bones): the step limit starts again there instead of holding the edit back.
+    starts = (weight > 0) & (np.concatenate([[0.0], weight[:-1]]) == 0)
+    source = SourcePose(source_deltas, source_root, np.asarray(moves)[:, joint_keypoints] == 0, starts)
     fit = fit_pose(rig, unfaded, source=source, floor=floor, progress=progress)
     deltas, root = fade_to_source(rig, fit.deltas, fit.root, source, weight)
     return deltas, root, fit
