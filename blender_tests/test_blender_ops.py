@@ -107,6 +107,21 @@ def test_clear_results_keeps_sources(refit, walking_rig, stand_in_engine):
     assert sorted(a.name for a in bpy.data.actions) == sorted([source.name, kept.name])
 
 
+def test_replace_last_result_keeps_one_action_per_source(refit, walking_rig, stand_in_engine):
+    import bpy
+
+    obj = walking_rig
+    _add_edit(obj, 10, 20, "raise the right arm")
+    assert bpy.ops.refit.edit_motion() == {'FINISHED'}
+    assert bpy.ops.refit.edit_motion(replace_last=True, seed=1) == {'FINISHED'}
+    assert bpy.ops.refit.edit_motion(replace_last=True, seed=2) == {'FINISHED'}
+    settings = obj.refit
+    assert [h.action.name for h in settings.history] == ["walk.refit"]
+    assert obj.animation_data.action.name == "walk.refit" and len(bpy.data.actions) == 2
+    assert bpy.ops.refit.edit_motion() == {'FINISHED'}              # without it: another take
+    assert [h.action.name for h in settings.history] == ["walk.refit", "walk.refit.001"]
+
+
 def test_edit_motion_with_every_row_disabled_says_so(refit, walking_rig, stand_in_engine):
     import bpy
 
@@ -353,7 +368,7 @@ class _ModalHarness:
         self.op.report = lambda kind, msg: self.op.reports.append((set(kind), msg))
         self.op.armature = ""
         for name in ("seed", "guidance", "sampler", "foot_lock", "keep_other_parts", "continue_path", "allow_travel",
-                     "refit_only"):
+                     "replace_last", "refit_only"):
             setattr(self.op, name, props[name].default)
         wm = bpy.context.window_manager
         self.removed = []

@@ -109,6 +109,9 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts)
     continue_path: BoolProperty(name="Continue Path", default=DEFAULTS.continue_path)
     allow_travel: BoolProperty(name="Allow Travel", default=DEFAULTS.allow_travel)
+    replace_last: BoolProperty(name="Replace Last Result", default=False,
+                               description="The new result takes the place (and the name) of the last result made "
+                                           "from the same source, instead of adding another action")
     refit_only: BoolProperty(name="Re-fit Only", default=False,
                              description="Ignore the edits: re-fit the source to check the rig map and the fit")
 
@@ -138,8 +141,11 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
 
     def _done(self, context, job):
         result = job.finish()
-        record_result(bpy.data.objects[job.object_name], result)
-        self.report({'INFO'}, f"ReFit: {result.action.name} (fit error {result.fit_error_cm:.2f} cm)")
+        obj = bpy.data.objects[job.object_name]
+        replaced = replace_last_result(obj, result) if self.replace_last else None
+        record_result(obj, result)
+        self.report({'INFO'}, f"ReFit: {result.action.name} (fit error {result.fit_error_cm:.2f} cm)"
+                    + (", replacing the last result" if replaced else ""))
         others = sorted(o.name for o in getattr(context, "selected_objects", ()) or ()
                         if o.type == 'ARMATURE' and o.name != job.object_name)
         if others:
@@ -376,6 +382,24 @@ class REFIT_OT_refine(_ArmatureOperator, Operator):
 def _children(action) -> list:
     """Actions made from ``action`` (their ``refit_source``)."""
     return [a for a in bpy.data.actions if a is not action and a.get("refit_source") == action]
+
+
+def replace_last_result(obj, result) -> str | None:
+    """Delete the newest history entry made from ``result``'s source (unless it is a source
+    itself, or a parent of others) and give ``result``'s action its name; -> that name."""
+    settings = obj.refit
+    if not len(settings.history):
+        return None
+    index = len(settings.history) - 1
+    last = settings.history[index]
+    action = last.action
+    if action is None or last.source != result.source or action == settings.source_action or _children(action) \
+            or action == result.action:
+        return None
+    name = action.name
+    delete_result(obj, index)
+    result.action.name = name
+    return name
 
 
 def delete_result(obj, index: int) -> str:

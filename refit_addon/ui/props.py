@@ -117,6 +117,9 @@ class RefitSceneSettings(PropertyGroup):
                                description="Let an edit move a motion that stays on the spot (a walk cycle) "
                                            "across the floor. Off: \"walk faster\" on a cycle walks faster "
                                            "on the spot")
+    replace_last: BoolProperty(name="Replace Last Result", default=False,
+                               description="Each Edit Motion replaces the last result of the same source "
+                                           "(its action and name) instead of adding another")
     continue_path: BoolProperty(name="Continue Path", default=DEFAULTS.continue_path,
                                 description="An edit that ends before the action does and leaves the character "
                                             "elsewhere (a slower walk ends behind): the rest of the action "
