@@ -234,10 +234,34 @@ def test_jobs_run_in_worker_processes_and_report_in_order(refit, walk_blend, tmp
     ]))
     done = _batch("--jobs", jobs, "--workers", "2")
     assert done.returncode == 1, done.stderr
-    out = [line for line in done.stdout.splitlines() if line.startswith("refit_batch:")]   # not Blender's own
+    out = [line for line in done.stdout.splitlines() if line.startswith("refit_batch: job")]   # not Blender's own
     assert [line.split(":")[1].strip() for line in out] == ["job 1", "job 3"]
     assert done.stderr.strip() == "refit_batch: error: job 2: there is no object named 'Nope'"
     assert (tmp_path / "a.blend").exists() and (tmp_path / "c.blend").exists()
+    # The summary a TD acts on: counts, the failure with its reason, times.
+    summary = next(line for line in done.stdout.splitlines() if line.startswith("refit_batch: summary:"))
+    assert summary.startswith("refit_batch: summary: 3 jobs: 2 done, 1 failed, 0 skipped; ")
+    assert "per job" in summary and "median" in summary
+    assert "refit_batch: failed: job 2: there is no object named 'Nope'" in done.stdout
+    # --skip-existing resumes: jobs whose outputs are there and newer are not run again.
+    again = _batch("--jobs", jobs, "--skip-existing")
+    assert "refit_batch: job 1: skipped: its outputs exist and are newer than its inputs" in again.stdout
+    assert "2 done" not in again.stdout and ", 2 skipped;" in again.stdout
+
+
+def test_previews_get_one_index_page(refit, bandai_bvh, tmp_path):
+    """With previews in a jobs file, one HTML page links every contact sheet and result line."""
+    jobs = tmp_path / "jobs.json"
+    jobs.write_text(json.dumps([
+        {"bvh": str(bandai_bvh), "frame_range": [1, 30], "preview": "one.png"},
+        {"bvh": str(bandai_bvh), "frame_range": [1, 30], "object": "Nope", "preview": "two.png"},
+    ]))
+    done = _batch("--jobs", jobs)
+    page = tmp_path / "refit_previews.html"
+    assert done.returncode == 1 and page.exists(), done.stderr
+    text = page.read_text()
+    assert '<a href="one.png"><img src="one.png"' in text and (tmp_path / "one.png").exists()
+    assert 'class="failed"' in text and "there is no object named" in text
 
 
 def test_shards_split_a_jobs_file_deterministically(refit, walk_blend, tmp_path):
@@ -249,7 +273,8 @@ def test_shards_split_a_jobs_file_deterministically(refit, walk_blend, tmp_path)
     for k in (1, 2):
         done = _batch("--jobs", jobs, "--shard", f"{k}/2")
         assert done.returncode == 0, done.stderr
-        seen += [line.split(":")[1].strip() for line in done.stdout.splitlines() if line.startswith("refit_batch:")]
+        seen += [line.split(":")[1].strip() for line in done.stdout.splitlines()
+                 if line.startswith("refit_batch: job")]
     assert sorted(seen) == [f"job {i}" for i in range(1, 6)] and seen[:3] == ["job 1", "job 3", "job 5"]
     assert sorted(p.name for p in tmp_path.glob("[0-9].blend")) == [f"{i}.blend" for i in range(1, 6)]
     done = _batch("--jobs", jobs, "--shard", "3/2")

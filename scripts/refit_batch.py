@@ -17,8 +17,9 @@ objects with the same keys as the options (``blend``, ``object``, ``edits`` as
 ``[[first, last, text], ...]``, ``save``, ``bvh``, ``bvh_out``, ``seed``, ...); each job
 starts from an empty scene (or its own .blend).
 
-Prints one line per finished job; on any failure prints a one-line reason to stderr and
-exits non-zero (1: a job failed, 2: bad arguments).
+Prints one line per finished job, and for several jobs a summary (done, failed with reasons,
+skipped, times); on any failure prints a one-line reason to stderr and exits non-zero (1: a
+job failed, 2: bad arguments). With previews, one HTML page links every contact sheet.
 """
 
 from __future__ import annotations
@@ -126,6 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "so a farm manager can fan one jobs file out over N tasks")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="run the jobs in N processes on this machine, one torch thread each (default 1)")
+    p.add_argument("--skip-existing", action="store_true",
+                   help="skip a job whose outputs all exist and are newer than its inputs (to resume a run)")
+    p.add_argument("--index", metavar="PAGE.html",
+                   help="write one HTML page linking every job's contact sheet and result (default with a jobs "
+                        "file whose jobs have previews: refit_previews.html beside the jobs file)")
     p.add_argument("--traceback", action="store_true", help="print the full traceback of unexpected errors")
     return p
 
@@ -375,30 +381,92 @@ def main(argv: list[str] | None = None) -> int:
         k, n = args.shard
         numbers = numbers[k - 1::n]
         jobs = [jobs[i - 1] for i in numbers]
-    failed = 0
-    for number, (ok, line) in zip(numbers, _run_all(jobs, args, opened_by_blender)):
+    import time
+
+    start = time.perf_counter()
+    outcomes = []
+    for number, job, (status, line, seconds) in zip(numbers, jobs, _run_all(jobs, args, opened_by_blender)):
         label = f"job {number}: " if len(numbers) > 1 or args.shard else ""
-        if ok:
-            print(f"refit_batch: {label}{line}", flush=True)
-        else:
-            failed += 1
+        outcomes.append((number, job, status, line, seconds))
+        if status == "failed":
             print(f"refit_batch: error: {label}{line}", file=sys.stderr, flush=True)
-    return 1 if failed else 0
+        else:
+            print(f"refit_batch: {label}{'skipped: ' if status == 'skipped' else ''}{line}", flush=True)
+    if len(outcomes) > 1:
+        for text in summary(outcomes, time.perf_counter() - start):
+            print(f"refit_batch: {text}", flush=True)
+    index = args.index or (Path(args.jobs).resolve().parent / "refit_previews.html"
+                           if args.jobs and any(job.preview for job in jobs) else None)
+    if index:
+        _written_atomically(Path(index), lambda tmp: Path(tmp).write_text(preview_index(outcomes, Path(index))))
+        print(f"refit_batch: contact sheets linked from {index}", flush=True)
+    return 1 if any(o[2] == "failed" for o in outcomes) else 0
 
 
-def run_reported(job: Job, opened_by_blender: bool = False, show_traceback: bool = False) -> tuple[bool, str]:
-    """(True, the result line) or (False, the one-line reason): a job never raises, so the
-    others always run."""
+def summary(outcomes, seconds: float) -> list[str]:
+    """What a TD acts on: how many jobs were done, failed (each with its reason) or skipped,
+    and the time in all and per job."""
+    import statistics
+
+    counts = {s: sum(o[2] == s for o in outcomes) for s in ("done", "failed", "skipped")}
+    ran = [o[4] for o in outcomes if o[2] != "skipped"]
+    lines = [f"summary: {len(outcomes)} jobs: {counts['done']} done, {counts['failed']} failed, "
+             f"{counts['skipped']} skipped; {seconds:.1f} s in all"
+             + (f", per job {statistics.median(ran):.1f} s median, {max(ran):.1f} s max" if ran else "")]
+    lines += [f"failed: job {number}: {line}" for number, _, status, line, _ in outcomes if status == "failed"]
+    return lines
+
+
+def preview_index(outcomes, page: Path) -> str:
+    """One HTML page: each job's contact sheet (linked, relative to the page) and its line."""
+    import html
+    import os
+
+    rows = []
+    for number, job, status, line, seconds in outcomes:
+        sheet = ""
+        if job.preview and Path(job.preview).exists():
+            href = html.escape(os.path.relpath(Path(job.preview).resolve(), page.resolve().parent))
+            sheet = f'<a href="{href}"><img src="{href}" width="480"></a>'
+        source = html.escape(Path(job.bvh or job.blend or "").name)
+        rows.append(f"<tr class=\"{status}\"><td>{number}</td><td>{source}</td><td>{sheet}</td>"
+                    f"<td>{html.escape(status)}: {html.escape(line)}<br>{seconds:.1f} s</td></tr>")
+    return ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>ReFit batch previews</title>\n"
+            "<style>body{font-family:sans-serif} td{vertical-align:top;padding:4px} "
+            "tr.failed{background:#fdd} tr.skipped{color:#888}</style></head><body>\n"
+            f"<h1>ReFit batch: {len(outcomes)} jobs</h1>\n<table>\n<tr><th>job</th><th>input</th><th>contact sheet"
+            "</th><th>result</th></tr>\n" + "\n".join(rows) + "\n</table></body></html>\n")
+
+
+def run_reported(job: Job, opened_by_blender: bool = False, show_traceback: bool = False,
+                 skip_existing: bool = False) -> tuple[str, str, float]:
+    """("done", the result line), ("failed", the one-line reason) or ("skipped", why), and the
+    seconds it took: a job never raises, so the others always run."""
+    import time
+
+    start = time.perf_counter()
     try:
-        return True, run_job(job, opened_by_blender=opened_by_blender)
+        if skip_existing and outputs_are_current(job):
+            return "skipped", "its outputs exist and are newer than its inputs", 0.0
+        return "done", run_job(job, opened_by_blender=opened_by_blender), time.perf_counter() - start
     except (JobError, RuntimeError, OSError) as err:  # RuntimeError: a Blender operator's report
-        return False, _one_line(err)
+        return "failed", _one_line(err), time.perf_counter() - start
     except Exception as err:  # a bug: still one line (and the traceback on request), never silent
         if show_traceback:
             traceback.print_exc()
-        return False, f"unexpected {type(err).__name__}: {_one_line(err)}"
+        return "failed", f"unexpected {type(err).__name__}: {_one_line(err)}", time.perf_counter() - start
     finally:
         _unregister_history()
+
+
+def outputs_are_current(job: Job) -> bool:
+    """True when the job writes something and every output exists, newer than every input."""
+    outputs = [Path(p) for p in (job.save, job.bvh_out, job.preview) if p]
+    inputs = [Path(p) for p in (job.blend, job.bvh) if p]
+    if not outputs or not all(p.exists() for p in outputs):
+        return False
+    newest_input = max((p.stat().st_mtime for p in inputs if p.exists()), default=0.0)
+    return min(p.stat().st_mtime for p in outputs) >= newest_input
 
 
 def _run_all(jobs: list[Job], args, opened_by_blender: bool):
@@ -406,7 +474,7 @@ def _run_all(jobs: list[Job], args, opened_by_blender: bool):
     each load the model once and use one torch thread."""
     if args.workers <= 1 or len(jobs) <= 1:
         for job in jobs:
-            yield run_reported(job, opened_by_blender and not args.jobs, args.traceback)
+            yield run_reported(job, opened_by_blender and not args.jobs, args.traceback, args.skip_existing)
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -414,12 +482,12 @@ def _run_all(jobs: list[Job], args, opened_by_blender: bool):
     context = multiprocessing.get_context("spawn")   # a fresh interpreter: bpy is not fork-safe
     with ProcessPoolExecutor(max_workers=min(args.workers, len(jobs)), mp_context=context,
                              initializer=_worker_start) as pool:
-        futures = [pool.submit(run_reported, job, False, args.traceback) for job in jobs]
+        futures = [pool.submit(run_reported, job, False, args.traceback, args.skip_existing) for job in jobs]
         for future in futures:
             try:
                 yield future.result()
             except Exception as err:   # the worker process died (killed, out of memory)
-                yield False, f"the worker running this job stopped: {type(err).__name__}: {_one_line(err)}"
+                yield "failed", f"the worker running this job stopped: {type(err).__name__}: {_one_line(err)}", 0.0
 
 
 def _worker_start() -> None:
