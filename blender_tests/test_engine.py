@@ -535,7 +535,8 @@ def test_an_in_place_motion_is_kept_in_place_unless_travel_is_allowed(editor, wa
 
     cycle = walk.astype(np.float64).copy()
     cycle[..., :2] -= walk[:, :1, :2] - walk[:1, :1, :2]
-    assert in_place(cycle) and not in_place(walk)
+    standing = np.repeat(walk[:1].astype(np.float64), len(walk), axis=0)
+    assert in_place(cycle) and not in_place(walk) and not in_place(standing)   # standing still: no steps
     travelled = cycle.copy()
     travelled[:, :, 0] += np.linspace(0.0, 2.0, len(cycle))[:, None]       # 2 m of travel added
     moves = np.ones(cycle.shape[:2])

@@ -172,3 +172,25 @@ def test_the_covering_subset_leaves_no_vector_alone():
     kept = covering_subset(near, similarity=0.9)
     assert 20 <= len(kept) < 60
     assert (near @ near[kept].T).max(dim=1).values.min() >= 0.9
+
+
+def test_edited_upper_body_bones_get_the_sources_lengths_and_the_legs_are_left():
+    """A stretched forearm and a shrunk neck come back to the source's lengths, pointing the
+    edit's way; the legs keep the edit's keypoints (the foot lock placed them); an unchanged
+    edit is the source."""
+    from refit_addon.core.parts import with_source_bone_lengths
+    from refit_addon.core.procedural import walk_keypoints
+
+    source = walk_keypoints(20, fps=30.0).astype(np.float64)
+    i = kp.KEYPOINT_INDEX
+    edited = source.copy()
+    below = [i[n] for n in ("right_wrist", "right_index1", "right_ring1")]
+    edited[:, below] += 0.4 * (source[:, [i["right_wrist"]]] - source[:, [i["right_elbow"]]])   # forearm x1.4
+    edited[:, i["left_ankle"]] += [0.05, 0.0, 0.0]
+    out = with_source_bone_lengths(source, edited)
+    length = lambda x, a, b: np.linalg.norm(x[:, i[a]] - x[:, i[b]], axis=-1)  # noqa: E731
+    np.testing.assert_allclose(length(out, "right_wrist", "right_elbow"), length(source, "right_wrist", "right_elbow"))
+    direction = lambda x: (x[:, i["right_wrist"]] - x[:, i["right_elbow"]]) / length(x, "right_wrist", "right_elbow")[:, None]  # noqa: E731
+    np.testing.assert_allclose(direction(out), direction(edited), atol=1e-9)
+    np.testing.assert_allclose(out[:, i["left_ankle"]], edited[:, i["left_ankle"]])
+    np.testing.assert_allclose(with_source_bone_lengths(source, source), source, atol=1e-12)

@@ -59,7 +59,7 @@ from .threads import single_threaded_torch
 from .options import ENGINE_DEFAULTS, EditOptions, check_edits
 from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
-from .parts import PARTS_PATH, hold_parts, load_part_predictor, read_instructions
+from .parts import PARTS_PATH, hold_parts, load_part_predictor, read_instructions, with_source_bone_lengths
 from .rigmaps import PLAUSIBLE_SIZE, body_size
 from .skeleton import refit_rest_keypoints
 from .text import TextEncoder
@@ -74,6 +74,7 @@ PATH_GAP_M = 0.1                         # a range ending further off the source
 #: A source whose root stays this close to its mean position (horizontally) is in place: an
 #: edit keeps it there unless allow_travel (its drift averaged over IN_PLACE_SECONDS is taken off).
 IN_PLACE_M, IN_PLACE_SECONDS = 0.25, 1.0
+IN_PLACE_STEP_M = 0.2   # ... and whose feet step: a ball swinging this far under the pelvis
 SHORT_RANGE_SHARE = 0.9                  # a range whose fades leave it less of its change is reported
 #: A style or a speed gets this share of the guidance (1 at w = 3): three times the difference
 #: of two styles is no style (model card, "Design choices, measured").
@@ -349,7 +350,7 @@ class Editor:
             out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))
         weight = edit_weight(len(joints), fps, edits)
-        out = joints + self._upsampled(change10, len(joints), fps)
+        out = with_source_bone_lengths(joints, joints + self._upsampled(change10, len(joints), fps))
         out[weight == 0] = joints[weight == 0]
         moves = self._upsampled(_moved_keypoints(moves10, len(CHANGE_SMOOTHING) // 2), len(joints), fps)
         moves = moves * (weight > 0)[:, None]
@@ -451,10 +452,15 @@ def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
 
 
 def in_place(source: np.ndarray) -> bool:
-    """True for a motion that stays on the spot (a walk cycle without root travel): its root
-    never goes further than IN_PLACE_M horizontally from where it is on average."""
-    xy = np.asarray(source)[:, 0, :2]
-    return bool(np.linalg.norm(xy - xy.mean(axis=0), axis=1).max() <= IN_PLACE_M)
+    """True for locomotion on the spot (a walk cycle without root travel): the feet step
+    (a ball swings more than IN_PLACE_STEP_M back and forth under the pelvis) while the root
+    never goes further than IN_PLACE_M horizontally from where it is on average. A body
+    standing still is not: "walk forward" should take it somewhere."""
+    joints = np.asarray(source)
+    xy = joints[:, 0, :2]
+    balls = joints[:, [ball for ball, _ in FEET], :2] - xy[:, None]
+    stepping = (balls.max(axis=0) - balls.min(axis=0)).max() > IN_PLACE_STEP_M
+    return bool(stepping and np.linalg.norm(xy - xy.mean(axis=0), axis=1).max() <= IN_PLACE_M)
 
 
 def kept_in_place(source: np.ndarray, edited: np.ndarray, fps: float) -> np.ndarray:

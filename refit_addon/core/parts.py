@@ -163,6 +163,33 @@ def hold_parts(source: np.ndarray, edited: np.ndarray, moves: np.ndarray) -> np.
     return out
 
 
+#: The keypoints of the legs: left as the edit (and the foot lock) put them, see below.
+_LEGS = frozenset(kp.KEYPOINT_INDEX[f"{side}_{n}"] for side in ("left", "right")
+                  for n in ("hip", "knee", "ankle", "foot"))
+
+
+def with_source_bone_lengths(source: np.ndarray, edited: np.ndarray) -> np.ndarray:
+    """(T, 28, 3) ``edited`` with each bone of the spine, head and arms pointing where the edit
+    points it and as long as the source's bone on that frame, rebuilt from the pelvis out.
+
+    The network moves keypoints, not bones: on poses far from its training (a dance with an
+    arm raised overhead) it stretched a forearm to 63 cm or shrank it to 5 (the rig's: 26), and
+    no rig can follow that: the fit missed the hand by up to 49 cm. The legs are left alone:
+    rebuilt the same way they moved the feet the foot lock had planted (model card, "Design
+    choices, measured")."""
+    source, edited = np.asarray(source, np.float64), np.asarray(edited, np.float64)
+    out = edited.copy()
+    for j, parent in enumerate(kp.KEYPOINT_PARENTS[1:], start=1):
+        if j in _LEGS:
+            continue
+        vec = edited[:, j] - edited[:, parent]
+        length = np.linalg.norm(source[:, j] - source[:, parent], axis=-1, keepdims=True)
+        norm = np.linalg.norm(vec, axis=-1, keepdims=True)
+        held = source[:, j] - source[:, parent]
+        out[:, j] = out[:, parent] + np.where(norm > 1e-9, vec * length / np.maximum(norm, 1e-12), held)
+    return out
+
+
 WHOLE_BODY = "the whole body"   # what describe_moves says when every group moves
 
 #: The groups a report names, in the order it names them.
