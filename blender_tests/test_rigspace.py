@@ -172,17 +172,34 @@ def test_a_keypoint_that_jumps_for_a_frame_does_not_flip_the_bone():
     assert rigspace.flips(_local(g), _local(fit.deltas), np.ones(len(g), bool)).sum() == 0
 
 
-def test_the_step_limit_starts_again_where_an_edit_starts():
-    """The fit follows the unfaded edit, which jumps at a range's first frame (the fade comes
-    after, on the bones): there the arm reaches the edit at once instead of being held back
-    by the step limit, which still cuts a jump inside the range."""
+def test_a_large_step_that_stays_is_followed_at_once():
+    """The start's step limit cuts glitches, not motion: an edit that turns the arm far in one
+    frame and stays there (a range's first frame, a fast dance) is reached on that frame; the
+    one-frame reversal above is still cut."""
     targets, g, root = _source(n_frames=40)
     raised = targets.copy()
-    raised[20:] = _raise_right_arm(targets, 2.4)[20:]                 # the edit starts at frame 20
-    free = np.zeros(g.shape[:2], bool)
-    starts = np.zeros(len(g), bool)
-    starts[20] = True
-    held = fit_pose(RIG, raised, source=SourcePose(g, root, free))
-    restarted = fit_pose(RIG, raised, source=SourcePose(g, root, free, starts))
+    raised[20:] = _raise_right_arm(targets, 2.4)[20:]                 # from frame 20 on: 137 degrees up
+    fit = fit_pose(RIG, raised, source=SourcePose(g, root, np.zeros(g.shape[:2], bool)))
     wrist = kp.KEYPOINT_INDEX["right_wrist"]
-    assert held.error[20, wrist] > 0.1 > 0.02 > restarted.error[20, wrist]
+    assert fit.error[20:, wrist].max() < 0.02
+
+
+def test_the_written_pose_never_snaps():
+    """After the fit and the fade, no free bone turns more in a frame than the source's largest
+    step plus MAX_MOTION_STEP (under the flip measure's 45 degrees); kept bones and the other
+    frames are untouched."""
+    from refit_addon.core.posefit import MAX_MOTION_STEP, without_snaps
+
+    targets, g, root = _source(n_frames=40)
+    deltas = np.array(g, dtype=np.float64)
+    elbow = RIG.joint_names.index("right_elbow")
+    snapped = deltas.copy()
+    snapped[25:, elbow] = axis_angle_to_matrix(np.array([0.0, 0.0, 2.0])) @ deltas[25:, elbow]   # 115 degrees at once
+    free = np.zeros(g.shape[:2], bool)
+    free[:, elbow] = True
+    out = without_snaps(RIG, snapped, SourcePose(deltas, root, ~free))
+    src_steps = rigspace.step_deg(_local(deltas))[:, elbow].max()
+    assert rigspace.step_deg(_local(out))[:, elbow].max() <= src_steps + np.degrees(MAX_MOTION_STEP) + 1e-6
+    np.testing.assert_allclose(out[:25], snapped[:25], atol=1e-9)
+    others = [j for j in range(RIG.num_joints) if RIG.parents[j] != elbow and j != elbow]
+    np.testing.assert_allclose(_local(out)[:, others], _local(snapped)[:, others], atol=1e-9)

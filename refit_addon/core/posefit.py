@@ -57,8 +57,12 @@ SOURCE_PRIOR = 0.03
 #: change from frame to frame there are what an animator sees as a sliding foot.
 PLANTED_WEIGHT = 10.0
 #: How much further than the source's largest frame step a bone's start may turn in one frame
-#: (the rig-space flip measure's margin is 45 degrees).
+#: and come back (the rig-space flip measure's margin is 45 degrees) ...
 MAX_EXTRA_STEP = np.radians(20.0)
+#: ... when the bone comes back within this many frames (a glitch of the keypoints, not motion);
+#: after the fit, any step may go this far past the source's largest (the flip measure: 45).
+GLITCH_FRAMES = 3
+MAX_MOTION_STEP = np.radians(40.0)
 #: A bone swung further than this from the source starts from its own previous frame instead.
 FAR_SWING = np.radians(150.0)
 
@@ -213,7 +217,6 @@ class SourcePose:
     deltas: np.ndarray      # (T, J, 3, 3) world deltas of the source
     root: np.ndarray        # (T, 3) the source's pelvis position
     keep: np.ndarray        # (T, J) bool: keep this joint's local rotation (joint 0: and the root position)
-    starts: np.ndarray | None = None   # (T,) bool: an edit's first frame, where its targets jump from the source's
 
 
 def _driven(rig: KeypointRig) -> list[tuple[np.ndarray, np.ndarray, list[int]]]:
@@ -272,38 +275,66 @@ def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> t
                     before = carried[t - 1] if p < 0 else deltas[t, p] @ deltas[t - 1, p].T @ carried[t - 1]
                     carried[t] = _turn_onto((before @ vectors.T).T[None], b[t:t + 1], False)[0] @ before
         if not keep[:, j].all():
-            free = ~keep[:, j] if source.starts is None else ~keep[:, j] & ~np.asarray(source.starts, bool)
             carried = _limit_steps(carried, deltas[:, p] if p >= 0 else None, src[:, j],
-                                   src[:, p] if p >= 0 else None, free)
+                                   src[:, p] if p >= 0 else None, ~keep[:, j])
         deltas[:, j] = carried
     return deltas, root
 
 
 def _limit_steps(world: np.ndarray, parent: np.ndarray | None, src_world: np.ndarray,
                  src_parent: np.ndarray | None, free: np.ndarray) -> np.ndarray:
-    """One joint's (T, 3, 3) world deltas with no frame step of its local rotation past the
-    source's largest plus MAX_EXTRA_STEP: a larger one is cut short (slerp from the frame
-    before). An edited keypoint that jumps for a frame would turn the bone with it."""
+    """One joint's (T, 3, 3) world deltas without glitches in its local rotation
+    (``_limited``, MAX_EXTRA_STEP, glitches only): the start of the fit."""
     def local(w, p):
         return w if p is None else np.swapaxes(p, -1, -2) @ w
 
-    src_local = local(src_world, src_parent)
-    limit = np.radians(angle_deg(src_local[:-1], src_local[1:]).max(initial=0.0)) + MAX_EXTRA_STEP
-    new_local = local(world, parent)
-    steps = np.radians(angle_deg(new_local[:-1], new_local[1:]))
-    if not (steps > limit).any():
-        return world
-    q = matrix_to_quaternion(new_local)
+    limited = _limited(local(world, parent), local(src_world, src_parent), free, MAX_EXTRA_STEP, glitches_only=True)
+    return limited if parent is None else parent @ limited
+
+
+def _limited(local: np.ndarray, src_local: np.ndarray, free: np.ndarray, extra: float,
+             glitches_only: bool) -> np.ndarray:
+    """(T, 3, 3) local rotations with no frame step past the source's largest plus ``extra``
+    on ``free`` frames: a larger one is cut short (slerp from the frame before). With
+    ``glitches_only``, only a step the bone comes back from within GLITCH_FRAMES: an edited
+    keypoint that jumps for a frame would turn the bone with it, while a large step that stays
+    is the edit's own fast motion (cut, it held a dancer's hand 50 cm off)."""
+    limit = np.radians(angle_deg(src_local[:-1], src_local[1:]).max(initial=0.0)) + extra
+    if not (np.radians(angle_deg(local[:-1], local[1:])) > limit).any():
+        return local
+    q = matrix_to_quaternion(local)
+    wanted = q.copy()
+
+    def turn(a, b):
+        return 2 * np.arccos(np.clip(abs(np.dot(a, b)), 0.0, 1.0))
+
     for t in range(1, len(q)):
         if not free[t]:
             continue
         if np.dot(q[t], q[t - 1]) < 0:
             q[t] = -q[t]
-        step = 2 * np.arccos(np.clip(abs(np.dot(q[t], q[t - 1])), 0.0, 1.0))
-        if step > limit:
-            q[t] = slerp(q[t - 1], q[t], limit / step)
-    limited = quaternion_to_matrix(q)
-    return limited if parent is None else parent @ limited
+        step = turn(q[t], q[t - 1])
+        if step <= limit:
+            continue
+        if glitches_only and not any(turn(wanted[k], q[t - 1]) <= limit
+                                     for k in range(t + 1, min(t + 1 + GLITCH_FRAMES, len(q)))):
+            continue
+        q[t] = slerp(q[t - 1], q[t], limit / step)
+    return quaternion_to_matrix(q)
+
+
+def without_snaps(rig: KeypointRig, deltas: np.ndarray, source: SourcePose) -> np.ndarray:
+    """(T, J, 3, 3) deltas whose free joints turn no more in a frame than the source's largest
+    step plus MAX_MOTION_STEP (under the flip measure's 45 degrees), their children's local
+    rotations kept: the start lets an edit's fast motion through, this keeps it from snapping."""
+    free = ~np.asarray(source.keep, bool)
+    local, src_local = local_deltas(rig.parents, deltas), local_deltas(rig.parents, np.asarray(source.deltas))
+    out = np.empty_like(np.asarray(deltas, np.float64))
+    for j, p in enumerate(rig.parents):
+        own = _limited(local[:, j], src_local[:, j], free[:, j], MAX_MOTION_STEP, glitches_only=False) \
+            if free[:, j].any() else local[:, j]
+        out[:, j] = own if p < 0 else out[:, p] @ own
+    return out
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -335,16 +366,13 @@ def fit_edit(rig: KeypointRig, source_deltas: np.ndarray, source_root: np.ndarra
              progress=None) -> tuple[np.ndarray, np.ndarray, PoseFit]:
     """An engine edit on a rig whose source pose is known (``engine.EditedMotion``'s
     ``unfaded``, ``moves`` and ``weight``): the fit from the source, faded in and out on the
-    bones. -> deltas (T, J, 3, 3), root (T, 3), and the fit (its error is to ``unfaded``)."""
+    bones, without snaps. -> deltas (T, J, 3, 3), root (T, 3), and the fit (its error is to
+    ``unfaded``)."""
     joint_keypoints = [kp.KEYPOINT_INDEX[n] for n in rig.joint_names]
-    weight = np.asarray(weight, np.float64)
-    # The fit follows the unfaded edit, which jumps at a range's first frame (the fade comes
-    # after, on the bones): the step limit starts again there instead of holding the edit back.
-    starts = (weight > 0) & (np.concatenate([[0.0], weight[:-1]]) == 0)
-    source = SourcePose(source_deltas, source_root, np.asarray(moves)[:, joint_keypoints] == 0, starts)
+    source = SourcePose(source_deltas, source_root, np.asarray(moves)[:, joint_keypoints] == 0)
     fit = fit_pose(rig, unfaded, source=source, floor=floor, progress=progress)
     deltas, root = fade_to_source(rig, fit.deltas, fit.root, source, weight)
-    return deltas, root, fit
+    return without_snaps(rig, deltas, source), root, fit
 
 
 def _fit_from_source(rig: KeypointRig, target: torch.Tensor, source: SourcePose, steps: int, lr: float,
