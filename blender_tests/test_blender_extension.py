@@ -20,8 +20,12 @@ TRAINING_ONLY = ("refit_addon/weights/retrieval_encoder.safetensors", "refit_add
 
 
 def _script(name: str):
+    """A script of scripts/ as a module (registered first: its dataclasses look their module up)."""
+    if name in sys.modules:
+        return sys.modules[name]
     spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
 

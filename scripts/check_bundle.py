@@ -54,8 +54,10 @@ _CHILD = textwrap.dedent("""
         t = time.perf_counter()
         bpy.ops.extensions.package_install_files(repo="user_default", filepath=sys.argv[2], enable_on_install=True)
         out["install_s"] = time.perf_counter() - t
-    else:
-        bpy.ops.wm.read_userpref()
+    elif bpy.app.version >= (4, 3, 0):
+        bpy.ops.wm.read_userpref()        # the saved preferences enable it, as at a start
+    else:   # bpy 4.2's module crashes in read_userpref (with no add-on too): enable it by name
+        bpy.ops.preferences.addon_enable(module="bl_ext.user_default.refit")
     name = "bl_ext.user_default.refit"
     assert name in bpy.context.preferences.addons, f"{name} is not enabled"
     t = time.perf_counter()
