@@ -302,7 +302,7 @@ class EditJob:
             self._step(0.02, "Loading the editing model")
             editor = self.editor or _editor(_engine(), self.weights)
             self.readings = tuple(editor.understand(list(dict.fromkeys(e.text for e in self.edits))))
-            self.warnings = tuple(r.warning() for r in self.readings if r.warning() is not None)
+            self.warnings = tuple(w for w in (r.warning() for r in self.readings) if w is not None)
             self._step(0.1, "Editing the motion")
             start = time.perf_counter()
             f0 = int(self.frames[0])

@@ -123,10 +123,8 @@ def _unpacked_mb(zip_path: Path) -> float:
         wheels = 0
         for info in zf.infolist():
             if info.filename.endswith(".whl"):
-                with zf.open(info) as f, tempfile.TemporaryFile() as tmp:
-                    tmp.write(f.read())
-                    tmp.seek(0)
-                    wheels += sum(i.file_size for i in zipfile.ZipFile(tmp).infolist())
+                with zf.open(info) as wheel:   # a member is seekable: read as a zip where it lies
+                    wheels += sum(i.file_size for i in zipfile.ZipFile(wheel).infolist())
     return (own + wheels) / 1e6
 
 

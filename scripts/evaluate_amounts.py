@@ -39,7 +39,6 @@ CASES = {
 
 def _walks(data: Path, n: int) -> list[tuple[str, np.ndarray, float]]:
     """(name, keypoints (T, 28, 3), fps): the procedural walk and n test-split Bandai walks."""
-    from refit_addon.core import keypoints as kp  # noqa: F401  (the keypoint order used below)
     from refit_addon.core.datasets import iter_clips
     from refit_addon.core.procedural import walk_keypoints
     from refit_addon.core.rigmaps import KeypointRig

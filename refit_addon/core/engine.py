@@ -468,10 +468,8 @@ def kept_in_place(source: np.ndarray, edited: np.ndarray, fps: float) -> np.ndar
     from the source, averaged over IN_PLACE_SECONDS (so the body's own sway stays), taken off
     every keypoint horizontally. "walk faster" on a cycle walks faster on the spot."""
     drift = np.asarray(edited)[:, 0, :2] - np.asarray(source)[:, 0, :2]
-    half = max(int(round(IN_PLACE_SECONDS * fps / 2)), 1)
-    padded = np.pad(drift, ((half, half), (0, 0)), mode="edge")
-    kernel = np.ones(2 * half + 1) / (2 * half + 1)
-    travel = np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(2)], axis=1)
+    width = 2 * max(int(round(IN_PLACE_SECONDS * fps / 2)), 1) + 1
+    travel = smooth_in_time(drift, np.full(width, 1.0 / width))
     out = np.array(edited, dtype=np.float64)
     out[..., :2] -= travel[:, None]
     return out

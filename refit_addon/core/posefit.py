@@ -37,7 +37,7 @@ from torch import nn
 from . import WEIGHTS_DIR
 from . import keypoints as kp
 from .feet import CONTACT_MARGIN, FEET
-from .rigspace import angle_deg, local_deltas
+from .rigspace import angle_deg, local_deltas, world_deltas
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
 from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
                         rotation_6d_to_matrix, rotation_between, slerp)
@@ -329,12 +329,9 @@ def without_snaps(rig: KeypointRig, deltas: np.ndarray, source: SourcePose) -> n
     rotations kept: the start lets an edit's fast motion through, this keeps it from snapping."""
     free = ~np.asarray(source.keep, bool)
     local, src_local = local_deltas(rig.parents, deltas), local_deltas(rig.parents, np.asarray(source.deltas))
-    out = np.empty_like(np.asarray(deltas, np.float64))
-    for j, p in enumerate(rig.parents):
-        own = _limited(local[:, j], src_local[:, j], free[:, j], MAX_MOTION_STEP, glitches_only=False) \
-            if free[:, j].any() else local[:, j]
-        out[:, j] = own if p < 0 else out[:, p] @ own
-    return out
+    for j in np.flatnonzero(free.any(axis=0)):
+        local[:, j] = _limited(local[:, j], src_local[:, j], free[:, j], MAX_MOTION_STEP, glitches_only=False)
+    return world_deltas(rig.parents, local)
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -351,14 +348,10 @@ def fade_to_source(rig: KeypointRig, deltas: np.ndarray, root: np.ndarray, sourc
     blended with a hanging one in positions passes the wrist through the elbow, and the
     forearm turned 160 degrees in one frame."""
     w = np.asarray(weight, np.float64)[:, None]
-    src = np.asarray(source.deltas, np.float64)
-    local_src, local_fit = local_deltas(rig.parents, src), local_deltas(rig.parents, deltas)
-    out = np.empty_like(src)
-    for j, p in enumerate(rig.parents):
-        q = slerp(matrix_to_quaternion(local_src[:, j]), matrix_to_quaternion(local_fit[:, j]), w)
-        local = quaternion_to_matrix(q)
-        out[:, j] = local if p < 0 else out[:, p] @ local
-    return out, (1 - w) * np.asarray(source.root) + w * root
+    local_src = local_deltas(rig.parents, np.asarray(source.deltas, np.float64))
+    local_fit = local_deltas(rig.parents, deltas)
+    q = slerp(matrix_to_quaternion(local_src), matrix_to_quaternion(local_fit), w[:, :, None])
+    return world_deltas(rig.parents, quaternion_to_matrix(q)), (1 - w) * np.asarray(source.root) + w * root
 
 
 def fit_edit(rig: KeypointRig, source_deltas: np.ndarray, source_root: np.ndarray, unfaded: np.ndarray,

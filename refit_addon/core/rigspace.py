@@ -48,6 +48,14 @@ def local_deltas(parents: np.ndarray, deltas: np.ndarray) -> np.ndarray:
     return np.where((np.asarray(parents) < 0)[:, None, None], deltas, np.swapaxes(deltas[:, up], -1, -2) @ deltas)
 
 
+def world_deltas(parents: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """(T, J, 3, 3) world deltas from local ones, down the fit tree: ``local_deltas`` undone."""
+    out = np.empty_like(np.asarray(local, np.float64))
+    for j, p in enumerate(parents):
+        out[:, j] = local[:, j] if p < 0 else out[:, p] @ local[:, j]
+    return out
+
+
 def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(...) angle in degrees between rotations a and b (..., 3, 3)."""
     trace = np.einsum("...ij,...ij->...", a, b)      # trace(a^T b)

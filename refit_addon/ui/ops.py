@@ -384,6 +384,11 @@ def _children(action) -> list:
     return [a for a in bpy.data.actions if a is not action and a.get("refit_source") == action]
 
 
+def _in_use(settings, action) -> bool:
+    """The current source, or a result others were made from: not deleted in passing."""
+    return action is not None and (action == settings.source_action or bool(_children(action)))
+
+
 def replace_last_result(obj, result) -> str | None:
     """Delete the newest history entry made from ``result``'s source (unless it is a source
     itself, or a parent of others) and give ``result``'s action its name; -> that name."""
@@ -393,8 +398,7 @@ def replace_last_result(obj, result) -> str | None:
     index = len(settings.history) - 1
     last = settings.history[index]
     action = last.action
-    if action is None or last.source != result.source or action == settings.source_action or _children(action) \
-            or action == result.action:
+    if action is None or last.source != result.source or action == result.action or _in_use(settings, action):
         return None
     name = action.name
     delete_result(obj, index)
@@ -414,13 +418,14 @@ def delete_result(obj, index: int) -> str:
     if action is not None and action == settings.source_action:
         raise ValueError(f"{action.name} is the current source; make another action the source first")
     name = action.name if action is not None else "(deleted)"
-    if action is not None and _current_action(obj) == action:
-        compat.assign_action(obj, source or settings.source_action, compat.slot_identifier(obj))
-    for child in (_children(action) if action is not None else []):
-        child["refit_source"] = source
-    for entry in settings.history:
-        if action is not None and entry.source == action:
-            entry.source = source
+    if action is not None:
+        if _current_action(obj) == action:
+            compat.assign_action(obj, source or settings.source_action, compat.slot_identifier(obj))
+        for child in _children(action):
+            child["refit_source"] = source
+        for entry in settings.history:
+            if entry.source == action:
+                entry.source = source
     settings.history.remove(index)
     settings.history_index = min(index, len(settings.history) - 1)
     if action is not None:
@@ -447,9 +452,10 @@ class REFIT_OT_delete_result(_ArmatureOperator, Operator):
             return {'CANCELLED'}
         index = _result_index(obj.refit, self.index)
         action = obj.refit.history[index].action if 0 <= index < len(obj.refit.history) else None
-        if action is not None and _children(action) and not self.force:
+        children = _children(action) if action is not None else []
+        if children and not self.force:
             self.force = True
-            names = ", ".join(a.name for a in _children(action))
+            names = ", ".join(a.name for a in children)
             return context.window_manager.invoke_confirm(
                 self, event, title=f"Delete {action.name}?", message=f"Results were made from it: {names}",
                 confirm_text="Delete")
@@ -484,7 +490,7 @@ class REFIT_OT_clear_results(_ArmatureOperator, Operator):
         kept, deleted = [], []
         for index in reversed(range(len(settings.history))):
             action = settings.history[index].action
-            if action is not None and (action == settings.source_action or _children(action)):
+            if _in_use(settings, action):
                 kept.append(action.name)
                 continue
             deleted.append(delete_result(obj, index))
