@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -288,3 +289,76 @@ def test_the_batch_prints_how_it_read_each_instruction(refit, walk_blend):
     line = done.stdout.strip().splitlines()[-1]
     assert "; understood 'asdfgh': " in line and ", like '" in line
     assert "; warning: ReFit does not know 'asdfgh'; closest: '" in line
+
+
+def _ray_processes(title: str) -> list[int]:
+    """PIDs of the Ray worker processes whose title is ``title`` (Ray names them after the task)."""
+    done = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True)
+    return [int(line.split(None, 1)[0]) for line in done.stdout.splitlines()[1:]
+            if line.split(None, 1)[1].strip() == title]
+
+
+def test_ray_runs_the_jobs_file_like_one_process_and_survives_a_killed_worker(refit, walk_blend, tmp_path):
+    """--ray on a local cluster of two worker processes: the lines in the jobs file's order, a
+    failing job and a killed worker reported while the others finish, the killed job never run
+    again, and every output byte-identical to the same jobs run in one process."""
+    pytest.importorskip("ray")
+    import os
+    import signal
+    import time
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from ray_cluster import local_ray_cluster
+
+    edit = [[3, 10, "raise the right hand higher"]]
+    jobs = [{"blend": walk_blend.name, "frame_range": [1, 14], "edits": edit, "bvh_out": f"{i}.{{way}}.bvh"}
+            for i in range(1, 6)]
+    jobs[4] = {"blend": walk_blend.name, "object": "Nope", "bvh_out": "5.{way}.bvh"}   # after the kill
+    for way in ("one", "ray"):
+        (tmp_path / f"{way}.json").write_text(json.dumps(
+            [{**job, "bvh_out": job["bvh_out"].format(way=way)} for job in jobs]))
+    assert _batch("--jobs", tmp_path / "one.json").returncode == 1
+    with local_ray_cluster(cpus=2) as (address, env):
+        run = subprocess.Popen([sys.executable, str(BATCH), "--jobs", str(tmp_path / "ray.json"), "--ray", address],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+        deadline = time.monotonic() + 120
+        while not (running := _ray_processes("ray::RayBatchWorker.run")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert running, "no Ray worker started a job"
+        os.kill(running[0], signal.SIGKILL)
+        out, err = run.communicate(timeout=240)
+    assert run.returncode == 1, err
+    lines = [line for line in out.splitlines() if line.startswith("refit_batch: job")]
+    failures = [line for line in err.splitlines() if line.startswith("refit_batch: error: job")]
+    numbers = [int(re.match(r"refit_batch: (?:error: )?job (\d+):", line)[1]) for line in lines + failures]
+    assert sorted(numbers) == [1, 2, 3, 4, 5] and numbers[:len(lines)] == sorted(numbers[:len(lines)])
+    assert "refit_batch: error: job 5: there is no object named 'Nope'" in failures
+    killed = [line for line in failures if "the Ray worker running this job stopped" in line]
+    assert len(killed) == 1 and len(lines) == 3, err
+    killed_job = int(re.match(r"refit_batch: error: job (\d+):", killed[0])[1])
+    assert not (tmp_path / f"{killed_job}.ray.bvh").exists()   # not run again by a new worker
+    assert "summary: 5 jobs: 3 done, 2 failed, 0 skipped" in out
+    for n in {1, 2, 3, 4} - {killed_job}:
+        assert (tmp_path / f"{n}.ray.bvh").read_bytes() == (tmp_path / f"{n}.one.bvh").read_bytes(), n
+
+
+def test_ray_that_cannot_be_reached_is_a_bad_argument_in_one_line(tmp_path):
+    pytest.importorskip("ray")
+    jobs = tmp_path / "jobs.json"
+    jobs.write_text(json.dumps([{"bvh": "x.bvh"}]))
+    done = _batch("--jobs", jobs, "--ray", "127.0.0.1:1")
+    assert done.returncode == 2
+    assert done.stderr.strip() == "refit_batch: error: no Ray cluster answers at 127.0.0.1:1: Connection refused"
+
+
+def test_the_single_machine_batch_never_imports_ray(refit, walk_blend, tmp_path):
+    """Ray is optional: with it made unimportable, a job still runs (and --ray says what is missing)."""
+    code = ("import runpy, sys; sys.modules['ray'] = None; sys.argv = sys.argv[1:]; "
+            "runpy.run_path(sys.argv[0], run_name='__main__')")
+    job = [str(BATCH), str(walk_blend), "--frame-range", "1:8", "--save", str(tmp_path / "out.blend")]
+    done = subprocess.run([sys.executable, "-c", code, *job], capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0 and (tmp_path / "out.blend").exists(), done.stderr
+    done = subprocess.run([sys.executable, "-c", code, *job, "--ray", "auto"], capture_output=True, text=True,
+                          timeout=240)
+    assert done.returncode == 2
+    assert done.stderr.strip() == "refit_batch: error: --ray needs Ray on this machine and the cluster's: pip install ray"

@@ -91,6 +91,31 @@ def test_text_is_the_same_from_a_fresh_encoder(encoder):
     np.testing.assert_allclose(fresh.encode(text), encoder.encode(text), atol=1e-6)
 
 
+def test_a_vector_depends_on_its_string_alone(encoder):
+    """Not on the strings encoded with it nor on torch's thread count: an edit repeats exactly
+    in the panel, the API and every batch worker (a cached vector is reused by later edits)."""
+    import torch
+
+    text = "raise the right hand higher"
+    alone = TextEncoder()
+    alone._model = encoder.load()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        reference = alone.encode([text])[0]
+    finally:
+        torch.set_num_threads(threads)
+    for together in (["walk like an old man who is very tired, slow and sad", text], [text, "bow"]):
+        fresh = TextEncoder()
+        fresh._model = encoder.load()
+        torch.set_num_threads(2)
+        try:
+            vectors = fresh.encode(together)
+        finally:
+            torch.set_num_threads(threads)
+        assert np.array_equal(vectors[together.index(text)], reference)
+
+
 def test_empty_text_is_zero_and_never_encoded():
     fresh = TextEncoder()
     vectors = fresh.encode(["", ""])

@@ -25,6 +25,8 @@ job failed, 2: bad arguments). With previews, one HTML page links every contact 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import sys
 import traceback
@@ -40,6 +42,10 @@ from refit_addon.core.options import ADDON_DEFAULTS, SAMPLERS, EditOptions  # no
 
 class JobError(Exception):
     """A job cannot run or failed: the message is the one line the user sees."""
+
+
+class RayUnavailable(JobError):
+    """--ray cannot start: Ray is missing or the cluster cannot be reached."""
 
 
 @dataclass
@@ -125,8 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard", type=parse_shard, metavar="K/N",
                    help="run only the K-th of N slices of the jobs (jobs K, K+N, K+2N, ... counting from 1), "
                         "so a farm manager can fan one jobs file out over N tasks")
-    p.add_argument("--workers", type=int, default=1, metavar="N",
-                   help="run the jobs in N processes on this machine, one torch thread each (default 1)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="run the jobs in N processes on this machine, one torch thread each (default 1); with "
+                        "--ray, N workers on the cluster (default: one per CPU the cluster has)")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="run the jobs on a Ray cluster (host:port of its head, or auto), one worker per core, each "
+                        "holding the model; every machine must see the jobs' files at the same paths")
     p.add_argument("--skip-existing", action="store_true",
                    help="skip a job whose outputs all exist and are newer than its inputs (to resume a run)")
     p.add_argument("--index", metavar="PAGE.html",
@@ -321,8 +331,9 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
             check_bvh(job.bvh)
         except (ValueError, OSError) as err:
             raise JobError(f"BVH file {job.bvh}: {err}") from err
-        bpy.ops.import_anim.bvh(filepath=job.bvh, global_scale=job.bvh_scale, update_scene_fps=True,
-                                update_scene_duration=True)
+        with contextlib.redirect_stdout(io.StringIO()):   # the importer's progress would split the result lines
+            bpy.ops.import_anim.bvh(filepath=job.bvh, global_scale=job.bvh_scale, update_scene_fps=True,
+                                    update_scene_duration=True)
         obj = bpy.context.view_layer.objects.active if not job.object else _pick_armature(bpy, job.object)
     else:
         obj = _pick_armature(bpy, job.object)
@@ -373,9 +384,11 @@ def main(argv: list[str] | None = None) -> int:
         for line in str(err).splitlines():     # one line per problem
             print(f"refit_batch: error: {line}", file=sys.stderr)
         return 2
-    if args.workers > 1 and opened_by_blender:
-        parser.error("--workers runs jobs in processes of the bpy module: run "
-                     "python scripts/refit_batch.py --jobs ... --workers N, not inside Blender")
+    if args.workers is not None and args.workers < 1:
+        parser.error("--workers must be at least 1")
+    if (args.workers or 1) > 1 and opened_by_blender or args.ray and opened_by_blender:
+        parser.error("--workers and --ray run jobs in processes of the bpy module: run "
+                     "python scripts/refit_batch.py --jobs ... --workers N (or --ray ADDRESS), not inside Blender")
     numbers = list(range(1, len(jobs) + 1))
     if args.shard:     # a deterministic slice; lines keep the jobs file's numbers
         k, n = args.shard
@@ -385,13 +398,17 @@ def main(argv: list[str] | None = None) -> int:
 
     start = time.perf_counter()
     outcomes = []
-    for number, job, (status, line, seconds) in zip(numbers, jobs, _run_all(jobs, args, opened_by_blender)):
-        label = f"job {number}: " if len(numbers) > 1 or args.shard else ""
-        outcomes.append((number, job, status, line, seconds))
-        if status == "failed":
-            print(f"refit_batch: error: {label}{line}", file=sys.stderr, flush=True)
-        else:
-            print(f"refit_batch: {label}{'skipped: ' if status == 'skipped' else ''}{line}", flush=True)
+    try:
+        for number, job, (status, line, seconds) in zip(numbers, jobs, _run_all(jobs, args, opened_by_blender)):
+            label = f"job {number}: " if len(numbers) > 1 or args.shard else ""
+            outcomes.append((number, job, status, line, seconds))
+            if status == "failed":
+                print(f"refit_batch: error: {label}{line}", file=sys.stderr, flush=True)
+            else:
+                print(f"refit_batch: {label}{'skipped: ' if status == 'skipped' else ''}{line}", flush=True)
+    except RayUnavailable as err:
+        print(f"refit_batch: error: {err}", file=sys.stderr)
+        return 2
     if len(outcomes) > 1:
         for text in summary(outcomes, time.perf_counter() - start):
             print(f"refit_batch: {text}", flush=True)
@@ -470,9 +487,13 @@ def outputs_are_current(job: Job) -> bool:
 
 
 def _run_all(jobs: list[Job], args, opened_by_blender: bool):
-    """Each job's (ok, line), in the jobs' order: here, or in ``--workers`` processes that
-    each load the model once and use one torch thread."""
-    if args.workers <= 1 or len(jobs) <= 1:
+    """Each job's (status, line, seconds), in the jobs' order: here, in ``--workers``
+    processes, or on a ``--ray`` cluster, each worker loading the model once and using one
+    torch thread."""
+    if args.ray:
+        yield from _run_on_ray(jobs, args)
+        return
+    if (args.workers or 1) <= 1 or len(jobs) <= 1:
         for job in jobs:
             yield run_reported(job, opened_by_blender and not args.jobs, args.traceback, args.skip_existing)
         return
@@ -488,6 +509,89 @@ def _run_all(jobs: list[Job], args, opened_by_blender: bool):
                 yield future.result()
             except Exception as err:   # the worker process died (killed, out of memory)
                 yield "failed", f"the worker running this job stopped: {type(err).__name__}: {_one_line(err)}", 0.0
+
+
+def _run_on_ray(jobs: list[Job], args):
+    """Jobs on a Ray cluster: one actor per worker core holds the model and runs one job at a
+    time. A job is never retried (a job that was running when its worker died may have written
+    its outputs; they are written whole, and running it again would write them twice); the dead
+    worker is replaced and the other jobs go on."""
+    import logging
+    import os
+    from collections import deque
+
+    try:
+        import ray
+    except ImportError as err:
+        raise RayUnavailable("--ray needs Ray on this machine and the cluster's: pip install ray") from err
+    if args.ray != "auto":   # Ray itself retries an address nobody answers at for minutes
+        _check_reachable(args.ray)
+    try:
+        ray.init(address=args.ray, logging_level=logging.ERROR, log_to_driver=False)
+    except Exception as err:   # Ray raises ConnectionError, AuthenticationError, RuntimeError ...
+        raise RayUnavailable(f"cannot reach the Ray cluster at {args.ray}: {_one_line(err)}") from err
+    try:
+        count = min(args.workers or max(1, int(ray.cluster_resources().get("CPU", 1))), len(jobs))
+        worker = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(RayBatchWorker)
+        # Paths as this machine resolves them: the cluster's machines see the same storage.
+        jobs = [replace(job, **{k: os.path.abspath(getattr(job, k)) for k in PATH_KEYS if getattr(job, k)})
+                for job in jobs]
+        idle = [worker.remote(str(ROOT)) for _ in range(count)]
+        waiting, running, results, next_out = deque(enumerate(jobs)), {}, {}, 0
+        while waiting or running:
+            while idle and waiting:
+                actor = idle.pop()
+                i, job = waiting.popleft()
+                running[actor.run.remote(job, args.traceback, args.skip_existing)] = (i, actor)
+            (ref,), _ = ray.wait(list(running), num_returns=1)
+            i, actor = running.pop(ref)
+            try:
+                results[i] = ray.get(ref)
+                idle.append(actor)
+            except ray.exceptions.RayActorError as err:   # killed, out of memory, its machine gone
+                results[i] = ("failed", f"the Ray worker running this job stopped: {_ray_reason(err)}", 0.0)
+                idle.append(worker.remote(str(ROOT)))
+            while next_out in results:
+                yield results.pop(next_out)
+                next_out += 1
+    finally:
+        ray.shutdown()
+
+
+def _check_reachable(address: str) -> None:
+    import socket
+
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise RayUnavailable(f"--ray takes the head's host:port (or auto), got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except OSError as err:
+        raise RayUnavailable(f"no Ray cluster answers at {address}: {err.strerror or err}") from err
+
+
+def _ray_reason(err: BaseException) -> str:
+    """Ray's first sentence, and which process on which machine, out of its long report."""
+    import re
+
+    text = _one_line(err)
+    where = [f"{key} {m[1]}" for key in ("pid", "ip") if (m := re.search(rf"\b{key}: (\S+)", text))]
+    how = re.search(r"Worker exit type: (\w+)", text)
+    details = ", ".join(where + ([how[1]] if how else []))
+    return text.split(". ")[0].rstrip(".") + (f" ({details})" if details else "")
+
+
+class RayBatchWorker:
+    """A Ray actor: imports this script from the shared checkout, loads the model on its first
+    job and keeps it, one torch thread."""
+
+    def __init__(self, root: str):
+        if root not in sys.path:
+            sys.path.insert(0, root)
+        _worker_start()
+
+    def run(self, job: Job, show_traceback: bool, skip_existing: bool):
+        return run_reported(job, False, show_traceback, skip_existing)
 
 
 def _worker_start() -> None:

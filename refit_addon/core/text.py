@@ -54,13 +54,11 @@ class TextEncoder:
         self,
         cache_path: str | os.PathLike | None = None,
         model_path: str | os.PathLike | None = None,
-        batch_size: int = 64,
     ):
         # cache_path: optional .npz written after every call that encoded new strings.
         # model_path: a sentence-transformers model folder; None = the one the add-on ships (weights/minilm).
         self.cache_path = Path(cache_path) if cache_path is not None else None
         self.model_path = Path(model_path) if model_path is not None else None
-        self.batch_size = batch_size
         self._model = None
         self._cache: dict[str, np.ndarray] = {}  # text -> (384,) float32
         if self.cache_path is not None and self.cache_path.exists():
@@ -100,9 +98,14 @@ class TextEncoder:
 
         missing = list(dict.fromkeys(t for t in texts if t != NULL_TEXT and t not in self._cache))
         if missing:
-            vectors = self.load().encode(missing, batch_size=self.batch_size)  # (M, 384)
-            for text, vector in zip(missing, vectors):
-                self._cache[text] = vector.copy()
+            from .threads import single_threaded_torch
+
+            model = self.load()
+            # One string at a time on one thread: a vector then depends on the string alone (batch
+            # padding and thread count change its last bits), so an edit repeats exactly.
+            with single_threaded_torch():
+                for text in missing:
+                    self._cache[text] = model.encode([text])[0].copy()
             if self.cache_path is not None:
                 self.save_cache()
 
