@@ -197,6 +197,18 @@ def test_the_fast_sampler_runs_every_step_down_to_the_clean_motion(editor, walk,
     assert [t for t, _ in seen[:SAMPLERS["ddim"]]] == list(range(99, -1, -10))
 
 
+def test_the_papers_sampler_is_ddpm_with_every_one_of_its_steps(editor, walk, monkeypatch):
+    from refit_addon.core import diffusion
+    from refit_addon.core.options import SAMPLERS
+
+    seen = []
+    original = diffusion.DDPMScheduler.step
+    monkeypatch.setattr(diffusion.DDPMScheduler, "step",
+                        lambda self, out, t, sample, noise=None: seen.append(int(t)) or original(self, out, t, sample, noise))
+    editor.edit(walk, 30.0, [(10, 30, "raise the right hand")], sampler="ddpm")
+    assert SAMPLERS["ddpm"] == 100 and seen[:100] == list(range(99, -1, -1)) and len(seen) % 100 == 0
+
+
 def test_foot_lock_holds_the_planted_feet_of_an_edit(editor, walk):
     """With foot lock a foot on the ground travels less than the same edit without it."""
     from refit_addon.core.feet import CONTACT_MARGIN
@@ -253,10 +265,21 @@ def test_empty_edit_list_returns_the_source(editor, walk):
     np.testing.assert_array_equal(editor.edit(walk, 30.0, []), walk)
 
 
-def test_progress_callback_reports_to_one(editor, walk):
+def test_progress_callback_reports_each_window_and_ends_at_one(editor, walk):
+    from refit_addon.core.engine import plan_windows
+
     seen = []
     editor.edit(walk, 30.0, [(0, 89, "walk faster")], sampler="ddim", progress=seen.append)
-    assert seen and seen[-1] == pytest.approx(1.0) and all(b >= a for a, b in zip(seen, seen[1:]))
+    n = len(plan_windows([(0, 89, "walk faster")], 30.0, 30, editor.window, editor.context))
+    assert n > 1 and seen == pytest.approx([min(k / n, 0.99) for k in range(1, n + 1)] + [1.0])
+
+
+def test_the_switch_fades_the_next_instruction_in_before_its_frame():
+    from refit_addon.core.engine import switch_fade
+
+    frames = np.arange(3, 11)
+    np.testing.assert_allclose(switch_fade(frames, (5, 8)), [0, 0, 1 / 4, 2 / 4, 3 / 4, 1, 1, 1])
+    np.testing.assert_array_equal(switch_fade(frames, (0, 0)), np.ones(8))   # a run's first instruction
 
 
 @pytest.mark.parametrize("edits, message", [

@@ -139,6 +139,16 @@ class PlannedWindow:
     blend: tuple[int, int]      # frames [lo, hi) where it fades in over the previous instruction
 
 
+def switch_fade(frames: np.ndarray, blend: tuple[int, int]) -> np.ndarray:
+    """What each frame takes of a window (N,): a ramp over ``blend`` = [lo, hi), from
+    1/(hi - lo + 1) at lo to 1 at hi, so the next instruction fades in before its switch
+    frame instead of cutting in; 0 before lo (the previous instruction's frames)."""
+    lo, hi = blend
+    weight = np.clip((frames - lo + 1) / (hi - lo + 1), 0.0, 1.0)
+    weight[frames >= hi] = 1.0
+    return weight
+
+
 def plan_windows(edits: list[Edit], fps: float, n10: int, window: int, context: int) -> list[PlannedWindow]:
     """The windows an edit samples, in order: each range at 10 fps, touching ranges as one run
     whose instruction changes at the exact frame (the next one starting SWITCH_OVERLAP frames
@@ -333,8 +343,7 @@ class Editor:
             embedding, moves, guidance = reading[w.text]
             window = self._sample_window(out10, source10, w.start, embedding, w.progress, sched, guidance, generator)
             frames = np.arange(w.start + self.context, w.last + 1)
-            weight = np.clip((frames - w.blend[0] + 1) / (w.blend[1] - w.blend[0] + 1), 0, 1)[:, None, None]
-            weight[frames >= w.blend[1]] = 1.0
+            weight = switch_fade(frames, w.blend)[:, None, None]
             out10[frames] = (1 - weight) * out10[frames] + weight * window[frames - w.start]
             moves10[frames] = (1 - weight[:, :, 0]) * moves10[frames] + weight[:, :, 0] * moves
             if progress is not None:
