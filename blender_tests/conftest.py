@@ -74,9 +74,10 @@ def refit(extension_zip) -> types.SimpleNamespace:
     """The installed, enabled extension: its modules, as Blender imported them."""
     import bpy
 
-    result = bpy.ops.extensions.package_install_files(
-        repo='user_default', filepath=str(extension_zip), enable_on_install=True)
-    assert result == {'FINISHED'}
+    if EXTENSION_MODULE not in bpy.context.preferences.addons:   # not yet by an earlier session in this process
+        result = bpy.ops.extensions.package_install_files(
+            repo='user_default', filepath=str(extension_zip), enable_on_install=True)
+        assert result == {'FINISHED'}
     # FINISHED is answered even when the add-on was refused: check it really is enabled.
     assert EXTENSION_MODULE in bpy.context.preferences.addons, "the extension installed but did not enable"
     pkg = sys.modules[EXTENSION_MODULE + ".refit_addon"]
