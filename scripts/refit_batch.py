@@ -582,8 +582,9 @@ def _ray_reason(err: BaseException) -> str:
 
 
 class RayBatchWorker:
-    """A Ray actor: imports this script from the shared checkout, loads the model on its first
-    job and keeps it, one torch thread."""
+    """A Ray actor, one torch thread: this script's functions travel with it (Ray pickles them),
+    the add-on is imported from the shared checkout, and the model loaded by the first job
+    stays for the next."""
 
     def __init__(self, root: str):
         if root not in sys.path:
