@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Mutation testing with mutmut, outside CI (it is slow): mutates the modules named, runs the
 # fast tests that call each mutated function, and reports the kill ratio per module and
-# every survivor. Resumable: a second run in the same MUTATION_DIR goes on where it stopped.
+# every survivor. Resumable: a second run in the same MUTATION_DIR goes on where it stopped
+# (a sampled run always runs its sample again). The ratios count checked mutants only.
 #
 #   scripts/mutation_test.sh                        # engine, posefit, write, api
 #   scripts/mutation_test.sh refit_addon/core/feet.py
 #   MUTATION_DIR=/tmp/m JOBS=2 MUTATION_TESTS="test_engine.py" scripts/mutation_test.sh
+#   MUTATION_SAMPLE='*__mutmut_*[05]' scripts/mutation_test.sh     # every fifth mutant (by number)
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 PY=${PYTHON:-$ROOT/.venv/bin/python}
@@ -34,7 +36,7 @@ mkdir -p "$WORK"
 cd "$WORK"
 export REFIT_DATA=${REFIT_DATA:-$ROOT/../shared/data} PYTHONPATH="$WORK/scripts${PYTHONPATH:+:$PYTHONPATH}"
 echo "mutmut run in $WORK (progress in $WORK/run.log)"
-"$PY" -m mutmut run --max-children "$JOBS" > run.log 2>&1 || { tail -c 3000 run.log; exit 1; }
+"$PY" -m mutmut run --max-children "$JOBS" ${MUTATION_SAMPLE:+"$MUTATION_SAMPLE"} > run.log 2>&1 || { tail -c 3000 run.log; exit 1; }
 tail -c 200 run.log | tr '\r' '\n' | tail -1
 "$PY" - "${MODULES[@]}" <<'PY' | tee report.txt
 """Kill ratio per module and the survivors, from mutmut's own records (mutants/*.meta)."""
