@@ -236,15 +236,12 @@ def test_fit_recovers_refit_body_poses():
     assert np.degrees(angle).mean() < 12
 
 
-def test_fit_beats_rest_start_and_quaternions_are_continuous():
+def test_fit_beats_rest_start():
     targets, _ = _refit_targets(seed=3)
     rig = refit_keypoint_rig()
     with_mlp = fit_pose(rig, targets, initializer=load_initializer(), steps=60, retry_cm=None)
     from_rest = fit_pose(rig, targets, initializer=None, steps=60, retry_cm=None)
     assert with_mlp.error.mean() < from_rest.error.mean()
-    q = with_mlp.local_quaternions()
-    assert q.shape == (60, 22, 4)
-    assert (np.sum(q[1:] * q[:-1], -1) >= 0).all()
 
 
 def test_fit_on_a_bvh_style_rig_through_alignment():
@@ -310,3 +307,41 @@ def test_the_fits_adam_is_torchs():
         reference.step()
     torch.testing.assert_close(mine, theirs, rtol=0, atol=1e-6)
     assert (mine - target).pow(4).sum() < 0.01 * (start - target).pow(4).sum()   # and it minimises
+
+
+def _retry_inputs(worst: list[float]):
+    n = len(worst)
+    error = torch.tensor(worst, dtype=torch.float64)[:, None].repeat(1, 3)        # (T, keypoints)
+    deltas = torch.arange(n, dtype=torch.float64)[:, None, None, None].expand(n, 2, 3, 3).clone()
+    target = torch.arange(n, dtype=torch.float64)[:, None, None].expand(n, 4, 3).clone()
+    return target, deltas, torch.zeros(n, 3, dtype=torch.float64), error
+
+
+def _recording_refine(seen: dict):
+    def refine(rig, target, starts, root, steps, lr, smooth, floor):
+        seen.update(frames=target[:, 0, 0].tolist(), starts=starts[:, 0, 0, 0].tolist())
+        return starts + 100, root, torch.zeros(len(starts), 3, dtype=torch.float64)
+    return refine
+
+
+def test_the_retry_refits_the_frames_past_its_limit_from_themselves_and_the_nearest_good_frame(monkeypatch):
+    """The limit is retry_cm (a frame at it is good); each bad frame starts again from where it
+    is and from the nearest good frame's pose, and the better fit is written back."""
+    from refit_addon.core import posefit
+
+    seen = {}
+    monkeypatch.setattr(posefit, "_refine", _recording_refine(seen))
+    target, deltas, root, error = _retry_inputs([0.005, 0.005, 0.02, 0.005, 0.05, 0.005, 0.005, 0.005])
+    assert posefit._retry_bad_frames(None, target, deltas, root, error, 2.0, 5, 0.1, None)
+    assert seen == {"frames": [4.0, 4.0], "starts": [4.0, 3.0]}
+    assert error[4].max() == 0 and error[2].max() == 0.02 and deltas[4, 0, 0, 0] == 104
+
+
+def test_the_retry_limit_rises_to_twice_the_median_worst_error(monkeypatch):
+    from refit_addon.core import posefit
+
+    seen = {}
+    monkeypatch.setattr(posefit, "_refine", _recording_refine(seen))
+    target, deltas, root, error = _retry_inputs([0.015] * 6 + [0.035, 0.029])   # limit max(2 cm, 3 cm)
+    assert posefit._retry_bad_frames(None, target, deltas, root, error, 2.0, 5, 0.1, None)
+    assert seen["frames"] == [6.0, 6.0]

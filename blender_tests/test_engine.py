@@ -585,3 +585,26 @@ def test_an_amount_past_the_trained_ones_is_said(editor):
                                            "from the result for more")
     assert trained.warning() is None and plain.warning() is None
     assert "asks for 30 cm; ReFit learned this edit up to 20 cm" in metres.warning()
+
+
+def test_kept_in_place_takes_off_the_added_travel_and_keeps_the_edits_own_sway():
+    """An in-place source: the travel an edit added (a steady drift of the root) comes off every
+    keypoint; a sway as long as the averaging window (IN_PLACE_SECONDS) stays whole."""
+    from refit_addon.core.engine import IN_PLACE_SECONDS, kept_in_place
+
+    fps, n = 30.0, 150
+    t = np.arange(n)
+    source = np.zeros((n, kp.NUM_KEYPOINTS, 3))
+    source[..., 2] = 1.0
+    source[..., 0] += 0.02 * np.sin(2 * np.pi * t / 23)[:, None] * np.arange(kp.NUM_KEYPOINTS)   # its own sway
+    period = 2 * round(IN_PLACE_SECONDS * fps / 2) + 1                       # the window, in frames
+    sway = 0.1 * np.sin(2 * np.pi * t / period)
+    edited = source.copy()
+    edited[..., 0] += (0.03 * t + sway)[:, None]                           # travel forward, and sway
+    edited[..., 1] += (-0.01 * t)[:, None]
+    out = kept_in_place(source, edited, fps)
+    expected = source.copy()
+    expected[..., 0] += sway[:, None]
+    mid = slice(period, n - period)                                         # the window's ends repeat frames
+    np.testing.assert_allclose(out[mid], expected[mid], atol=1e-6)
+    np.testing.assert_array_equal(out[..., 2], edited[..., 2])               # heights untouched

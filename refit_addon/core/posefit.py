@@ -20,8 +20,8 @@ error, a temporal term on the *second difference of the error* (it damps frame-t
 jitter without pulling real accelerations) and, given a ``floor`` (the lowest the source's
 feet go), a one-sided penalty that keeps the fitted ankles and balls of the feet above it.
 
-Outputs are world rotations per bone; `local_quaternions` turns them into the rig's local
-pose rotations, sign-continuous over time.
+Outputs are world rotations per bone; the add-on's writer turns them into the rig's own local
+pose rotations.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from . import keypoints as kp
 from .feet import CONTACT_MARGIN, FEET
 from .rigspace import angle_deg, local_deltas, world_deltas
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
-from .rotations import (make_sign_continuous, matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
+from .rotations import (matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
                         rotation_6d_to_matrix, rotation_between, slerp)
 
 INITIALIZER_PATH = WEIGHTS_DIR / "pose_initializer.safetensors"
@@ -198,16 +198,6 @@ class PoseFit:
     def joint_positions(self) -> np.ndarray:
         """(T, J, 3) world head position of each fit bone."""
         return self.rig.positions_from_deltas(torch.from_numpy(self.deltas), torch.from_numpy(self.root)).numpy()
-
-    def local_quaternions(self) -> np.ndarray:
-        """(T, J, 4) local pose rotations in the fit tree (G_j = G_p @ L_rest_j @ R_j), sign-continuous."""
-        g = self.world_rotations
-        rest = self.rig.rest_rotations
-        parents = self.rig.parents.clip(min=0)
-        g_parent = np.where((self.rig.parents < 0)[:, None, None], np.eye(3), g[:, parents])
-        rest_parent = np.where((self.rig.parents < 0)[:, None, None], np.eye(3), rest[parents])
-        local = np.swapaxes(rest, -1, -2) @ rest_parent @ np.swapaxes(g_parent, -1, -2) @ g
-        return make_sign_continuous(matrix_to_quaternion(local), axis=0)
 
 
 @dataclass(frozen=True)
