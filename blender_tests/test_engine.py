@@ -376,7 +376,7 @@ def test_the_change_filter_keeps_a_sharp_peak():
     kept = smooth_change(noise + peak)
     rounded = smooth_in_time(noise + peak, CHANGE_SMOOTHING)
     assert rounded[20, 10, 2] < 0.15                                            # the filter alone
-    assert kept[20, 10, 2] > 0.2
+    assert 0.2 < kept[20, 10, 2] < (noise + peak)[20, 10, 2]                   # kept, never overshot
     others = np.ones(28, bool)
     others[10] = False
     np.testing.assert_allclose(kept[:, others], rounded[:, others], atol=0.003)   # noise: filtered
@@ -608,3 +608,31 @@ def test_kept_in_place_takes_off_the_added_travel_and_keeps_the_edits_own_sway()
     mid = slice(period, n - period)                                         # the window's ends repeat frames
     np.testing.assert_allclose(out[mid], expected[mid], atol=1e-6)
     np.testing.assert_array_equal(out[..., 2], edited[..., 2])               # heights untouched
+
+
+def test_the_change_is_carried_to_the_inputs_frames_by_linear_interpolation():
+    ramp = np.arange(5.0)[:, None]                                  # 10 fps: 0, 1, 2, 3, 4
+    np.testing.assert_allclose(Editor._upsampled(ramp, 15, 30.0).ravel(),
+                               [k / 3 for k in range(13)] + [4, 4])     # 30 fps, the last frame held
+
+
+def test_what_each_keypoint_takes_of_touching_edits_stays_within_0_and_1(editor, walk):
+    """At the switch the next instruction fades in over the previous one, it is not added."""
+    edited = editor.edit_motion(walk, 30.0, [(0, 44, "raise the right hand"), (45, 89, "wave the right hand")],
+                                sampler="ddim")
+    assert edited.moves.max() <= 1.0 + 1e-9 and edited.moves.min() >= 0.0
+
+
+def test_a_two_frame_motion_without_edits_comes_back_unchanged(editor, walk):
+    np.testing.assert_array_equal(editor.edit(walk[:2], 30.0, []), walk[:2])
+
+
+def test_edit_keypoints_edits_with_the_shipped_model():
+    from refit_addon.core.engine import edit_keypoints
+
+    walk = walk_keypoints(60, fps=30.0).astype(np.float32)
+    out = edit_keypoints(walk, 30.0, [(10, 50, "raise the right hand higher")], sampler="ddim")
+    assert out.shape == walk.shape
+    right_wrist = kp.KEYPOINT_INDEX["right_wrist"]
+    assert np.abs(out[10:50, right_wrist] - walk[10:50, right_wrist]).max() > 0.02      # the hand moved
+    np.testing.assert_array_equal(out[:5], walk[:5])                                     # before the edit: the source
