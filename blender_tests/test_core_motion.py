@@ -345,3 +345,18 @@ def test_the_retry_limit_rises_to_twice_the_median_worst_error(monkeypatch):
     target, deltas, root, error = _retry_inputs([0.015] * 6 + [0.035, 0.029])   # limit max(2 cm, 3 cm)
     assert posefit._retry_bad_frames(None, target, deltas, root, error, 2.0, 5, 0.1, None)
     assert seen["frames"] == [6.0, 6.0]
+
+
+def test_the_heading_turns_every_frame_to_face_minus_y():
+    """The initializer sees each frame as if facing Blender's front: the body's left along +X."""
+    from refit_addon.core.posefit import heading_rotation
+
+    i = kp.KEYPOINT_INDEX
+    angles = np.radians([0.0, 30.0, 90.0, 135.0, -100.0])
+    joints = np.zeros((len(angles), kp.NUM_KEYPOINTS, 3))
+    left = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], -1)
+    for name, side in (("left_hip", 1), ("right_hip", -1), ("left_shoulder", 1), ("right_shoulder", -1)):
+        joints[:, i[name]] = side * 0.2 * left + [0.0, 0.0, 1.0]
+    heading = heading_rotation(torch.from_numpy(joints)).numpy()
+    np.testing.assert_allclose(heading @ left[..., None], np.tile([[1.0], [0.0], [0.0]], (len(angles), 1, 1)),
+                               atol=1e-9)

@@ -195,10 +195,6 @@ class PoseFit:
         """(T, J, 3, 3) world orientation of each fit bone."""
         return self.deltas @ self.rig.rest_rotations
 
-    def joint_positions(self) -> np.ndarray:
-        """(T, J, 3) world head position of each fit bone."""
-        return self.rig.positions_from_deltas(torch.from_numpy(self.deltas), torch.from_numpy(self.root)).numpy()
-
 
 @dataclass(frozen=True)
 class SourcePose:
