@@ -513,3 +513,14 @@ def test_an_edit_kept_on_the_spot_says_so(refit, walking_rig, stand_in_engine, m
     result = refit.api.edit_action(walking_rig, [(10, 30, "walk faster")])
     assert any("stays on the spot, so the edit was kept there (Allow Travel" in n for n in result.notes)
     assert "allow_travel" in {f.name for f in dataclasses.fields(refit.api.EditOptions)}
+
+
+def test_edit_action_uses_the_bone_map_it_is_given(refit, walking_rig):
+    """A bone_map replaces the detected rig map: one that lacks a required bone is refused in
+    words, and nothing is written."""
+    import bpy
+
+    actions = len(bpy.data.actions)
+    with pytest.raises(ValueError, match="the rig map has no bone for .*pick them in the ReFit panel's Rig Map"):
+        refit.api.edit_action(walking_rig, [], bone_map={"pelvis": "Pelvis"})
+    assert len(bpy.data.actions) == actions and walking_rig.animation_data.action.name == "walk"
