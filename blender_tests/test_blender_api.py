@@ -524,3 +524,23 @@ def test_edit_action_uses_the_bone_map_it_is_given(refit, walking_rig):
     with pytest.raises(ValueError, match="the rig map has no bone for .*pick them in the ReFit panel's Rig Map"):
         refit.api.edit_action(walking_rig, [], bone_map={"pelvis": "Pelvis"})
     assert len(bpy.data.actions) == actions and walking_rig.animation_data.action.name == "walk"
+
+
+def test_merged_keys_replace_each_edited_span_and_keep_the_rest(refit):
+    """Two edited spans: the source's keys inside both are replaced by the fit's, every frame
+    has one key, and a span edge the source has no key at gets one with the source's value."""
+    write = refit.write
+    frames = np.arange(1, 21)
+    old = write._new_keys(frames[::2].astype(float), frames[::2].astype(float))   # keys on 1, 3, ..., 19
+    keep = ~(((frames >= 5) & (frames <= 7)) | ((frames >= 12) & (frames <= 14)))
+    values = np.where(keep, frames, 100 + frames).astype(float)                   # source value where kept
+    spans = write.edited_spans(frames, keep)
+    assert spans == [(5, 7), (12, 14)]
+    merged = write._merge_keys(old, frames, values, keep, spans)
+    got = dict(zip(merged["co"][:, 0].tolist(), merged["co"][:, 1].tolist()))
+    assert len(got) == len(merged["co"])                                          # one key per frame
+    expected = {f: f for f in range(1, 20, 2) if not (5 <= f <= 7 or 12 <= f <= 14)}
+    expected.update({f: 100 + f for f in (5, 6, 7, 12, 13, 14)})
+    expected.update({4: 4, 8: 8})                  # edges without a source key; 11 and 15 have one
+    assert got == pytest.approx({float(k): float(v) for k, v in expected.items()})
+    assert write.edited_spans(frames, np.ones(20, bool)) == [] and write.edited_spans(frames, frames < 18) == [(18, 20)]
