@@ -177,6 +177,9 @@ def test_missing_engine_is_reported(refit, walking_rig):
     (None, None, "edits must be a list"),
     ([(5, 10, 7)], None, "the instruction must be text"),
     ([(float("nan"), 10, "wave")], None, "frames must be whole numbers"),
+    ([], (True, 40), r"frame_range must be \(first, last\) whole frame numbers, got \(True, 40\)"),
+    ([], (2.5, 40), "whole frame numbers"),
+    ([], (1, 20, 30), r"frame_range must be \(first, last\) frames"),
 ])
 def test_bad_requests_change_nothing(refit, walking_rig, stand_in_engine, edits, frame_range, message):
     before = snapshot(walking_rig)
