@@ -59,6 +59,6 @@ for module in sys.argv[1:]:
     print(f"{module}: {killed} of {tested} killed ({100 * killed / max(tested, 1):.1f}%); "
           + ", ".join(f"{s} {n}" for s, n in counts.items()))
     for key, s in sorted(status.items()):
-        if s not in ("killed", "timeout"):
+        if s not in ("killed", "timeout", "not checked", "skipped"):
             print(f"    {s}: {key}")
 PY
