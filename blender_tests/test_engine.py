@@ -5,6 +5,8 @@ shipped checkpoint format, so they check the machinery, not the trained model's 
 (scripts/evaluate.py measures that).
 """
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -44,7 +46,14 @@ def test_weights_of_another_network_are_refused_clearly(tmp_path, tiny_config):
     bad = tmp_path / "bad.safetensors"
     save_checkpoint(bad, {"denoiser": _StateOnly(renamed)}, meta["config"],
                     {k: v for k, v in meta.items() if k not in ("format", "modules", "config", "dtype")})
-    with pytest.raises(ValueError, match="another network"):
+    with pytest.raises(ValueError, match=r"another network .*\d+ missing, e\.g\. backbone\.blocks\..*; "
+                                         r"\d+ unknown, e\.g\. backbone\.encoder\.layers\."):
+        Editor(bad)
+    key = next(iter(states["denoiser"]))
+    reshaped = {**states["denoiser"], key: torch.zeros(1)}
+    save_checkpoint(bad, {"denoiser": _StateOnly(reshaped)}, meta["config"],
+                    {k: v for k, v in meta.items() if k not in ("format", "modules", "config", "dtype")})
+    with pytest.raises(ValueError, match=rf"\(tensors 1 of another shape, e\.g\. {re.escape(key)}\)"):
         Editor(bad)
 
 
