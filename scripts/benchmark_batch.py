@@ -117,7 +117,10 @@ def main(argv=None) -> int:
             with local_ray_cluster(cpus=cpus) as (address, env):
                 rates[f"Ray ({cpus} CPUs)"] = measure(f"Ray ({cpus} CPUs)", clips, tmp, ["--ray", address], env)
         names = list(rates)
-        for base, name in [(names[0], n) for n in names[1:]] + [(names[-2], names[-1])] * (args.ray and len(names) > 2):
+        pairs = [(names[0], n) for n in names[1:]]
+        if args.ray and len(names) > 2:   # Ray against the most workers
+            pairs.append((names[-2], names[-1]))
+        for base, name in pairs:
             (once0, thrice0, outputs0), (once, thrice, outputs) = rates[base], rates[name]
             same = all(a.read_bytes() == b.read_bytes() for a, b in zip(outputs, outputs0))
             print(f"  {name} vs {base}: {once / once0:.2f}x ({len(clips)} files), {thrice / thrice0:.2f}x "

@@ -386,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.workers is not None and args.workers < 1:
         parser.error("--workers must be at least 1")
-    if (args.workers or 1) > 1 and opened_by_blender or args.ray and opened_by_blender:
+    if opened_by_blender and ((args.workers or 1) > 1 or args.ray):
         parser.error("--workers and --ray run jobs in processes of the bpy module: run "
                      "python scripts/refit_batch.py --jobs ... --workers N (or --ray ADDRESS), not inside Blender")
     numbers = list(range(1, len(jobs) + 1))

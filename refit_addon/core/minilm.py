@@ -134,15 +134,17 @@ class SentenceEncoder:
         self.model = MiniLM.from_folder(folder)
         self.tokenizer = Tokenizer.from_file(str(folder / "tokenizer.json"))
         self.tokenizer.enable_truncation(MAX_TOKENS)
-        self.tokenizer.enable_padding(pad_id=0, pad_token="[PAD]")   # to the batch's longest
+        self.tokenizer.enable_padding(pad_id=0, pad_token="[PAD]")   # to the string's length, not tokenizer.json's 128
         self.dim = self.model.word.embedding_dim
 
-    def encode(self, texts: list[str], batch_size: int = 64) -> np.ndarray:
+    def encode(self, texts: list[str]) -> np.ndarray:
+        """One string at a time on one thread: a vector then depends on its string alone (batch
+        padding and torch's thread count change its last bits), so an edit repeats exactly."""
+        from .threads import single_threaded_torch
+
         out = np.zeros((len(texts), self.dim), np.float32)
-        with torch.no_grad():
-            for start in range(0, len(texts), batch_size):
-                batch = self.tokenizer.encode_batch(texts[start:start + batch_size])
-                ids = torch.tensor([e.ids for e in batch])
-                real = torch.tensor([e.attention_mask for e in batch])
-                out[start:start + len(batch)] = self.model(ids, real).numpy()
+        with torch.no_grad(), single_threaded_torch():
+            for i, text in enumerate(texts):
+                tokens = self.tokenizer.encode(text)
+                out[i] = self.model(torch.tensor([tokens.ids]), torch.tensor([tokens.attention_mask]))[0].numpy()
         return out

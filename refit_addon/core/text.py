@@ -98,14 +98,8 @@ class TextEncoder:
 
         missing = list(dict.fromkeys(t for t in texts if t != NULL_TEXT and t not in self._cache))
         if missing:
-            from .threads import single_threaded_torch
-
-            model = self.load()
-            # One string at a time on one thread: a vector then depends on the string alone (batch
-            # padding and thread count change its last bits), so an edit repeats exactly.
-            with single_threaded_torch():
-                for text in missing:
-                    self._cache[text] = model.encode([text])[0].copy()
+            for text, vector in zip(missing, self.load().encode(missing)):   # (M, 384)
+                self._cache[text] = vector.copy()
             if self.cache_path is not None:
                 self.save_cache()
 
