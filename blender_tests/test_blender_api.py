@@ -23,6 +23,7 @@ def test_refit_reproduces_the_source(refit, walking_rig):
           f"timings {result.timings}")
     assert err_cm.mean() < 2.0 and err_cm.max() < 8.0
     assert abs(err_cm.mean() - result.fit_error_cm) < 0.05  # the writer is exact: error is the fit's alone
+    assert abs(err_cm.max() - result.max_fit_error_cm) < 0.1
     # The source is untouched, and every F-curve is still there in the result.
     assert fcurve_table(refit, source, refit.compat.slot_identifier(obj)).keys() == before.keys()
     for key, co in fcurve_table(refit, source, refit.compat.slot_identifier(obj)).items():
@@ -180,6 +181,7 @@ def test_missing_engine_is_reported(refit, walking_rig):
     ([], (True, 40), r"frame_range must be \(first, last\) whole frame numbers, got \(True, 40\)"),
     ([], (2.5, 40), "whole frame numbers"),
     ([], (1, 20, 30), r"frame_range must be \(first, last\) frames"),
+    ([], ("1", 40), r"frame_range must be \(first, last\) whole frame numbers, got \('1', 40\)"),
 ])
 def test_bad_requests_change_nothing(refit, walking_rig, stand_in_engine, edits, frame_range, message):
     before = snapshot(walking_rig)
@@ -220,49 +222,6 @@ def test_unmapped_rig(refit):
     with pytest.raises(ValueError, match="cannot map this rig: closest naming scheme"):
         refit.api.edit_action(obj, [])
     assert snapshot(obj) == before
-
-
-def test_euler_values_match_blender(refit):
-    """Every Euler order: the written angles rebuild the rotation and stay continuous like Blender's."""
-    import mathutils
-
-    rng = np.random.default_rng(0)
-    angles = np.cumsum(rng.normal(scale=0.4, size=(60, 3)), 0)  # wanders past +-pi
-    for order in ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"):
-        mats = np.array([np.array(mathutils.Euler(a, order).to_matrix()) for a in angles])
-        keep = np.zeros(60, dtype=bool)
-        keep[:3] = True
-        source = {"rotation_euler": angles}
-        channel, values = refit.write.channel_values(order, mats, source, keep)
-        assert channel == "rotation_euler"
-        np.testing.assert_allclose(values[:3], angles[:3])
-        rebuilt = np.array([np.array(mathutils.Euler(v, order).to_matrix()) for v in values])
-        np.testing.assert_allclose(rebuilt, mats, atol=1e-6)  # mathutils is float32
-        # As continuous as Blender's own compatible Euler.
-        blender = [mathutils.Euler(angles[2], order)]
-        for m in mats[3:]:
-            blender.append(mathutils.Matrix(m).to_euler(order, blender[-1]))
-        ours = np.abs(np.diff(values[2:], axis=0)).sum()
-        theirs = np.abs(np.diff(np.array([list(e) for e in blender]), axis=0)).sum()
-        assert ours <= theirs + 1e-6, order
-
-
-def test_quaternions_are_sign_continuous(refit):
-    rng = np.random.default_rng(1)
-    q = rng.normal(size=(40, 4))
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    q = np.cumsum(q * 0.1, 0) + np.array([1.0, 0, 0, 0])
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    from importlib import import_module
-
-    rot = import_module(refit.package.__name__ + ".core.rotations")
-    mats = rot.quaternion_to_matrix(q)
-    source = {"rotation_quaternion": -q, "rotation_axis_angle": np.zeros((40, 4))}
-    keep = np.zeros(40, dtype=bool)
-    keep[0] = True  # the source's first frame has the opposite sign: the rest must follow it
-    _, values = refit.write.channel_values('QUATERNION', mats, source, keep)
-    assert (np.sum(values[1:] * values[:-1], -1) > 0).all()
-    np.testing.assert_allclose(rot.quaternion_to_matrix(values), mats, atol=1e-9)
 
 
 def test_sampling_leaves_skinned_meshes_out_and_restores_everything(refit, walking_rig):
@@ -429,14 +388,22 @@ def test_a_failing_write_leaves_the_armature_on_the_action_it_had(refit, walking
 
 def test_a_missing_weights_file_is_a_bad_request_not_a_missing_package(refit, walking_rig, tmp_path):
     before = snapshot(walking_rig)
-    with pytest.raises(ValueError, match="no editing model file at"):
+    with pytest.raises(ValueError) as err:
         refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")], weights=tmp_path / "nope.safetensors")
+    assert str(err.value) == (f"no editing model file at {tmp_path / 'nope.safetensors'}: name a file "
+                              "scripts/train.py wrote, or leave weights unset for the shipped model")
     assert snapshot(walking_rig) == before
 
 
 def test_a_range_shorter_than_its_fades_is_edited_with_a_warning(refit, walking_rig, stand_in_engine):
-    result = refit.api.edit_action(walking_rig, [(20, 22, "raise the right hand")])
-    assert any("shorter than its fades" in w and "20-22" in w for w in result.warnings), result.warnings
+    from importlib import import_module
+
+    engine = import_module(refit.package.__name__ + ".core.engine")
+    result = refit.api.edit_action(walking_rig, [(20, 26, "raise the right hand")])
+    ((_, share),) = engine.faded_ranges(48, 24.0, [(19, 25, "raise the right hand")])
+    assert share == pytest.approx(0.741, abs=1e-3)            # 7 frames between two fades of 5
+    assert ("'raise the right hand' over frames 20-26 is shorter than its fades (0.2 s each side) and reaches "
+            "only 74% of its change: lengthen the range") in result.warnings, result.warnings
 
 
 def test_frames_the_rig_cannot_follow_are_named(refit):
@@ -445,8 +412,12 @@ def test_frames_the_rig_cannot_follow_are_named(refit):
     api = import_module(refit.package.__name__ + ".api")
     worst = np.array([1.0, 2.0, 17.0, 19.5, 3.0, 16.0, 1.0])
     (warning,) = api._fit_warnings(worst, np.arange(10, 17))
-    assert "frames 12-13, 15" in warning and "worst 19.5 cm at frame 13" in warning
+    assert warning == ("the rig follows the edit to within 15 cm except on frames 12-13, 15 (worst 19.5 cm at "
+                       "frame 13): look there")
     assert api._fit_warnings(np.ones(5), np.arange(5)) == ()
+    five, six = np.tile([20.0, 1.0], 5), np.tile([20.0, 1.0], 6)     # five and six separate frames
+    assert "on frames 0, 2, 4, 6, 8 (worst" in api._fit_warnings(five, np.arange(10))[0]
+    assert "on frames 0, 2, 4, 6, 8 and 1 more (worst" in api._fit_warnings(six, np.arange(12))[0]
 
 
 def test_an_instruction_refit_does_not_know_is_said_before_and_after(refit, walking_rig):
@@ -502,6 +473,25 @@ def test_continue_path_writes_the_rest_of_the_action_carried(refit, walking_rig,
             np.testing.assert_allclose(new_basis[name][:3, :3], basis[:3, :3], atol=1e-4, err_msg=name)
 
 
+def test_a_range_ending_off_the_path_says_how_to_keep_it(refit, walking_rig, stand_in_engine, monkeypatch):
+    """Without Continue Path, a range that leaves the body 30 cm off its path where it fades
+    out is named, with the way out."""
+    import types
+
+    plain = stand_in_engine.edit_motion
+
+    def away(joints, fps, edits, options=None, **kwargs):
+        m = plain(joints, fps, edits, options, **kwargs)
+        moved = m.joints + (m.weight > 0)[:, None, None] * np.array([0.3, 0.0, 0.0])
+        return types.SimpleNamespace(**{**vars(m), "joints": moved, "unfaded": moved})
+
+    monkeypatch.setattr(stand_in_engine, "edit_motion", away)
+    result = refit.api.edit_action(walking_rig, [(10, 30, "walk like an old man")], continue_path=False)
+    assert ("'walk like an old man' ends 0.30 m off the original path: over the 0.2 s before frame 31 the character "
+            "slides back to it; end the range on the action's last frame, or turn on Continue Path, to keep the new "
+            "path") in result.warnings, result.warnings
+
+
 def test_an_edit_kept_on_the_spot_says_so(refit, walking_rig, stand_in_engine, monkeypatch):
     """When the engine kept an in-place source on the spot (allow_travel off), a note says so."""
     import dataclasses
@@ -514,7 +504,8 @@ def test_an_edit_kept_on_the_spot_says_so(refit, walking_rig, stand_in_engine, m
 
     monkeypatch.setattr(stand_in_engine, "edit_motion", on_the_spot)
     result = refit.api.edit_action(walking_rig, [(10, 30, "walk faster")])
-    assert any("stays on the spot, so the edit was kept there (Allow Travel" in n for n in result.notes)
+    assert ("the source stays on the spot, so the edit was kept there (Allow Travel lets it move the "
+            "character)") in result.notes
     assert "allow_travel" in {f.name for f in dataclasses.fields(refit.api.EditOptions)}
 
 
@@ -529,21 +520,194 @@ def test_edit_action_uses_the_bone_map_it_is_given(refit, walking_rig):
     assert len(bpy.data.actions) == actions and walking_rig.animation_data.action.name == "walk"
 
 
-def test_merged_keys_replace_each_edited_span_and_keep_the_rest(refit):
-    """Two edited spans: the source's keys inside both are replaced by the fit's, every frame
-    has one key, and a span edge the source has no key at gets one with the source's value."""
-    write = refit.write
-    frames = np.arange(1, 21)
-    old = write._new_keys(frames[::2].astype(float), frames[::2].astype(float))   # keys on 1, 3, ..., 19
-    keep = ~(((frames >= 5) & (frames <= 7)) | ((frames >= 12) & (frames <= 14)))
-    values = np.where(keep, frames, 100 + frames).astype(float)                   # source value where kept
-    spans = write.edited_spans(frames, keep)
-    assert spans == [(5, 7), (12, 14)]
-    merged = write._merge_keys(old, frames, values, keep, spans)
-    got = dict(zip(merged["co"][:, 0].tolist(), merged["co"][:, 1].tolist()))
-    assert len(got) == len(merged["co"])                                          # one key per frame
-    expected = {f: f for f in range(1, 20, 2) if not (5 <= f <= 7 or 12 <= f <= 14)}
-    expected.update({f: 100 + f for f in (5, 6, 7, 12, 13, 14)})
-    expected.update({4: 4, 8: 8})                  # edges without a source key; 11 and 15 have one
-    assert got == pytest.approx({float(k): float(v) for k, v in expected.items()})
-    assert write.edited_spans(frames, np.ones(20, bool)) == [] and write.edited_spans(frames, frames < 18) == [(18, 20)]
+def test_progress_names_each_stage_in_order(refit, walking_rig, stand_in_engine):
+    """What the panel's progress bar shows: every stage by name, fractions only growing, the
+    engine's and the fit's own progress spread over their shares (0.1-0.6, 0.6-0.95)."""
+    job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
+    assert job.progress == (0.0, "Ready")
+    seen, real = [], job._step
+    job._step = lambda fraction, text: (seen.append((fraction, text)), real(fraction, text))
+    job.solve()
+    assert seen[:3] == [(0.02, "Loading the editing model"), (0.1, "Editing the motion"),
+                        (pytest.approx(0.35), "Editing the motion")]        # the stand-in reports half done
+    fit = [f for f, text in seen if text == "Fitting the rig"]
+    assert fit[0] == 0.6 and len(fit) > 10 and fit[-1] == pytest.approx(0.95)
+    assert seen[-1] == (0.95, "Writing keys") and len(seen) == 3 + len(fit) + 1
+    fractions = [f for f, _ in seen]
+    assert fractions == sorted(fractions) and job.progress == (0.95, "Writing keys")
+
+
+def test_timings_are_the_seconds_each_stage_took(refit, walking_rig, stand_in_engine):
+    import time
+
+    start = time.perf_counter()
+    result = refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")])
+    total = time.perf_counter() - start
+    assert set(result.timings) == {"read_s", "engine_s", "fit_s", "write_s"}
+    assert all(0 < s < total for s in result.timings.values()) and sum(result.timings.values()) < total
+
+
+def test_the_record_on_the_result(refit, walking_rig, stand_in_engine):
+    """``action["refit"]``: what the history, Show Source and the batch read back."""
+    import re
+
+    result = refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")], seed=3)
+    record = json.loads(result.action["refit"])
+    assert set(record) == {"source", "edits", "chain", "options", "fit_error_cm", "understood", "created"}
+    assert record["source"] == "walk" and record["edits"] == [[5, 20, "raise the right hand"]]
+    assert record["chain"] == [[[5, 20, "raise the right hand"]]] and record["options"]["seed"] == 3
+    assert record["fit_error_cm"] == round(result.fit_error_cm, 3)
+    assert re.fullmatch(r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d", record["created"])
+    # An older result's record, with its edits but no chain, is one generation.
+    result.action["refit"] = json.dumps({"edits": [[1, 5, "bow"]]})
+    assert refit.api.lineage(result.action) == [[[1, 5, "bow"]]]
+
+
+def test_a_loop_of_sources_ends(refit, walking_rig):
+    """refit_source pointers that loop (a file edited by hand) still give an original."""
+    import bpy
+
+    a, b = walking_rig.animation_data.action, bpy.data.actions.new("other")
+    a["refit_source"], b["refit_source"] = b, a
+    assert refit.api.original_action(a) == a and refit.api.original_action(b) == b
+
+
+def test_unknown_options_are_named(refit, walking_rig):
+    with pytest.raises(TypeError) as err:
+        refit.api.edit_action(walking_rig, [], seeds=3, fast=True)
+    assert str(err.value) == "unknown edit options: fast, seeds"
+
+
+def test_the_missing_engine_and_its_missing_packages_are_told_apart(refit, walking_rig, monkeypatch):
+    """No engine module in this build: a re-fit still works. The engine there but torch missing:
+    install the dependencies. Both say it in words, and nothing changes."""
+    import sys
+    from importlib import import_module
+
+    name = refit.package.__name__ + ".core.engine"
+    core = import_module(refit.package.__name__ + ".core")
+    before = snapshot(walking_rig)
+    monkeypatch.delattr(core, "engine")
+    monkeypatch.setitem(sys.modules, name, None)
+    with pytest.raises(refit.api.MissingDependencyError) as err:
+        refit.api.edit_action(walking_rig, [(1, 10, "wave")])
+    assert str(err.value) == ("the editing engine is not installed/trained in this build of ReFit; an empty edit "
+                              "list still re-fits the motion")
+    monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "torch", None)
+    with pytest.raises(refit.api.MissingDependencyError) as err:
+        refit.api._engine()
+    assert str(err.value) == "the editing engine needs 'torch': install ReFit's dependencies from its preferences"
+    assert snapshot(walking_rig) == before
+
+
+def test_nla_in_the_way_is_refused_in_words(refit, walking_rig):
+    """Tweak mode, or an unmuted strip that would move the rig too, is refused; a muted track
+    with strips, or an empty track, is no obstacle."""
+    import bpy
+
+    anim, action = walking_rig.animation_data, walking_rig.animation_data.action
+    empty = anim.nla_tracks.new()
+    muted = anim.nla_tracks.new()
+    muted.strips.new("old take", 1, bpy.data.actions.new("old take"))
+    muted.mute = True
+    refit.api.prepare_edit(walking_rig, [], frame_range=(1, 12))
+    muted.mute = False
+    before = snapshot(walking_rig)
+    with pytest.raises(ValueError) as err:
+        refit.api.edit_action(walking_rig, [])
+    assert str(err.value) == ("armature 'Armature' has active NLA strips; mute them (or bake the NLA into one "
+                              "action) so the edited action is all that moves the rig")
+    assert snapshot(walking_rig) == before and len(empty.strips) == 0
+    anim.nla_tracks.remove(muted)
+    anim.action = None
+    anim.nla_tracks.new().strips.new("walk", 1, action)
+    anim.use_tweak_mode = True
+    assert anim.use_tweak_mode
+    with pytest.raises(ValueError) as err:
+        refit.api.edit_action(walking_rig, [], action=action)
+    assert str(err.value) == "leave NLA tweak mode first: ReFit edits the active action"
+
+
+def test_a_bone_map_that_is_no_map_of_names_is_refused_in_words(refit, walking_rig):
+    from importlib import import_module
+
+    rigmaps = import_module(refit.package.__name__ + ".core.rigmaps")
+    for bad in (["Pelvis"], {"pelvis": 3}):
+        with pytest.raises(rigmaps.RigMapError) as err:
+            refit.api.detect_rig(walking_rig, bad)
+        assert str(err.value) == f"bone_map must map keypoint names to bone names (text), got {bad!r}"
+    detected = refit.api.detect_rig(walking_rig)
+    custom = dict(detected.bones)
+    del custom["left_knee"], custom["neck"]
+    with pytest.raises(rigmaps.RigMapError) as err:
+        refit.api.detect_rig(walking_rig, custom)
+    lacking = [n for n in rigmaps.REQUIRED if n in ("left_knee", "neck")]
+    assert str(err.value) == f"the rig map has no bone for {', '.join(lacking)}: pick them in the ReFit panel's Rig Map"
+    assert refit.api.detect_rig(walking_rig, dict(detected.bones)).scheme == "Custom"
+
+
+def test_the_scenes_unit_scale_is_the_engines_metres(refit, walking_rig):
+    """The keypoints go to the engine in metres: a scene whose unit is not the metre says so,
+    and a rig far from a human's size in metres is refused in words."""
+    import bpy
+
+    units = bpy.context.scene.unit_settings
+    units.scale_length = 0.5
+    assert refit.api.prepare_edit(walking_rig, [], frame_range=(1, 12)).unit_scale == 0.5
+    units.scale_length = 100.0
+    with pytest.raises(ValueError) as err:
+        refit.api.prepare_edit(walking_rig, [(5, 10, "wave")])
+    assert str(err.value).startswith("the character is ") and str(err.value).endswith(
+        " m tall in scene units; ReFit's engine works in metres: scale the rig (a BVH in centimetres imports "
+        "at scale 0.01) or set Scene > Units > Unit Scale")
+
+
+def test_an_engine_answer_of_another_shape_is_an_error(refit, walking_rig, stand_in_engine, monkeypatch):
+    import types
+
+    plain = stand_in_engine.edit_motion
+
+    def short(*args, **kwargs):
+        m = plain(*args, **kwargs)
+        return types.SimpleNamespace(**{**vars(m), "unfaded": m.unfaded[:, :27]})
+
+    monkeypatch.setattr(stand_in_engine, "edit_motion", short)
+    job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
+    with pytest.raises(RuntimeError) as err:
+        job.solve()
+    assert str(err.value) == "the engine returned keypoints of shape (48, 27, 3), expected (48, 28, 3)"
+
+
+def test_understand_and_edit_load_the_weights_they_are_given(refit, walking_rig, stand_in_engine, monkeypatch,
+                                                             tmp_path):
+    loaded = []
+    monkeypatch.setattr(refit.api, "_editor", lambda engine, weights=None: loaded.append(weights) or stand_in_engine)
+    weights = tmp_path / "mine.safetensors"
+    weights.write_bytes(b"")
+    refit.api.understand(["wave"], weights=weights)
+    refit.api.edit_action(walking_rig, [(5, 20, "wave")], weights=weights)
+    assert loaded == [weights, weights]
+
+
+def test_a_job_whose_armature_action_or_bones_went_away_writes_nothing(refit, walking_rig, stand_in_engine):
+    import bpy
+
+    job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
+    job.solve()
+    for bone in ("R_Elbow", "L_Knee"):
+        walking_rig.pose.bones[bone].name = bone + " old"
+    with pytest.raises(ValueError) as err:
+        job.finish()
+    assert str(err.value) == ("bones were removed or renamed while ReFit was working (L_Knee, R_Elbow); nothing "
+                              "was written: run the edit again")
+    names = sorted(bpy.data.actions.keys())
+    bpy.data.actions.remove(bpy.data.actions["walk"])
+    with pytest.raises(ValueError) as err:
+        job.finish()
+    assert str(err.value) == "the action 'walk' was deleted while ReFit was working; nothing was written"
+    bpy.data.objects.remove(walking_rig)
+    with pytest.raises(ValueError) as err:
+        job.finish()
+    assert str(err.value) == "the armature 'Armature' was deleted while ReFit was working; nothing was written"
+    assert sorted(bpy.data.actions.keys()) == [n for n in names if n != "walk"]

@@ -216,6 +216,31 @@ def test_rest_alignment_maps_rig_bones_onto_the_refit_body():
     np.testing.assert_allclose(turned / np.linalg.norm(turned), bone_ref / np.linalg.norm(bone_ref), atol=1e-9)
 
 
+def test_rest_alignment_turns_every_joints_bone_onto_the_refit_bodys():
+    """Every fit joint with children, the first hip included: its bone towards the mean of its
+    children lands on the ReFit body's, here on a rig whose left leg stands 20 degrees out."""
+    skel = _bandai_like_skeleton()
+    offsets = skel.offsets.copy()
+    knee = skel.names.index("LowerLeg_L")
+    offsets[knee] = rot.axis_angle_to_matrix(np.array([0.0, np.radians(-20), 0.0])) @ offsets[knee]
+    rig = KeypointRig.from_skeleton(Skeleton(skel.names, skel.parents, offsets))
+    align = rest_alignment(rig)
+    rk = dict(zip(kp.KEYPOINT_NAMES, rig.rest_keypoints()))
+    fk = dict(zip(kp.KEYPOINT_NAMES, refit_keypoint_rig().rest_keypoints()))
+    children = {j: [rig.joint_names[c] for c in np.flatnonzero(rig.parents == j)] for j in range(rig.num_joints)}
+    for k in np.flatnonzero(rig.carrier >= 0):
+        children[rig.carrier[k]].append(kp.KEYPOINT_NAMES[k])
+    checked = []
+    for j, name in enumerate(rig.joint_names[1:], 1):
+        if children[j]:
+            turned = align[j] @ (np.mean([rk[c] for c in children[j]], 0) - rk[name])
+            ref = np.mean([fk[c] for c in children[j]], 0) - fk[name]
+            np.testing.assert_allclose(turned / np.linalg.norm(turned), ref / np.linalg.norm(ref), atol=1e-9,
+                                       err_msg=name)
+            checked.append(name)
+    assert checked[0] == "left_hip" and len(checked) >= 15
+
+
 # --- pose fitting -----------------------------------------------------------------------------
 
 def _refit_targets(n_frames=60, seed=0):
@@ -279,6 +304,52 @@ def test_fit_keeps_feet_above_the_floor():
     # The floor changes nothing where the feet are above it.
     others = np.r_[0:8, 22:30]
     assert np.abs(held.keypoints[others] - free.keypoints[others]).max() < 0.01
+
+
+def test_the_initializers_start_turns_with_the_character():
+    """The MLP sees each frame heading-free; its start is turned back to the frame's heading,
+    so the same pose facing another way starts turned by that much."""
+    from refit_addon.core.posefit import initial_deltas
+
+    targets, _ = _refit_targets(n_frames=6, seed=2)
+    turn = rot.axis_angle_to_matrix(np.array([0.0, 0.0, np.radians(90)]))
+    rig, net = refit_keypoint_rig(), load_initializer()
+    plain = initial_deltas(rig, torch.tensor(targets), net).numpy()
+    turned = initial_deltas(rig, torch.tensor(targets @ turn.T), net).numpy()
+    np.testing.assert_allclose(turned, turn @ plain, atol=1e-5)
+
+
+def test_the_fit_takes_the_steps_it_is_given_and_retries_twice_at_most(monkeypatch):
+    from refit_addon.core import posefit
+
+    targets, _ = _refit_targets(n_frames=8, seed=6)
+    rig = refit_keypoint_rig()
+    unfitted = fit_pose(rig, targets, initializer=None, steps=0, retry_cm=None)
+    np.testing.assert_allclose(unfitted.deltas, np.broadcast_to(np.eye(3), unfitted.deltas.shape), atol=1e-6)
+    rounds = []
+    monkeypatch.setattr(posefit, "_retry_bad_frames", lambda *args: rounds.append(args[6]) or True)
+    fit_pose(rig, targets, initializer=None, steps=3, retry_cm=0.001)
+    assert rounds == [6, 6]           # two rounds of twice the steps, though every round "improved"
+
+
+def test_a_two_frame_fit_is_finite():
+    """A two-frame selection fits, from the rest pose and from the source alike (the smoothness
+    term needs three frames)."""
+    from refit_addon.core.posefit import SourcePose
+
+    targets, g = _refit_targets(n_frames=2, seed=7)
+    rig = refit_keypoint_rig()
+    assert np.isfinite(fit_pose(rig, targets, initializer=None, steps=5).error).all()
+    deltas = g[:, [refit_body().names.index(b) for b in rig.bone_names]] @ np.swapaxes(rig.rest_rotations, -1, -2)
+    source = SourcePose(deltas, targets[:, 0], np.zeros(deltas.shape[:2], bool))
+    assert np.isfinite(fit_pose(rig, targets, source=source, steps=5).error).all()
+
+
+def test_missing_initializer_weights_say_how_to_make_them(tmp_path):
+    with pytest.raises(FileNotFoundError) as err:
+        load_initializer(tmp_path / "none.safetensors")
+    assert str(err.value) == (f"pose initializer weights not found at {tmp_path / 'none.safetensors'}; "
+                              "train them with scripts/train_pose_initializer.py")
 
 
 def test_fit_rejects_bad_targets():

@@ -268,6 +268,7 @@ def test_path_gaps_name_ranges_that_end_off_the_source_path(walk):
     assert gaps[0][1] == pytest.approx(0.5 * (50 - 6 - 20) / 40, abs=1e-6)   # where the fade starts
     assert path_gaps(walk, behind, 30.0, [(20, 40, "slower"), (41, 60, "old")])[0][0] == (41, 60, "old")
     assert path_gaps(walk, walk + 0.05, 30.0, edits) == []                      # under 10 cm
+    assert [e for e, _ in path_gaps(walk, behind, 30.0, [(20, 88, "slower")])] == [(20, 88, "slower")]  # one frame left
 
 
 def test_empty_edit_list_returns_the_source(editor, walk):
@@ -281,6 +282,50 @@ def test_progress_callback_reports_each_window_and_ends_at_one(editor, walk):
     editor.edit(walk, 30.0, [(0, 89, "walk faster")], sampler="ddim", progress=seen.append)
     n = len(plan_windows([(0, 89, "walk faster")], 30.0, 30, editor.window, editor.context))
     assert n > 1 and seen == pytest.approx([min(k / n, 0.99) for k in range(1, n + 1)] + [1.0])
+
+
+def test_the_coordinator_pushes_only_in_the_last_steps_of_the_stochastic_sampler(editor, walk, monkeypatch):
+    """Appendix B.6: the body-part coordinator's gradient acts in the final COORDINATOR_STEPS
+    steps of DDPM; DDIM (no variance) and a run with no such steps are as without it."""
+    from refit_addon.core import engine
+
+    edits = [(10, 60, "raise the right arm")]
+    run = lambda sampler: editor.edit(walk, 30.0, edits, sampler=sampler, seed=2)  # noqa: E731
+    pushed, fast = run("ddpm"), run("ddim")
+    monkeypatch.setattr(engine, "COORDINATOR_STEPS", 0)
+    no_steps = run("ddpm")
+    monkeypatch.setattr(editor, "coordinator", None)
+    without = run("ddpm")
+    assert not np.array_equal(pushed, without)       # small with the tiny random coordinator, never 0
+    np.testing.assert_array_equal(no_steps, without)
+    np.testing.assert_array_equal(run("ddim"), fast)
+
+
+def test_an_edit_fades_in_and_out_with_a_smoothstep_except_at_the_clips_ends():
+    from refit_addon.core.engine import edit_weight
+
+    up, down = 1 / 3, 2 / 3                                            # 0.2 s at 10 fps: 2 frames of fade
+    smooth = [r * r * (3 - 2 * r) for r in (up, down)]
+    np.testing.assert_allclose(edit_weight(20, 10.0, [(5, 14, "x")]),
+                               [0] * 5 + smooth + [1] * 6 + smooth[::-1] + [0] * 5)
+    np.testing.assert_allclose(edit_weight(20, 10.0, [(0, 9, "x"), (10, 19, "y")]), np.ones(20))
+
+
+def test_an_edit_of_nothing_is_the_source_with_no_weight(editor, walk):
+    m = editor.edit_motion(walk, 30.0, [])
+    np.testing.assert_array_equal(m.joints, walk)
+    assert m.weight.shape == (90,) and not m.weight.any() and m.moves.shape == (90, 28) and not m.moves.any()
+
+
+def test_the_editor_of_a_file_is_loaded_from_that_file_once(tmp_path, tiny_config):
+    from refit_addon.core.engine import default_editor
+
+    path = tmp_path / "mine.safetensors"
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    save_editor(path, MotionDenoiser(tiny_config), None, stats, SchedulerConfig(), window=12, context=3, fp16=False)
+    loaded = default_editor(path)
+    assert default_editor(str(path)) is loaded
+    assert (loaded.config, loaded.window, loaded.context) == (tiny_config, 12, 3)
 
 
 def test_the_switch_fades_the_next_instruction_in_before_its_frame():
@@ -497,13 +542,20 @@ def test_a_weights_file_that_is_no_editing_model_is_refused_in_words(tmp_path, t
 def test_what_the_engine_cannot_edit_is_refused_and_a_range_its_fades_eat_is_named(editor, walk):
     from refit_addon.core.engine import faded_ranges
 
-    with pytest.raises(ValueError, match="needs at least 0.2 s"):
+    with pytest.raises(ValueError) as err:
         editor.edit(walk[:5], 30.0, [(0, 4, "bow")])               # 0.13 s
+    assert str(err.value) == "the motion is 0.13 s long; ReFit edits at 10 fps and needs at least 0.2 s (3 frames at 10 fps)"
+    three = walk[::3][:3]                                            # the context (2) plus one frame, at 10 fps
+    assert editor.edit_motion(three, 10.0, [(0, 2, "bow")], sampler="ddim").joints.shape == (3, 28, 3)
     with pytest.raises(ValueError, match="convert centimetres"):
         editor.edit(walk * 100.0, 30.0, [(0, 40, "bow")])
     assert faded_ranges(90, 30.0, [(40, 43, "wave")])[0][1] < 0.5   # 4 frames between two 0.2 s fades
     assert faded_ranges(90, 30.0, [(20, 70, "wave"), (0, 3, "bow")]) == [((0, 3, "bow"), pytest.approx(0.606, abs=1e-3))]
     assert faded_ranges(90, 30.0, [(0, 89, "wave")]) == []             # the whole clip: no fade at all
+    smooth = lambda r: r * r * (3 - 2 * r)  # noqa: E731
+    # Touching ranges fade as one run (40-47, 0.2 s = 6 frames of fade): each is judged on its own frames.
+    assert faded_ranges(90, 30.0, [(40, 42, "wave"), (43, 47, "bow")]) == [
+        ((40, 42, "wave"), pytest.approx(smooth(3 / 7))), ((43, 47, "bow"), pytest.approx(smooth(4 / 7)))]
 
 
 def test_guidance_past_the_measured_useful_range_is_refused():
@@ -558,6 +610,20 @@ def test_continue_path_keeps_the_frames_after_a_range_as_the_source_carried(edit
     assert np.linalg.norm(carried.shift[-1]) > 0.6
     speed = lambda m: np.linalg.norm(np.diff(m[:, 0, :2], axis=0), axis=1).max() * 30.0  # noqa: E731
     assert speed(carried.joints[50:70]) < 1.5 * speed(walk) < speed(rejoin.joints[50:70])
+
+
+def test_a_range_after_a_carried_one_is_edited_where_the_body_now_is(editor, walk, monkeypatch):
+    """continue_path, two ranges: the second's edit is carried by the first's offset."""
+    behind = walk.astype(np.float64).copy()
+    behind[20:61, :, 0] -= np.linspace(0.0, 0.8, 41)[:, None]
+    weight = np.zeros(len(walk))
+    weight[20:61] = weight[70:86] = 1.0
+    monkeypatch.setattr(editor, "_edit", lambda joints, fps, edits, options, progress: (
+        behind + (joints - walk), np.zeros(walk.shape[:2]), weight))
+    carried = editor.edit_motion(walk, 30.0, [(20, 60, "walk like an old man"), (70, 85, "wave")], sampler="ddim",
+                                 continue_path=True)
+    assert np.linalg.norm(carried.shift[70]) > 0.6
+    np.testing.assert_allclose(carried.unfaded[70:86], walk[70:86] + carried.shift[70:86, None], atol=1e-4)
 
 
 def test_an_in_place_motion_is_kept_in_place_unless_travel_is_allowed(editor, walk, monkeypatch):

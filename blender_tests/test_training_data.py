@@ -541,3 +541,28 @@ def test_onset_windows_start_from_the_source(synthetic_cache):
             assert float(context_moved.max()) < 1e-5
         else:
             assert float(context_moved.min()) > 1e-3
+
+
+def test_the_style_measure_sees_a_walk_the_same_wherever_it_is_and_however_it_faces():
+    """Heading-free, floor-relative, size-normalized: a walk turned, moved, lifted and scaled
+    has the same features (what a turning walk or a stage-height rig needs)."""
+    from refit_addon.core.procedural import walk_keypoints
+    from refit_addon.training.style_measure import WINDOW, window_features
+
+    walk = walk_keypoints(50, fps=10.0).astype(np.float64)
+    turned = walk @ _rot("Z", np.radians(130)).T * 1.2 + np.array([3.0, -2.0, 0.7])
+    plain, moved = window_features(walk), window_features(turned)
+    assert plain.shape == (3, len(plain[0])) and len(walk) - WINDOW == 20
+    np.testing.assert_allclose(moved, plain, atol=1e-9)
+
+
+def test_the_style_measure_names_every_held_out_real_take(real_cache):
+    """Trained on the train split only; the val and test splits' real walks are all named right."""
+    from refit_addon.training.style_measure import STYLES, StyleMeasure, walk_takes
+
+    measure = StyleMeasure.train(real_cache)
+    for split in ("val", "test"):
+        takes = list(walk_takes(real_cache, split))
+        assert {c.style for c, _ in takes} == set(STYLES)
+        wrong = [(c.name, measure.style(m)) for c, m in takes if measure.style(m) != c.style]
+        assert not wrong, wrong

@@ -441,7 +441,7 @@ def prepare_edit(obj, edits: Sequence = (), options: EditOptions | None = None, 
     rest_rot, rest_pos = motion.rest_world()
     rig = KeypointRig.from_rest(rig_map, motion.bone_names, rest_rot, rest_pos)
     keypoints = rig.keypoints_from_world(motion.world_rotations(), motion.world_heads(), motion.bone_names)
-    unit_scale = float(scene.unit_settings.scale_length) or 1.0
+    unit_scale = float(scene.unit_settings.scale_length)   # Blender keeps it >= 1e-9
     if edits:
         size = rig_size(rig) * unit_scale
         if not PLAUSIBLE_SIZE[0] <= size <= PLAUSIBLE_SIZE[1]:

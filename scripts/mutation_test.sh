@@ -8,6 +8,8 @@
 #   scripts/mutation_test.sh refit_addon/core/feet.py
 #   MUTATION_DIR=/tmp/m JOBS=2 MUTATION_TESTS="test_engine.py" scripts/mutation_test.sh
 #   MUTATION_SAMPLE='*__mutmut_*[05]' scripts/mutation_test.sh     # every fifth mutant (by number)
+#   MUTATION_SAMPLE="$(grep -o 'refit_addon[^ ]*mutmut_[0-9]*' old/report.txt)" scripts/mutation_test.sh
+#                                     # several names or patterns (space-separated): re-check survivors
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 PY=${PYTHON:-$ROOT/.venv/bin/python}
@@ -20,7 +22,7 @@ fi
 # zips, train, or edit with the shipped model for minutes are left out: a subprocess is not
 # traced, so mutmut cannot pick them, and each mutant runs every test that calls its function).
 TESTS=(${MUTATION_TESTS:-test_engine.py test_layering.py test_rigspace.py test_core_motion.py test_canonical.py \
-  test_parts.py test_schedulers.py test_denoiser.py test_blender_api.py test_blender_ops.py})
+  test_parts.py test_schedulers.py test_denoiser.py test_blender_api.py test_blender_write.py test_blender_ops.py})
 
 "$PY" -m pip install --quiet "mutmut==3.10.0"
 mkdir -p "$WORK"
@@ -36,7 +38,8 @@ mkdir -p "$WORK"
 cd "$WORK"
 export REFIT_DATA=${REFIT_DATA:-$ROOT/../shared/data} PYTHONPATH="$WORK/scripts${PYTHONPATH:+:$PYTHONPATH}"
 echo "mutmut run in $WORK (progress in $WORK/run.log)"
-"$PY" -m mutmut run --max-children "$JOBS" ${MUTATION_SAMPLE:+"$MUTATION_SAMPLE"} > run.log 2>&1 || { tail -c 3000 run.log; exit 1; }
+read -rd '' -a SAMPLE <<< "${MUTATION_SAMPLE:-}" || true   # split on blanks and lines, never globbed
+"$PY" -m mutmut run --max-children "$JOBS" ${SAMPLE[@]+"${SAMPLE[@]}"} > run.log 2>&1 || { tail -c 3000 run.log; exit 1; }
 tail -c 200 run.log | tr '\r' '\n' | tail -1
 "$PY" - "${MODULES[@]}" <<'PY' | tee report.txt
 """Kill ratio per module and the survivors, from mutmut's own records (mutants/*.meta)."""
