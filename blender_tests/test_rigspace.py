@@ -203,3 +203,67 @@ def test_the_written_pose_never_snaps():
     np.testing.assert_allclose(out[:25], snapped[:25], atol=1e-9)
     others = [j for j in range(RIG.num_joints) if RIG.parents[j] != elbow and j != elbow]
     np.testing.assert_allclose(_local(out)[:, others], _local(snapped)[:, others], atol=1e-9)
+
+
+def test_a_joint_with_several_children_starts_turned_as_they_are():
+    """The pelvis and the upper spine are fitted onto all their children at once (least squares):
+    the whole body turned 30 degrees about the pelvis starts turned by exactly that."""
+    targets, g, root = _source()
+    turn = axis_angle_to_matrix(np.array([0.0, 0.0, np.radians(30)]))
+    pelvis = targets[:, :1]
+    start, _ = source_start(RIG, pelvis + (targets - pelvis) @ turn.T, SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    np.testing.assert_allclose(start, turn @ g, atol=1e-9)
+
+
+def test_a_one_frame_jump_of_the_targets_is_cut_in_each_bones_own_frame():
+    """The right arm's keypoints jump 60 degrees about the shoulder for one frame: in the start
+    no arm bone's own (local) rotation steps past the source's largest step there + 20 degrees,
+    and the frames before the jump are the source's."""
+    from refit_addon.core.posefit import MAX_EXTRA_STEP
+
+    targets, g, root = _source()
+    jumped = targets.copy()
+    jumped[20] = _raise_right_arm(targets[20:21], angle=np.radians(60))[0]
+    start, _ = source_start(RIG, jumped, SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    local, src = _local(start), _local(g)
+    for name in ("right_collar", "right_shoulder", "right_elbow", "right_wrist"):
+        k = RIG.joint_names.index(name)
+        limit = rigspace.angle_deg(src[:-1, k], src[1:, k]).max() + np.degrees(MAX_EXTRA_STEP)
+        assert rigspace.angle_deg(local[:-1, k], local[1:, k]).max() < limit + 1.0, name
+    shoulder = RIG.joint_names.index("right_shoulder")
+    assert rigspace.angle_deg(local[20, shoulder], src[20, shoulder]) > 15     # it did follow the jump, cut short
+    np.testing.assert_allclose(start[:20], g[:20], atol=1e-9)
+    # The same for the root: the whole body turned 60 degrees about the pelvis for one frame.
+    turn = axis_angle_to_matrix(np.array([0.0, 0.0, np.radians(60)]))
+    jumped = targets.copy()
+    jumped[20] = targets[20, :1] + (targets[20] - targets[20, :1]) @ turn.T
+    start, _ = source_start(RIG, jumped, SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    limit = rigspace.angle_deg(g[:-1, 0], g[1:, 0]).max() + np.degrees(MAX_EXTRA_STEP)
+    assert 15 < rigspace.angle_deg(start[:-1, 0], start[1:, 0]).max() < limit + 1.0
+
+
+def test_a_jump_is_judged_in_the_bones_own_frame_while_its_parent_turns_fast():
+    """The upper arm twists 25 degrees a frame (the source does: the elbow's world rotation
+    turns as fast), and the forearm's keypoints jump 40 degrees for one frame: the elbow's
+    own step is cut to its source's largest + 20, while the twist goes on untouched."""
+    from refit_addon.core.posefit import MAX_EXTRA_STEP
+
+    skel = refit_body()
+    local, root = walk(40)
+    k = skel.index("R_Shoulder")
+    local[:, k] = local[:, k] @ axis_angle_to_matrix(np.c_[np.radians(25) * np.arange(40), np.zeros((40, 2))])
+    g, p = forward_kinematics(skel, local, root)
+    targets = RIG.keypoints_from_world(g, p, skel.names)
+    elbow = kp.KEYPOINT_INDEX["right_elbow"]
+    hand = [kp.KEYPOINT_INDEX[n] for n in ("right_wrist", "right_index1", "right_ring1")]
+    jumped = targets.copy()
+    jumped[20, hand] = targets[20, elbow] + (targets[20, hand] - targets[20, elbow]) @ axis_angle_to_matrix(
+        np.array([np.radians(40), 0.0, 0.0])).T
+    start, _ = source_start(RIG, jumped, SourcePose(g, p[:, 0], np.zeros(g.shape[:2], bool)))
+    j = RIG.joint_names.index("right_elbow")
+    mine, src = _local(start)[:, j], _local(g)[:, j]
+    limit = rigspace.angle_deg(src[:-1], src[1:]).max() + np.degrees(MAX_EXTRA_STEP)
+    assert rigspace.angle_deg(mine[:-1], mine[1:]).max() < limit + 1.0
+    assert rigspace.angle_deg(mine[20], src[20]) > 10                        # the jump was followed, cut short
+    shoulder = RIG.joint_names.index("right_shoulder")
+    np.testing.assert_allclose(start[:, shoulder], g[:, shoulder], atol=1e-9)
