@@ -18,7 +18,7 @@ from refit_addon.core.diffusion import SchedulerConfig
 from refit_addon.core.feet import FEET, ground_height, lock_feet
 from refit_addon.core.engine import (CHANGE_SMOOTHING, Editor, path_gaps, save_editor, smooth_change, smooth_in_time,
                                      validate_edits)
-from refit_addon.core.model import MotionDenoiser
+from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
 from refit_addon.core.procedural import walk_keypoints
 
 
@@ -55,6 +55,19 @@ def test_weights_of_another_network_are_refused_clearly(tmp_path, tiny_config):
                     {k: v for k, v in meta.items() if k not in ("format", "modules", "config", "dtype")})
     with pytest.raises(ValueError, match=rf"\(tensors 1 of another shape, e\.g\. {re.escape(key)}\)"):
         Editor(bad)
+    # The coordinator is checked the same way, and named.
+    with_coordinator = tmp_path / "coordinated.safetensors"
+    save_editor(with_coordinator, MotionDenoiser(cfg), BodyPartCoordinator(cfg), stats, SchedulerConfig(), window=16,
+                context=2, fp16=False)
+    states, meta = load_checkpoint(with_coordinator)
+    extra = {**states["coordinator"], "head.extra": torch.zeros(2)}
+    save_checkpoint(bad, {"denoiser": _StateOnly(states["denoiser"]), "coordinator": _StateOnly(extra)}, meta["config"],
+                    {k: v for k, v in meta.items() if k not in ("format", "modules", "config", "dtype")})
+    with pytest.raises(ValueError) as err:
+        Editor(bad)
+    assert str(err.value) == (f"{bad}'s coordinator holds weights of another network than this version of ReFit runs "
+                              "(tensors 1 unknown, e.g. head.extra); use the weights that came with it, or train with "
+                              "this version's scripts/train.py")
 
 
 class _StateOnly(torch.nn.Module):
