@@ -267,3 +267,63 @@ def test_a_jump_is_judged_in_the_bones_own_frame_while_its_parent_turns_fast():
     assert rigspace.angle_deg(mine[20], src[20]) > 10                        # the jump was followed, cut short
     shoulder = RIG.joint_names.index("right_shoulder")
     np.testing.assert_allclose(start[:, shoulder], g[:, shoulder], atol=1e-9)
+
+
+def test_smoothness_reaches_the_fit_from_the_source():
+    """Targets that shake by a centimetre from frame to frame: the smoothness term (on the
+    residual's jerk) leaves the fitted keypoints shaking less than a fit without it."""
+    targets, g, root = _source()
+    shaken = targets + np.random.default_rng(4).normal(scale=0.01, size=targets.shape)
+    source = SourcePose(g, root, np.zeros(g.shape[:2], bool))
+    jerk = lambda x: np.abs(x[2:] - 2 * x[1:-1] + x[:-2]).mean()  # noqa: E731
+    smooth = fit_pose(RIG, shaken, source=source, smoothness=1.0, steps=80)
+    plain = fit_pose(RIG, shaken, source=source, smoothness=0.0, steps=80)
+    assert jerk(smooth.keypoints) < 0.9 * jerk(plain.keypoints)
+
+
+def test_a_jump_that_lasts_three_frames_is_a_glitch_and_four_is_motion():
+    """The start cuts a step past the limit only when the bone comes back within GLITCH_FRAMES."""
+    from refit_addon.core.posefit import GLITCH_FRAMES, _limited
+
+    assert GLITCH_FRAMES == 3
+    still = np.broadcast_to(np.eye(3), (12, 3, 3)).copy()
+    away = axis_angle_to_matrix(np.array([np.radians(60), 0.0, 0.0]))
+    free = np.ones(12, bool)
+    for frames, cut in ((3, True), (4, False)):
+        local = still.copy()
+        local[4:4 + frames] = away
+        out = _limited(local, still, free, np.radians(20), glitches_only=True)
+        assert (rigspace.angle_deg(out[4], away) > 30) == cut, frames
+
+
+def test_planted_feet_count_more_in_the_fit():
+    """_planted_weight: PLANTED_WEIGHT on the ankle and ball of a foot whose ball is within
+    CONTACT_MARGIN of the floor, 1 elsewhere; no floor, no weights."""
+    import torch
+
+    from refit_addon.core.feet import CONTACT_MARGIN, FEET
+    from refit_addon.core.posefit import PLANTED_WEIGHT, _planted_weight
+
+    (l_ball, l_ankle), (r_ball, r_ankle) = FEET
+    target = torch.ones(3, kp.NUM_KEYPOINTS, 3)
+    target[:, [l_ball, r_ball], 2] = torch.tensor([[0.0, 0.5], [CONTACT_MARGIN - 0.001, CONTACT_MARGIN + 0.001],
+                                                   [0.5, 0.0]])
+    weight = _planted_weight(target, floor=0.0)
+    expected = torch.ones(3, kp.NUM_KEYPOINTS)
+    expected[0, [l_ball, l_ankle]] = expected[1, [l_ball, l_ankle]] = expected[2, [r_ball, r_ankle]] = PLANTED_WEIGHT
+    torch.testing.assert_close(weight, expected)
+    assert _planted_weight(target, floor=None) is None
+
+
+def test_a_cut_step_ends_the_limit_away_from_the_frame_before():
+    """A bone turning 10 degrees a frame (its source's pace) jumps 70 degrees for one frame:
+    that frame is put 30 degrees (the source's step + 20) from the one before, towards the jump."""
+    from refit_addon.core.posefit import _limited
+
+    steady = axis_angle_to_matrix(np.c_[np.radians(10) * np.arange(12), np.zeros((12, 2))])
+    local = steady.copy()
+    local[5] = steady[5] @ axis_angle_to_matrix(np.array([0.0, np.radians(70), 0.0]))
+    out = _limited(local, steady, np.ones(12, bool), np.radians(20), glitches_only=True)
+    assert rigspace.angle_deg(out[4], out[5]) == pytest.approx(30.0, abs=0.01)
+    assert rigspace.angle_deg(out[5], local[5]) < rigspace.angle_deg(out[4], local[5])
+    np.testing.assert_allclose(out[:5], steady[:5], atol=1e-9)
