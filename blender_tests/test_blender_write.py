@@ -255,3 +255,30 @@ def test_an_action_not_assigned_is_edited_through_its_own_slot(refit, walking_ri
     result = refit.api.edit_action(walking_rig, [], action=other, frame_range=(1, 12))
     assert result.source == other and compat.slot_identifier(walking_rig) == slot
     assert len(compat.fcurves(result.action, slot)) == len(compat.fcurves(other, slot)) > 0
+
+
+def test_a_parents_scale_is_read_along_its_own_axes(refit):
+    """Scale (sqrt 1.5, sqrt 0.5, 1) on a bone lying at 45 degrees: each row of its matrix has
+    length 1, each column (its own axes) does not. It is a scaled parent, so a child that does
+    not inherit scale is refused."""
+    import bpy
+
+    arm = bpy.data.armatures.new("Diagonal")
+    obj = bpy.data.objects.new("Diagonal", arm)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode='EDIT')
+    parent = arm.edit_bones.new("Parent")
+    parent.head, parent.tail, parent.roll = (0, 0, 0), (-np.sqrt(0.5), np.sqrt(0.5), 0), 0.0
+    child = arm.edit_bones.new("Child")
+    child.head, child.tail, child.parent = parent.tail, (-1.0, 1.5, 0.0), parent
+    bpy.ops.object.mode_set(mode='OBJECT')
+    arm.bones["Child"].inherit_scale = 'NONE'
+    obj.pose.bones["Parent"].scale = (np.sqrt(1.5), np.sqrt(0.5), 1.0)
+    obj.pose.bones["Parent"].keyframe_insert("scale", frame=1)
+    motion = refit.read.sample_motion(obj, range(1, 3))
+    pose = motion.pose_matrices[0, motion.bone_names.index("Parent"), :3, :3]
+    np.testing.assert_allclose(np.linalg.norm(pose, axis=1), 1.0, atol=1e-6)        # rows
+    assert not np.allclose(np.linalg.norm(pose, axis=0), 1.0, atol=1e-3)             # columns
+    with pytest.raises(ValueError, match="Relations for: Child$"):
+        refit.write.check_bones(obj, motion, ["Child"])

@@ -327,3 +327,41 @@ def test_a_cut_step_ends_the_limit_away_from_the_frame_before():
     assert rigspace.angle_deg(out[4], out[5]) == pytest.approx(30.0, abs=0.01)
     assert rigspace.angle_deg(out[5], local[5]) < rigspace.angle_deg(out[4], local[5])
     np.testing.assert_allclose(out[:5], steady[:5], atol=1e-9)
+
+
+def test_a_bone_swung_near_half_a_turn_goes_on_from_the_frame_before():
+    """The forearm's target points 170 degrees from its source direction, the axis of that turn
+    circling 20 degrees a frame: the smallest turn from the source would twist the forearm
+    by tens of degrees a frame; from the frame before it moves as little as its direction does.
+    The same facing four ways."""
+    for heading in range(4):
+        _swung_near_half_a_turn(axis_angle_to_matrix(np.array([0.0, 0.0, heading * np.pi / 2])))
+
+
+def _swung_near_half_a_turn(facing):
+    targets, g, root = _source()
+    n = 20
+    targets, g, root = np.repeat(targets[:1], n, 0) @ facing.T, facing @ np.repeat(g[:1], n, 0), \
+        np.repeat(root[:1], n, 0) @ facing.T
+    i = kp.KEYPOINT_INDEX
+    elbow, hand = i["right_elbow"], [i["right_wrist"], i["right_index1"], i["right_ring1"]]
+    d0 = targets[0, hand[0]] - targets[0, elbow]
+    u = np.cross(d0, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(d0 / np.linalg.norm(d0), u)
+    phi = np.radians(20) * np.arange(n)
+    turns = axis_angle_to_matrix(np.radians(170) * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v))
+    swung = targets.copy()
+    swung[:, hand] = targets[:, elbow, None] + np.einsum("tab,tkb->tka", turns, targets[:, hand] - targets[:, elbow, None])
+    start, _ = source_start(RIG, swung, SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    j = RIG.joint_names.index("right_elbow")
+    direction = np.einsum("tab,b->ta", start[:, j], RIG.rest_positions[RIG.joint_names.index("right_wrist")]
+                          - RIG.rest_positions[j])
+    wanted = swung[:, hand[0]] - swung[:, elbow]
+
+    def degrees(a, b):
+        cos = np.sum(a * b, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
+        return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+    assert degrees(direction, wanted).max() < 0.5
+    assert rigspace.angle_deg(start[1:, j], start[:-1, j]).max() < degrees(wanted[1:], wanted[:-1]).max() + 1.0 < 6.0
