@@ -182,6 +182,8 @@ def test_missing_engine_is_reported(refit, walking_rig):
     ([], (2.5, 40), "whole frame numbers"),
     ([], (1, 20, 30), r"frame_range must be \(first, last\) frames"),
     ([], ("1", 40), r"frame_range must be \(first, last\) whole frame numbers, got \('1', 40\)"),
+    ([], (0, 40), "frame range 0-40 is outside the action's frames 1-48"),
+    ([], (30, 20), "frame range 30-20 is outside the action's frames 1-48"),
 ])
 def test_bad_requests_change_nothing(refit, walking_rig, stand_in_engine, edits, frame_range, message):
     before = snapshot(walking_rig)
@@ -202,6 +204,10 @@ def test_bad_objects(refit):
     rig = build_refit_armature(refit)
     with pytest.raises(ValueError, match="has no action"):
         refit.api.edit_action(rig, [])
+    for other in ("Armature", rig.data):                 # a name, the armature's data: not the object
+        with pytest.raises(ValueError) as err:
+            refit.api.edit_action(other, [])
+        assert str(err.value) == f"ReFit edits an armature object, got {other!r} ({type(other).__name__})"
 
 
 def test_unmapped_rig(refit):
@@ -645,6 +651,10 @@ def test_a_bone_map_that_is_no_map_of_names_is_refused_in_words(refit, walking_r
     lacking = [n for n in rigmaps.REQUIRED if n in ("left_knee", "neck")]
     assert str(err.value) == f"the rig map has no bone for {', '.join(lacking)}: pick them in the ReFit panel's Rig Map"
     assert refit.api.detect_rig(walking_rig, dict(detected.bones)).scheme == "Custom"
+    assert refit.api.detect_rig(walking_rig, detected) == detected              # a RigMap, checked against the rig
+    walking_rig.pose.bones["L_Knee"].name = "L_Shin"
+    with pytest.raises(rigmaps.RigMapError, match="names bones this armature does not have: left_knee -> 'L_Knee'"):
+        refit.api.detect_rig(walking_rig, detected)
 
 
 def test_the_scenes_unit_scale_is_the_engines_metres(refit, walking_rig):
@@ -711,3 +721,23 @@ def test_a_job_whose_armature_action_or_bones_went_away_writes_nothing(refit, wa
         job.finish()
     assert str(err.value) == "the armature 'Armature' was deleted while ReFit was working; nothing was written"
     assert sorted(bpy.data.actions.keys()) == [n for n in names if n != "walk"]
+
+
+def test_a_rig_in_centimetres_with_the_scenes_unit_scale_edits_in_metres(refit, walking_rig, stand_in_engine,
+                                                                        monkeypatch):
+    """The rig 100 times larger and Scene > Units > Unit Scale 0.01: the engine gets metres,
+    the fit error is reported in real centimetres."""
+    import bpy
+
+    walking_rig.scale = (100.0, 100.0, 100.0)
+    bpy.context.scene.unit_settings.scale_length = 0.01
+    heights, plain = [], stand_in_engine.edit_motion
+
+    def recording(joints, *args, **kwargs):
+        heights.append(float(np.max(joints[..., 2])))
+        return plain(joints, *args, **kwargs)
+
+    monkeypatch.setattr(stand_in_engine, "edit_motion", recording)
+    result = refit.api.edit_action(walking_rig, [(5, 20, "raise the right hand")])
+    assert 1.2 < heights[0] < 2.5
+    assert 0 < result.fit_error_cm < 5.0 and result.max_fit_error_cm < 50.0

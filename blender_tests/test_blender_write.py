@@ -54,21 +54,31 @@ def test_quaternions_are_sign_continuous(refit):
 
 def test_merged_keys_replace_each_edited_span_and_keep_the_rest(refit):
     """Two edited spans: the source's keys inside both are replaced by the fit's, every frame
-    has one key, and a span edge the source has no key at gets one with the source's value."""
+    has one key, and a span edge the source has no key at gets one with the source's value; a
+    right edge carries the interpolation of the source segment it sits in. New keys carry
+    Blender's own defaults."""
     write = refit.write
     frames = np.arange(1, 21)
     old = write._new_keys(frames[::2].astype(float), frames[::2].astype(float))   # keys on 1, 3, ..., 19
-    keep = ~(((frames >= 5) & (frames <= 7)) | ((frames >= 12) & (frames <= 14)))
+    bezier = write._enum_value("interpolation", 'BEZIER')
+    old["interpolation"][frames[::2] == 15] = bezier                               # the segment 15-17
+    keep = ~(((frames >= 5) & (frames <= 7)) | ((frames >= 12) & (frames <= 15)))
     values = np.where(keep, frames, 100 + frames).astype(float)                   # source value where kept
     spans = write.edited_spans(frames, keep)
-    assert spans == [(5, 7), (12, 14)]
+    assert spans == [(5, 7), (12, 15)]
     merged = write._merge_keys(old, frames, values, keep, spans)
     got = dict(zip(merged["co"][:, 0].tolist(), merged["co"][:, 1].tolist()))
     assert len(got) == len(merged["co"])                                          # one key per frame
-    expected = {f: f for f in range(1, 20, 2) if not (5 <= f <= 7 or 12 <= f <= 14)}
-    expected.update({f: 100 + f for f in (5, 6, 7, 12, 13, 14)})
-    expected.update({4: 4, 8: 8})                  # edges without a source key; 11 and 15 have one
+    expected = {f: f for f in range(1, 20, 2) if not (5 <= f <= 7 or 12 <= f <= 15)}
+    expected.update({f: 100 + f for f in (5, 6, 7, 12, 13, 14, 15)})
+    expected.update({4: 4, 8: 8, 16: 16})          # edges without a source key; 11 has one
     assert got == pytest.approx({float(k): float(v) for k, v in expected.items()})
+    interpolation = dict(zip(merged["co"][:, 0].tolist(), merged["interpolation"].tolist()))
+    linear = write._enum_value("interpolation", 'LINEAR')
+    assert interpolation[16.0] == bezier and interpolation[4.0] == interpolation[8.0] == linear
+    new = write._new_keys(np.arange(3.0), np.zeros(3))
+    assert (new["back"] == np.float32(1.70158)).all() and (new["amplitude"] == np.float32(0.8)).all() \
+        and (new["period"] == np.float32(4.1)).all()
     assert write.edited_spans(frames, np.ones(20, bool)) == [] and write.edited_spans(frames, frames < 18) == [(18, 20)]
 
 

@@ -431,3 +431,36 @@ def test_the_heading_turns_every_frame_to_face_minus_y():
     heading = heading_rotation(torch.from_numpy(joints)).numpy()
     np.testing.assert_allclose(heading @ left[..., None], np.tile([[1.0], [0.0], [0.0]], (len(angles), 1, 1)),
                                atol=1e-9)
+
+
+def test_the_initializer_sees_every_rig_at_the_refit_bodys_size():
+    from refit_addon.core.posefit import initializer_input
+
+    targets, _ = _refit_targets(n_frames=4, seed=1)
+    plain, _ = initializer_input(torch.tensor(targets), 1.0)
+    bigger, _ = initializer_input(torch.tensor(targets * 1.25), 1.25)
+    torch.testing.assert_close(bigger, plain)
+
+
+def test_a_planted_foot_counts_more_in_the_fit(monkeypatch):
+    """Targets whose left shin is 6 cm too long: the fit from the source must miss somewhere.
+    Where the left ball is planted, PLANTED_WEIGHT keeps the miss off the ankle and ball."""
+    from refit_addon.core import posefit
+    from refit_addon.core.feet import ground_height
+
+    from refit_addon.core.posefit import SourcePose
+
+    targets, g = _refit_targets(n_frames=60, seed=4)
+    floor = ground_height(targets)
+    i = kp.KEYPOINT_INDEX
+    long_shin = targets.copy()
+    long_shin[:, i["left_knee"], 2] += 0.06
+    rig = refit_keypoint_rig()
+    planted = long_shin[:, i["left_foot"], 2] < floor + 0.04
+    assert planted.sum() >= 4
+    feet = [i["left_ankle"], i["left_foot"]]
+    source = SourcePose(g, targets[:, 0], np.zeros(g.shape[:2], bool))     # the ReFit body: deltas are g
+    weighted = fit_pose(rig, long_shin, source=source, floor=floor)
+    monkeypatch.setattr(posefit, "PLANTED_WEIGHT", 1.0)
+    plain = fit_pose(rig, long_shin, source=source, floor=floor)
+    assert weighted.error[planted][:, feet].mean() < 0.7 * plain.error[planted][:, feet].mean()

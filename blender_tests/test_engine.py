@@ -46,7 +46,7 @@ def test_weights_of_another_network_are_refused_clearly(tmp_path, tiny_config):
     bad = tmp_path / "bad.safetensors"
     save_checkpoint(bad, {"denoiser": _StateOnly(renamed)}, meta["config"],
                     {k: v for k, v in meta.items() if k not in ("format", "modules", "config", "dtype")})
-    with pytest.raises(ValueError, match=r"another network .*\d+ missing, e\.g\. backbone\.blocks\..*; "
+    with pytest.raises(ValueError, match=r"^\S+'s denoiser holds weights of another network .*\d+ missing, e\.g\. backbone\.blocks\..*; "
                                          r"\d+ unknown, e\.g\. backbone\.encoder\.layers\."):
         Editor(bad)
     key = next(iter(states["denoiser"]))
@@ -322,12 +322,14 @@ def test_an_edit_fades_in_and_out_with_a_smoothstep_except_at_the_clips_ends():
     np.testing.assert_allclose(edit_weight(20, 10.0, [(5, 14, "x")]),
                                [0] * 5 + smooth + [1] * 6 + smooth[::-1] + [0] * 5)
     np.testing.assert_allclose(edit_weight(20, 10.0, [(0, 9, "x"), (10, 19, "y")]), np.ones(20))
+    np.testing.assert_allclose(edit_weight(20, 10.0, [(1, 19, "x")])[:4], [0] + smooth + [1])   # not the clip's first
 
 
 def test_an_edit_of_nothing_is_the_source_with_no_weight(editor, walk):
     m = editor.edit_motion(walk, 30.0, [])
     np.testing.assert_array_equal(m.joints, walk)
     assert m.weight.shape == (90,) and not m.weight.any() and m.moves.shape == (90, 28) and not m.moves.any()
+    assert m.shift.shape == (90, 3) and not m.shift.any() and not m.kept_in_place
 
 
 def test_the_editor_of_a_file_is_loaded_from_that_file_once(tmp_path, tiny_config):
@@ -339,6 +341,35 @@ def test_the_editor_of_a_file_is_loaded_from_that_file_once(tmp_path, tiny_confi
     loaded = default_editor(path)
     assert default_editor(str(path)) is loaded
     assert (loaded.config, loaded.window, loaded.context) == (tiny_config, 12, 3)
+
+
+def test_what_a_keypoint_took_of_the_edit_spreads_as_far_as_smoothing_carries():
+    from refit_addon.core.engine import _moved_keypoints
+
+    moves = np.zeros((12, 28))
+    moves[5, kp.KEYPOINT_INDEX["right_wrist"]] = 1.0
+    moves[11, kp.KEYPOINT_INDEX["left_wrist"]] = 0.5
+    moves[0, 0] = 0.25                                              # the pelvis: the legs follow it
+    out = _moved_keypoints(moves, 2)
+    np.testing.assert_array_equal(out[:, kp.KEYPOINT_INDEX["right_wrist"]], [0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0])
+    np.testing.assert_array_equal(out[:, kp.KEYPOINT_INDEX["left_wrist"]], [0] * 9 + [0.5] * 3)
+    legs = np.flatnonzero(kp.part_mask("left_leg") + kp.part_mask("right_leg"))
+    np.testing.assert_array_equal(out[:, legs], np.repeat([[0.25]] * 3 + [[0.0]] * 9, len(legs), 1))
+
+
+def test_an_fp16_editor_file_holds_half_precision(tmp_path, tiny_config):
+    from safetensors import safe_open
+
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    sizes = {}
+    for fp16 in (True, False):
+        path = tmp_path / f"{fp16}.safetensors"
+        save_editor(path, MotionDenoiser(tiny_config), None, stats, SchedulerConfig(), window=16, context=2, fp16=fp16)
+        with safe_open(str(path), "pt") as f:
+            dtypes = {f.get_tensor(k).dtype for k in f.keys() if f.get_tensor(k).is_floating_point()}
+        assert dtypes == ({torch.float16} if fp16 else {torch.float32})
+        sizes[fp16] = path.stat().st_size
+    assert sizes[True] < 0.6 * sizes[False]
 
 
 def test_the_switch_fades_the_next_instruction_in_before_its_frame():
@@ -550,6 +581,10 @@ def test_a_weights_file_that_is_no_editing_model_is_refused_in_words(tmp_path, t
                 fp16=False)
     with pytest.raises(ValueError, match="context frames"):
         Editor(bad_window)
+    save_editor(bad_window, MotionDenoiser(tiny_config), None, stats, SchedulerConfig(), window=16, context=16,
+                fp16=False)
+    with pytest.raises(ValueError, match="window 16 with 16 context frames does not fit the network"):
+        Editor(bad_window)
 
 
 def test_what_the_engine_cannot_edit_is_refused_and_a_range_its_fades_eat_is_named(editor, walk):
@@ -569,6 +604,7 @@ def test_what_the_engine_cannot_edit_is_refused_and_a_range_its_fades_eat_is_nam
     # Touching ranges fade as one run (40-47, 0.2 s = 6 frames of fade): each is judged on its own frames.
     assert faded_ranges(90, 30.0, [(40, 42, "wave"), (43, 47, "bow")]) == [
         ((40, 42, "wave"), pytest.approx(smooth(3 / 7))), ((43, 47, "bow"), pytest.approx(smooth(4 / 7)))]
+    assert faded_ranges(90, 30.0, [(40, 44, "wave"), (45, 70, "bow")]) == [((40, 44, "wave"), pytest.approx(smooth(5 / 7)))]
 
 
 def test_guidance_past_the_measured_useful_range_is_refused():

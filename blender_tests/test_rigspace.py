@@ -365,3 +365,25 @@ def _swung_near_half_a_turn(facing):
 
     assert degrees(direction, wanted).max() < 0.5
     assert rigspace.angle_deg(start[1:, j], start[:-1, j]).max() < degrees(wanted[1:], wanted[:-1]).max() + 1.0 < 6.0
+
+
+def test_a_jump_under_a_fast_turning_pelvis_is_judged_in_the_hips_own_frame():
+    """As above for a child of the root: the pelvis spins 25 degrees a frame, the left leg's
+    keypoints jump 40 degrees about the hip for one frame; the hip's own step is cut."""
+    from refit_addon.core.posefit import MAX_EXTRA_STEP
+
+    skel = refit_body()
+    local, root = walk(40)
+    local[:, 0] = local[:, 0] @ axis_angle_to_matrix(np.c_[np.zeros((40, 2)), np.radians(25) * np.arange(40)])
+    g, p = forward_kinematics(skel, local, root)
+    targets = RIG.keypoints_from_world(g, p, skel.names)
+    hip = kp.KEYPOINT_INDEX["left_hip"]
+    leg = [kp.KEYPOINT_INDEX[n] for n in ("left_knee", "left_ankle", "left_foot")]
+    jumped = targets.copy()
+    jumped[20, leg] = targets[20, hip] + (targets[20, leg] - targets[20, hip]) @ axis_angle_to_matrix(
+        np.array([np.radians(40), 0.0, 0.0])).T
+    start, _ = source_start(RIG, jumped, SourcePose(g, p[:, 0], np.zeros(g.shape[:2], bool)))
+    j = RIG.joint_names.index("left_hip")
+    mine, src = _local(start)[:, j], _local(g)[:, j]
+    limit = rigspace.angle_deg(src[:-1], src[1:]).max() + np.degrees(MAX_EXTRA_STEP)
+    assert rigspace.angle_deg(mine[20], src[20]) > 10 and rigspace.angle_deg(mine[:-1], mine[1:]).max() < limit + 1.0

@@ -103,7 +103,9 @@ def _normalize_edits(edits, span: tuple[int, int]) -> tuple[Edit, ...]:
 
 
 def _source_action(obj, action):
-    if obj is None or getattr(obj, "type", None) != 'ARMATURE':
+    if not isinstance(obj, (bpy.types.Object, type(None))):   # a name or another ID, from a script
+        raise ValueError(f"ReFit edits an armature object, got {obj!r} ({type(obj).__name__})")
+    if obj is None or obj.type != 'ARMATURE':
         name = "nothing" if obj is None else f"{obj.name!r} ({obj.type.lower()})"
         raise ValueError(f"ReFit edits an armature, but {name} is selected")
     anim = obj.animation_data
