@@ -350,7 +350,9 @@ def test_what_a_keypoint_took_of_the_edit_spreads_as_far_as_smoothing_carries():
     moves[5, kp.KEYPOINT_INDEX["right_wrist"]] = 1.0
     moves[11, kp.KEYPOINT_INDEX["left_wrist"]] = 0.5
     moves[0, 0] = 0.25                                              # the pelvis: the legs follow it
+    moves[1, kp.KEYPOINT_INDEX["head"]] = 1.0
     out = _moved_keypoints(moves, 2)
+    np.testing.assert_array_equal(out[:, kp.KEYPOINT_INDEX["head"]], [1, 1, 1, 1] + [0] * 8)
     np.testing.assert_array_equal(out[:, kp.KEYPOINT_INDEX["right_wrist"]], [0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0])
     np.testing.assert_array_equal(out[:, kp.KEYPOINT_INDEX["left_wrist"]], [0] * 9 + [0.5] * 3)
     legs = np.flatnonzero(kp.part_mask("left_leg") + kp.part_mask("right_leg"))
