@@ -32,9 +32,8 @@ HOP = 10
 _I = kp.KEYPOINT_INDEX
 
 
-def _local(joints: np.ndarray) -> np.ndarray:
-    """(T, 28, 3) pelvis-centred, heading-free, floor-relative, size-normalized keypoints."""
-    joints = np.asarray(joints, np.float64)
+def _local(joints: np.ndarray, size: float) -> np.ndarray:
+    """(T, 28, 3) pelvis-centred, heading-free, floor-relative keypoints over ``size``."""
     across = (joints[:, _I["left_hip"]] - joints[:, _I["right_hip"]]
               + joints[:, _I["left_shoulder"]] - joints[:, _I["right_shoulder"]])
     angle = np.arctan2(across[:, 1], across[:, 0])           # 'left' turned onto +X
@@ -43,7 +42,6 @@ def _local(joints: np.ndarray) -> np.ndarray:
     turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1], turn[:, 2, 2] = c, -s, s, c, 1.0
     centred = joints - np.r_[0.0, 0.0, ground_height(joints)]
     centred[..., :2] -= joints[:, :1, :2]
-    size = body_size(dict(zip(kp.KEYPOINT_NAMES, joints[len(joints) // 2])))
     return np.einsum("tab,tkb->tka", turn, centred) / size
 
 
@@ -54,9 +52,9 @@ def window_features(joints: np.ndarray, fps: float = 10.0) -> np.ndarray:
         from ..core.canonical import resample
 
         joints = resample(joints, fps, 10.0)
-    local = _local(joints)
-    size = body_size(dict(zip(kp.KEYPOINT_NAMES, np.asarray(joints)[len(joints) // 2])))
-    root = np.asarray(joints, np.float64)[:, 0] / size
+    joints = np.asarray(joints, np.float64)
+    size = body_size(dict(zip(kp.KEYPOINT_NAMES, joints[len(joints) // 2])))
+    local, root = _local(joints, size), joints[:, 0] / size
     starts = range(0, max(len(joints) - WINDOW, 0) + 1, HOP)
     rows = []
     for a in starts:
