@@ -242,31 +242,35 @@ def test_a_one_frame_jump_of_the_targets_is_cut_in_each_bones_own_frame():
     assert 15 < rigspace.angle_deg(start[:-1, 0], start[1:, 0]).max() < limit + 1.0
 
 
-def test_a_jump_is_judged_in_the_bones_own_frame_while_its_parent_turns_fast():
-    """The upper arm twists 25 degrees a frame (the source does: the elbow's world rotation
-    turns as fast), and the forearm's keypoints jump 40 degrees for one frame: the elbow's
-    own step is cut to its source's largest + 20, while the twist goes on untouched."""
+@pytest.mark.parametrize("spun, axis, pivot, moved, joint", [
+    ("R_Shoulder", 0, "right_elbow", ("right_wrist", "right_index1", "right_ring1"), "right_elbow"),
+    ("Pelvis", 2, "left_hip", ("left_knee", "left_ankle", "left_foot"), "left_hip"),
+], ids=["elbow under a twisting upper arm", "hip under a spinning pelvis"])
+def test_a_jump_is_judged_in_the_bones_own_frame_while_its_parent_turns_fast(spun, axis, pivot, moved, joint):
+    """The parent turns 25 degrees a frame in the source (its child's world rotation turns as
+    fast), and the child's keypoints jump 40 degrees about it for one frame: the child's own
+    step is cut to its source's largest + 20, and the parent's turn goes on untouched."""
     from refit_addon.core.posefit import MAX_EXTRA_STEP
 
     skel = refit_body()
     local, root = walk(40)
-    k = skel.index("R_Shoulder")
-    local[:, k] = local[:, k] @ axis_angle_to_matrix(np.c_[np.radians(25) * np.arange(40), np.zeros((40, 2))])
+    spin = np.zeros((40, 3))
+    spin[:, axis] = np.radians(25) * np.arange(40)
+    local[:, skel.index(spun)] = local[:, skel.index(spun)] @ axis_angle_to_matrix(spin)
     g, p = forward_kinematics(skel, local, root)
     targets = RIG.keypoints_from_world(g, p, skel.names)
-    elbow = kp.KEYPOINT_INDEX["right_elbow"]
-    hand = [kp.KEYPOINT_INDEX[n] for n in ("right_wrist", "right_index1", "right_ring1")]
+    at, ends = kp.KEYPOINT_INDEX[pivot], [kp.KEYPOINT_INDEX[n] for n in moved]
     jumped = targets.copy()
-    jumped[20, hand] = targets[20, elbow] + (targets[20, hand] - targets[20, elbow]) @ axis_angle_to_matrix(
+    jumped[20, ends] = targets[20, at] + (targets[20, ends] - targets[20, at]) @ axis_angle_to_matrix(
         np.array([np.radians(40), 0.0, 0.0])).T
     start, _ = source_start(RIG, jumped, SourcePose(g, p[:, 0], np.zeros(g.shape[:2], bool)))
-    j = RIG.joint_names.index("right_elbow")
+    j = RIG.joint_names.index(joint)
     mine, src = _local(start)[:, j], _local(g)[:, j]
     limit = rigspace.angle_deg(src[:-1], src[1:]).max() + np.degrees(MAX_EXTRA_STEP)
     assert rigspace.angle_deg(mine[:-1], mine[1:]).max() < limit + 1.0
     assert rigspace.angle_deg(mine[20], src[20]) > 10                        # the jump was followed, cut short
-    shoulder = RIG.joint_names.index("right_shoulder")
-    np.testing.assert_allclose(start[:, shoulder], g[:, shoulder], atol=1e-9)
+    parent = RIG.parents[j]
+    np.testing.assert_allclose(start[:, parent], g[:, parent], atol=1e-9)
 
 
 def test_smoothness_reaches_the_fit_from_the_source():
@@ -365,25 +369,3 @@ def _swung_near_half_a_turn(facing):
 
     assert degrees(direction, wanted).max() < 0.5
     assert rigspace.angle_deg(start[1:, j], start[:-1, j]).max() < degrees(wanted[1:], wanted[:-1]).max() + 1.0 < 6.0
-
-
-def test_a_jump_under_a_fast_turning_pelvis_is_judged_in_the_hips_own_frame():
-    """As above for a child of the root: the pelvis spins 25 degrees a frame, the left leg's
-    keypoints jump 40 degrees about the hip for one frame; the hip's own step is cut."""
-    from refit_addon.core.posefit import MAX_EXTRA_STEP
-
-    skel = refit_body()
-    local, root = walk(40)
-    local[:, 0] = local[:, 0] @ axis_angle_to_matrix(np.c_[np.zeros((40, 2)), np.radians(25) * np.arange(40)])
-    g, p = forward_kinematics(skel, local, root)
-    targets = RIG.keypoints_from_world(g, p, skel.names)
-    hip = kp.KEYPOINT_INDEX["left_hip"]
-    leg = [kp.KEYPOINT_INDEX[n] for n in ("left_knee", "left_ankle", "left_foot")]
-    jumped = targets.copy()
-    jumped[20, leg] = targets[20, hip] + (targets[20, leg] - targets[20, hip]) @ axis_angle_to_matrix(
-        np.array([np.radians(40), 0.0, 0.0])).T
-    start, _ = source_start(RIG, jumped, SourcePose(g, p[:, 0], np.zeros(g.shape[:2], bool)))
-    j = RIG.joint_names.index("left_hip")
-    mine, src = _local(start)[:, j], _local(g)[:, j]
-    limit = rigspace.angle_deg(src[:-1], src[1:]).max() + np.degrees(MAX_EXTRA_STEP)
-    assert rigspace.angle_deg(mine[20], src[20]) > 10 and rigspace.angle_deg(mine[:-1], mine[1:]).max() < limit + 1.0
