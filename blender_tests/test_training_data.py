@@ -343,6 +343,12 @@ def test_an_adjustment_instruction_asks_for_one_amount():
     assert amounts[("arm_swing", "make the arm swing smaller")] == {0.5}       # the smaller of two
     assert amounts[("arm_swing", "swing the arms a lot less")] == {0.25}
     assert amounts[("stance", "use a wider stance")] == {0.1}
+    # What a wording that names no amount asks for, by kind and direction (evaluate_phrasings.py's bar).
+    assert {instructions.default_amount(*k) for k in (("stance", 1), ("arm_swing", -1), ("arm_raise", 1))} == \
+        {0.1, 0.5, 30.0} and instructions.default_amount("speed", -1) == 0.5
+    for kind, direction, text in (("stance", 1, "use a wider stance"), ("arm_swing", -1, "make the arm swing smaller"),
+                                  ("speed", 1, "do it faster"), ("speed", -1, "slow it down")):
+        assert amounts[(kind, text)] == {instructions.default_amount(kind, direction)}, text
     spec = adjustments.KINDS["arm_swing"]
     left = instructions.adjustment_instructions("arm_swing", 0.5, "left", spec.amounts, spec.unit)
     assert left and all("left" in t for t in left)                              # names its arm

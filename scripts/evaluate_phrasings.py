@@ -4,7 +4,7 @@ For each adjustment kind and direction with held-out phrasings (``training/heldo
 ``--clips`` held-out clips of the split (locomotion for arm swing and speed; ones where the
 amount fits, ``adjustments.feasible``) are edited over their whole length, once per phrasing:
 ``--train-phrasings`` training instructions that name no amount (they ask for the direction's
-default amount, ``instructions._is_default``) and every held-out phrasing, which names none
+default amount, ``instructions.default_amount``) and every held-out phrasing, which names none
 either. Success is the benchmark's (``metrics.fine_success``): the quantity moved the asked
 way by at least half the default amount. Kick height is left out (its phrasings name no leg).
 
@@ -29,20 +29,10 @@ from refit_addon.core.engine import EDITOR_PATH, Editor  # noqa: E402
 from refit_addon.training import adjustments, body  # noqa: E402
 from refit_addon.training.evaluation import AdjustmentSpec  # noqa: E402
 from refit_addon.training.heldout_phrasings import ADJUSTMENT  # noqa: E402
-from refit_addon.training.instructions import _is_default, adjustment_instructions  # noqa: E402
+from refit_addon.training.instructions import adjustment_instructions, default_amount  # noqa: E402
 from refit_addon.training.metrics import fine_success  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import LOCOMOTION  # noqa: E402
-
-
-def default_amount(kind: str, direction: int) -> float:
-    """The amount an instruction of this kind and direction asks for when it names none."""
-    if kind == "speed":   # the speed phrasings without "a bit" or "twice" (instructions._SPEED)
-        return {1: 1.5, -1: 0.5}[direction]
-    spec = adjustments.KINDS[kind]
-    signed = [a for a in spec.amounts if (a - 1 if spec.relative else a) * direction > 0]
-    return next(a for a in signed if _is_default(a - 1 if spec.relative else a,
-                                                 tuple(o - 1 if spec.relative else o for o in spec.amounts)))
 
 
 def side_of(kind: str, text: str) -> str:

@@ -248,6 +248,17 @@ def _is_default(amount: float, options: tuple[float, ...]) -> bool:
     return _size(amount, options) == ("middle" if "middle" in sizes else "small")
 
 
+def default_amount(kind: str, direction: int) -> float:
+    """The amount an adjustment of ``kind`` in ``direction`` (+1 or -1) asks for when its
+    instruction names none: what ``adjustment_instructions`` serves its amount-free wordings."""
+    if kind == "speed":   # "do it faster", "slow it down" (_SPEED)
+        return {1: 1.5, -1: 0.5}[direction]
+    spec = KINDS[kind]
+    shift = 1.0 if spec.relative else 0.0
+    options = tuple(a - shift for a in spec.amounts)
+    return next(a + shift for a in options if a * direction > 0 and _is_default(a, options))
+
+
 def _expand(templates, **slots) -> list[str]:
     out = []
     for t in templates:
