@@ -1,14 +1,23 @@
-"""Do adjustments worded in ways training never saw work as well as the training wordings?
+"""Do instructions worded in ways training never saw work as well as the training wordings?
 
-For each adjustment kind and direction with held-out phrasings (``training/heldout_phrasings.py``),
-``--clips`` held-out clips of the split (locomotion for arm swing and speed; ones where the
-amount fits, ``adjustments.feasible``) are edited over their whole length, once per phrasing:
-``--train-phrasings`` training instructions that name no amount (they ask for the direction's
-default amount, ``instructions.default_amount``) and every held-out phrasing, which names none
-either. Success is the benchmark's (``metrics.fine_success``): the quantity moved the asked
-way by at least half the default amount. Kick height is left out (its phrasings name no leg).
+Styles: each held-out normal walk of the split (Bandai dataset-2: walks and walking turns) is
+edited over its whole length into each of the six other dataset-2 styles, once per phrasing:
+``--train-phrasings`` of the instructions training used for that case
+(``instructions.style_instructions``, drawn with the seed) and every held-out phrasing of the
+style (``training/heldout_phrasings.py``, never trained on). The style measure
+(``training/style_measure.py``, trained on the train split's real takes only; its accuracy on
+the split's real takes is printed first) judges each result: an edit succeeds when it reads
+as the style asked for.
 
-    python scripts/evaluate_phrasings.py --cache ../cache/refit_data [--split test] [--clips 6] [--out eval/]
+Adjustments: for each kind and direction with held-out phrasings, ``--clips`` held-out clips
+(locomotion for arm swing and speed; ones where the amount fits, ``adjustments.feasible``)
+are edited over their whole length with ``--train-phrasings`` training instructions that
+name no amount (they ask for the direction's default amount, ``instructions.default_amount``)
+and with every held-out phrasing, which names none either. Success is the benchmark's
+(``metrics.fine_success``): the quantity moved the asked way by at least half the default
+amount. Kick height is left out (its phrasings name no leg).
+
+    python scripts/evaluate_phrasings.py --cache ../cache/refit_data [--only styles|adjustments] [--out eval/]
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ import argparse
 import json
 import sys
 import time
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -29,10 +39,20 @@ from refit_addon.core.engine import EDITOR_PATH, Editor  # noqa: E402
 from refit_addon.training import adjustments, body  # noqa: E402
 from refit_addon.training.evaluation import AdjustmentSpec  # noqa: E402
 from refit_addon.training.heldout_phrasings import ADJUSTMENT  # noqa: E402
-from refit_addon.training.instructions import adjustment_instructions, default_amount  # noqa: E402
+from refit_addon.training.heldout_phrasings import STYLE as HELDOUT_STYLE  # noqa: E402
+from refit_addon.training.instructions import (adjustment_instructions, default_amount, style_instructions,  # noqa: E402
+                                               style_key)
 from refit_addon.training.metrics import fine_success  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import LOCOMOTION  # noqa: E402
+from refit_addon.training.style_measure import STYLES, StyleMeasure, walk_takes  # noqa: E402
+
+
+def phrasings(style: str, content: str, n_train: int, rng: np.random.Generator) -> dict[str, list[str]]:
+    """{"training": n_train drawn training instructions, "held-out": every held-out phrasing}."""
+    known = style_instructions("normal", style, content)
+    return {"training": [known[i] for i in rng.choice(len(known), min(n_train, len(known)), replace=False)],
+            "held-out": list(HELDOUT_STYLE[style_key(style)])}
 
 
 def side_of(kind: str, text: str) -> str:
@@ -58,20 +78,60 @@ def clips_for(cache: MotionCache, split: str, kind: str, side: str, amount: floa
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cache", type=Path, default=ROOT.parent / "cache" / "refit_data", help="prepare_data.py output")
-    ap.add_argument("--weights", type=Path, default=EDITOR_PATH, help="editing checkpoint")
-    ap.add_argument("--split", default="test", choices=("test", "val"))
-    ap.add_argument("--sampler", default="ddim")
-    ap.add_argument("--clips", type=int, default=6, help="clips per kind and direction")
-    ap.add_argument("--train-phrasings", type=int, default=3, help="training instructions per clip")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, help="write phrasings.md and phrasings.json here")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(1)
+def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generator) -> tuple[list[str], dict]:
+    """Each held-out normal walk edited, whole, into the six other dataset-2 styles, judged by
+    the style measure: the table's lines and the results."""
+    start = time.perf_counter()
+    measure = StyleMeasure.train(cache)
+    real = [(clip, measure.style(motion)) for clip, motion in walk_takes(cache, args.split)]
+    accuracy = {s: np.mean([p == c.style for c, p in real if c.style == s]) for s in STYLES}
+    lines = ["## Style instructions on held-out normal walks", "",
+             f"Style measure: trained in {time.perf_counter() - start:.1f} s on the train split's real takes; "
+             f"on the {len(real)} real takes of the {args.split} split it names "
+             f"{sum(p == c.style for c, p in real)} right "
+             f"({', '.join(f'{s} {100 * a:.0f}%' for s, a in accuracy.items())}).", ""]
+    walks = [(clip, motion) for clip, motion in walk_takes(cache, args.split) if clip.style == "normal"]
+    results = []           # (style, group, text, walk, read as)
+    start = time.perf_counter()
+    for clip, motion in walks:
+        for style in STYLES[1:]:
+            for group, texts in phrasings(style, clip.content, args.train_phrasings, rng).items():
+                for text in texts:
+                    edited = editor.edit(motion.astype(np.float32), 10.0, [(0, len(motion) - 1, text)],
+                                         sampler=args.sampler, seed=args.seed)
+                    results.append((style, group, text, clip.name, measure.style(edited)))
+    seconds = time.perf_counter() - start
 
-    cache, editor, rng = MotionCache.load(args.cache), Editor(args.weights), np.random.default_rng(args.seed)
+    def share(rows):
+        return 100.0 * np.mean([asked == got for asked, _, _, _, got in rows]) if rows else float("nan")
+
+    by = defaultdict(list)
+    for r in results:
+        by[(r[0], r[1])].append(r)
+    table = ["| style | training phrasings | held-out phrasings | difference |", "|---|---|---|---|"]
+    for style in STYLES[1:]:
+        t, h = share(by[(style, "training")]), share(by[(style, "held-out")])
+        table.append(f"| {style} | {t:.0f}% ({len(by[(style, 'training')])}) | {h:.0f}% "
+                     f"({len(by[(style, 'held-out')])}) | {h - t:+.0f} |")
+    t_all = share([r for r in results if r[1] == "training"])
+    h_all = share([r for r in results if r[1] == "held-out"])
+    table.append(f"| all | {t_all:.1f}% | {h_all:.1f}% | {h_all - t_all:+.1f} |")
+    per_text = defaultdict(list)
+    for r in results:
+        per_text[(r[0], r[1], r[2])].append(r[4])
+    worst = sorted(per_text.items(), key=lambda kv: np.mean([g == kv[0][0] for g in kv[1]]))[:8]
+    tail = ["", f"{len(walks)} walks x 6 styles, {len(results)} edits in {seconds:.0f} s. Phrasings that reached "
+            "their style least often (share, what they read as most):"]
+    for (style, group, text), got in worst:
+        common = Counter(got).most_common(1)[0][0]     # ties: the first read, the same every run
+        tail.append(f"- {style}, {group}: '{text}' {100 * np.mean([g == style for g in got]):.0f}% (mostly {common})")
+    edits = [dict(zip(("style", "group", "text", "walk", "read_as"), r)) for r in results]
+    return lines + table + tail, {"measure_accuracy": {s: float(a) for s, a in accuracy.items()}, "edits": edits}
+
+
+def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generator) -> tuple[list[str], list]:
+    """Each adjustment kind and direction on held-out clips, training wordings that name no
+    amount against held-out phrasings: the table's lines and the results."""
     start = time.perf_counter()
     rows, results = [], []
     for (kind, direction), heldout in ADJUSTMENT.items():
@@ -100,17 +160,41 @@ def main(argv=None) -> int:
         t, h = (100.0 * np.mean(shares[g]) if shares[g] else float("nan") for g in ("training", "held-out"))
         rows.append(f"| {kind} {'+' if direction > 0 else '-'} ({amount:g}) | {t:.0f}% ({len(shares['training'])}) | "
                     f"{h:.0f}% ({len(shares['held-out'])}) | {h - t:+.0f} |")
-    table = [f"# Adjustments with held-out phrasings ({args.split} split, {args.sampler}, {args.weights.name})", "",
+    table = ["## Adjustments", "",
              "| kind, direction (default amount) | training phrasings | held-out phrasings | difference |",
              "|---|---|---|---|", *rows]
     tg = [r["success"] for r in results if r["group"] == "training"]
     hg = [r["success"] for r in results if r["group"] == "held-out"]
     table.append(f"| all | {100 * np.mean(tg):.1f}% | {100 * np.mean(hg):.1f}% | {100 * (np.mean(hg) - np.mean(tg)):+.1f} |")
     table += ["", f"{len(results)} edits in {time.perf_counter() - start:.0f} s."]
-    print("\n".join(table))
+    return table, results
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", type=Path, default=ROOT.parent / "cache" / "refit_data", help="prepare_data.py output")
+    ap.add_argument("--weights", type=Path, default=EDITOR_PATH, help="editing checkpoint")
+    ap.add_argument("--split", default="test", choices=("test", "val"))
+    ap.add_argument("--sampler", default="ddim")
+    ap.add_argument("--only", choices=("styles", "adjustments"), help="one of the two tables (default both)")
+    ap.add_argument("--clips", type=int, default=6, help="adjustments: clips per kind and direction")
+    ap.add_argument("--train-phrasings", type=int, default=3, help="training instructions per clip (or walk and style)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, help="write phrasings.md and phrasings.json here")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+
+    cache, editor = MotionCache.load(args.cache), Editor(args.weights)
+    lines = [f"# Held-out phrasings ({args.split} split, {args.sampler}, {args.weights.name})", ""]
+    results = {}
+    for name, table in (("styles", style_table), ("adjustments", adjustment_table)):
+        if args.only in (None, name):
+            part, results[name] = table(cache, editor, args, np.random.default_rng(args.seed))
+            lines += part + [""]
+            print("\n".join(part) + "\n", flush=True)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "phrasings.md").write_text("\n".join(table) + "\n")
+        (args.out / "phrasings.md").write_text("\n".join(lines))
         (args.out / "phrasings.json").write_text(json.dumps(results, indent=1))
     return 0
 
