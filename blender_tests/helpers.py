@@ -114,6 +114,17 @@ class StandInEngine:
         return types.SimpleNamespace(joints=out, moves=moves, weight=weight, unfaded=out,
                                      shift=np.zeros((len(joints), 3)), kept_in_place=False)
 
+    def answer_with(self, monkeypatch, change) -> None:
+        """Make ``edit_motion`` answer with the fields ``change(answer, joints)`` returns in place
+        of its own (a carried path, a body off its path, an answer of another shape)."""
+        plain = self.edit_motion
+
+        def edit_motion(joints, *args, **kwargs):
+            answer = plain(joints, *args, **kwargs)
+            return types.SimpleNamespace(**{**vars(answer), **change(answer, joints)})
+
+        monkeypatch.setattr(self, "edit_motion", edit_motion)
+
     def understand(self, texts):
         """Readings as the real engine's: this stand-in moves the right arm, whatever the text."""
         from importlib import import_module

@@ -446,21 +446,15 @@ def test_continue_path_writes_the_rest_of_the_action_carried(refit, walking_rig,
     """The engine's shift (continue_path) reaches the bones: the frames after the range are
     written as the source moved by it (the root bone's location moves, every other bone keeps
     its rotation), and a note says the rest of the action continues from there."""
-    import types
-
     import bpy
 
-    plain = stand_in_engine.edit_motion
-
-    def carried(joints, fps, edits, options=None, **kwargs):
-        m = plain(joints, fps, edits, options, **kwargs)
+    def carried(m, joints):
         shift = np.zeros((len(joints), 3))
         shift[24:] = [0.3, 0.0, 0.0]                    # from the fade of frames 10-30 on: 30 cm along X
         unfaded = np.where((m.weight > 0)[:, None, None], m.unfaded, joints + shift[:, None])
-        return types.SimpleNamespace(joints=m.joints + shift[:, None], moves=m.moves, weight=m.weight,
-                                     unfaded=unfaded, shift=shift, kept_in_place=False)
+        return dict(joints=m.joints + shift[:, None], unfaded=unfaded, shift=shift)
 
-    monkeypatch.setattr(stand_in_engine, "edit_motion", carried)
+    stand_in_engine.answer_with(monkeypatch, carried)
     source = walking_rig.animation_data.action
     result = refit.api.edit_action(walking_rig, [(10, 30, "walk like an old man")], continue_path=True)
     assert any("continues from there (Continue Path)" in n for n in result.notes), result.notes
@@ -482,16 +476,11 @@ def test_continue_path_writes_the_rest_of_the_action_carried(refit, walking_rig,
 def test_a_range_ending_off_the_path_says_how_to_keep_it(refit, walking_rig, stand_in_engine, monkeypatch):
     """Without Continue Path, a range that leaves the body 30 cm off its path where it fades
     out is named, with the way out."""
-    import types
-
-    plain = stand_in_engine.edit_motion
-
-    def away(joints, fps, edits, options=None, **kwargs):
-        m = plain(joints, fps, edits, options, **kwargs)
+    def away(m, joints):
         moved = m.joints + (m.weight > 0)[:, None, None] * np.array([0.3, 0.0, 0.0])
-        return types.SimpleNamespace(**{**vars(m), "joints": moved, "unfaded": moved})
+        return dict(joints=moved, unfaded=moved)
 
-    monkeypatch.setattr(stand_in_engine, "edit_motion", away)
+    stand_in_engine.answer_with(monkeypatch, away)
     result = refit.api.edit_action(walking_rig, [(10, 30, "walk like an old man")], continue_path=False)
     assert ("'walk like an old man' ends 0.30 m off the original path: over the 0.2 s before frame 31 the character "
             "slides back to it; end the range on the action's last frame, or turn on Continue Path, to keep the new "
@@ -501,14 +490,8 @@ def test_a_range_ending_off_the_path_says_how_to_keep_it(refit, walking_rig, sta
 def test_an_edit_kept_on_the_spot_says_so(refit, walking_rig, stand_in_engine, monkeypatch):
     """When the engine kept an in-place source on the spot (allow_travel off), a note says so."""
     import dataclasses
-    import types
 
-    plain = stand_in_engine.edit_motion
-
-    def on_the_spot(*args, **kwargs):
-        return types.SimpleNamespace(**{**vars(plain(*args, **kwargs)), "kept_in_place": True})
-
-    monkeypatch.setattr(stand_in_engine, "edit_motion", on_the_spot)
+    stand_in_engine.answer_with(monkeypatch, lambda m, joints: dict(kept_in_place=True))
     result = refit.api.edit_action(walking_rig, [(10, 30, "walk faster")])
     assert ("the source stays on the spot, so the edit was kept there (Allow Travel lets it move the "
             "character)") in result.notes
@@ -674,15 +657,7 @@ def test_the_scenes_unit_scale_is_the_engines_metres(refit, walking_rig):
 
 
 def test_an_engine_answer_of_another_shape_is_an_error(refit, walking_rig, stand_in_engine, monkeypatch):
-    import types
-
-    plain = stand_in_engine.edit_motion
-
-    def short(*args, **kwargs):
-        m = plain(*args, **kwargs)
-        return types.SimpleNamespace(**{**vars(m), "unfaded": m.unfaded[:, :27]})
-
-    monkeypatch.setattr(stand_in_engine, "edit_motion", short)
+    stand_in_engine.answer_with(monkeypatch, lambda m, joints: dict(unfaded=m.unfaded[:, :27]))
     job = refit.api.prepare_edit(walking_rig, [(5, 20, "raise the right hand")])
     with pytest.raises(RuntimeError) as err:
         job.solve()

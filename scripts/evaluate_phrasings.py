@@ -62,17 +62,20 @@ def side_of(kind: str, text: str) -> str:
     return "left" if "left" in text else "right" if "right" in text else "both"
 
 
-def clips_for(cache: MotionCache, split: str, kind: str, side: str, amount: float, n: int, rng) -> list[np.ndarray]:
-    """(T, 28, 3) keypoints at 10 fps of ``n`` held-out clips an edit of ``amount`` fits."""
+def clips_for(cache: MotionCache, split: str, kind: str, side: str, amount: float, n: int, rng,
+              keypoints: dict[int, torch.Tensor]) -> list[np.ndarray]:
+    """(T, 28, 3) keypoints at 10 fps of ``n`` held-out clips an edit of ``amount`` fits;
+    ``keypoints`` holds each clip's first 200 frames once computed (the kinds share clips)."""
     ids = [i for i, c in enumerate(cache.clips) if c.split == split
            and (kind not in ("arm_swing", "speed") or c.content in LOCOMOTION)]
+    column = adjustments.KINDS[kind].amounts.index(amount)
     out = []
     for i in rng.permutation(ids):
-        deltas, root = cache.clip_motion(int(i))
-        joints = body.keypoints(torch.from_numpy(deltas), torch.from_numpy(root))[:200]
-        column = adjustments.KINDS[kind].amounts.index(amount)
-        if adjustments.feasible(kind, joints[None], np.array([side], dtype=object))[0, column]:
-            out.append(joints.numpy())
+        if i not in keypoints:
+            deltas, root = cache.clip_motion(int(i))
+            keypoints[i] = body.keypoints(torch.from_numpy(deltas), torch.from_numpy(root))[:200]
+        if adjustments.feasible(kind, keypoints[i][None], np.array([side], dtype=object))[0, column]:
+            out.append(keypoints[i].numpy())
         if len(out) == n:
             break
     return out
@@ -83,14 +86,15 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
     the style measure: the table's lines and the results."""
     start = time.perf_counter()
     measure = StyleMeasure.train(cache)
-    real = [(clip, measure.style(motion)) for clip, motion in walk_takes(cache, args.split)]
+    takes = list(walk_takes(cache, args.split))
+    real = [(clip, measure.style(motion)) for clip, motion in takes]
     accuracy = {s: np.mean([p == c.style for c, p in real if c.style == s]) for s in STYLES}
     lines = ["## Style instructions on held-out normal walks", "",
              f"Style measure: trained in {time.perf_counter() - start:.1f} s on the train split's real takes; "
              f"on the {len(real)} real takes of the {args.split} split it names "
              f"{sum(p == c.style for c, p in real)} right "
              f"({', '.join(f'{s} {100 * a:.0f}%' for s, a in accuracy.items())}).", ""]
-    walks = [(clip, motion) for clip, motion in walk_takes(cache, args.split) if clip.style == "normal"]
+    walks = [(clip, motion) for clip, motion in takes if clip.style == "normal"]
     results = []           # (style, group, text, walk, read as)
     start = time.perf_counter()
     for clip, motion in walks:
@@ -133,7 +137,7 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
     """Each adjustment kind and direction on held-out clips, training wordings that name no
     amount against held-out phrasings: the table's lines and the results."""
     start = time.perf_counter()
-    rows, results = [], []
+    rows, results, keypoints = [], [], {}     # keypoints: clip -> its frames, shared by the kinds
     for (kind, direction), heldout in ADJUSTMENT.items():
         if kind == "kick_height":
             continue
@@ -146,7 +150,7 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
         for side, texts in by_side.items():
             known = [t for t in adjustment_instructions(kind, amount, side, spec.amounts, spec.unit)
                      if "degrees" not in t and "centimetres" not in t]     # no amount named, as held-out
-            for joints in clips_for(cache, args.split, kind, side, amount, args.clips, rng):
+            for joints in clips_for(cache, args.split, kind, side, amount, args.clips, rng, keypoints):
                 ask = AdjustmentSpec(kind, side, amount, (0, len(joints)), amount)
                 drawn = [known[i] for i in rng.choice(len(known), min(args.train_phrasings, len(known)), replace=False)]
                 for group, phrasings in (("training", drawn), ("held-out", texts)):

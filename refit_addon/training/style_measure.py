@@ -18,6 +18,7 @@ import torch
 
 from ..core import keypoints as kp
 from ..core.feet import ground_height
+from ..core.posefit import heading_rotation
 from ..core.rigmaps import body_size
 from . import body
 from .motion_cache import MotionCache
@@ -29,17 +30,10 @@ WALKS = ("walk", "walk-turn-left", "walk-turn-right")
 WINDOW = 30                 # frames at 10 fps: 3 s, more than one stride of the slowest walk
 HOP = 10
 
-_I = kp.KEYPOINT_INDEX
-
 
 def _local(joints: np.ndarray, size: float) -> np.ndarray:
     """(T, 28, 3) pelvis-centred, heading-free, floor-relative keypoints over ``size``."""
-    across = (joints[:, _I["left_hip"]] - joints[:, _I["right_hip"]]
-              + joints[:, _I["left_shoulder"]] - joints[:, _I["right_shoulder"]])
-    angle = np.arctan2(across[:, 1], across[:, 0])           # 'left' turned onto +X
-    c, s = np.cos(-angle), np.sin(-angle)
-    turn = np.zeros((len(joints), 3, 3))
-    turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1], turn[:, 2, 2] = c, -s, s, c, 1.0
+    turn = heading_rotation(torch.from_numpy(joints)).numpy()     # each frame turned to face -Y
     centred = joints - np.r_[0.0, 0.0, ground_height(joints)]
     centred[..., :2] -= joints[:, :1, :2]
     return np.einsum("tab,tkb->tka", turn, centred) / size
