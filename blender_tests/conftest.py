@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import (BANDAI_CLIP, DATA_DIR, EXTENSION_MODULE, ROOT, TINY_CONFIG, StandInEngine, animate_walk,
+from helpers import (BANDAI_CLIP, BANDAI_WALK_CLIP, DATA_DIR, EXTENSION_MODULE, ROOT, TINY_CONFIG, StandInEngine, animate_walk,
                      build_refit_armature)
 
 _USER_DIR = tempfile.mkdtemp(prefix="refit-blender-user-")
@@ -124,19 +124,30 @@ def walking_rig(refit):
     return obj
 
 
-@pytest.fixture(scope="session")
-def bandai_bvh(tmp_path_factory) -> Path:
-    """One Bandai Namco clip, streamed out of the shared archive (skips without the data)."""
+def _bandai_clip(tmp_path_factory, name: str) -> Path:
+    """A Bandai Namco clip, streamed out of the shared archive (skips without the data)."""
     archive = DATA_DIR / "bandai-namco.tar.xz"
     if not archive.exists():
         pytest.skip(f"Bandai Namco data not found at {archive}")
-    out = tmp_path_factory.mktemp("bvh") / BANDAI_CLIP
+    out = tmp_path_factory.mktemp("bvh") / name
     with tarfile.open(archive, "r:xz") as tf:
         for member in tf:
-            if member.name.endswith("/" + BANDAI_CLIP):
+            if member.name.endswith("/" + name):
                 out.write_bytes(tf.extractfile(member).read())
                 return out
-    pytest.skip(f"{BANDAI_CLIP} is not in {archive}")
+    pytest.skip(f"{name} is not in {archive}")
+
+
+@pytest.fixture(scope="session")
+def bandai_bvh(tmp_path_factory) -> Path:
+    """A standing Bandai Namco take (waving goodbye)."""
+    return _bandai_clip(tmp_path_factory, BANDAI_CLIP)
+
+
+@pytest.fixture(scope="session")
+def bandai_walk_bvh(tmp_path_factory) -> Path:
+    """The Bandai Namco walk that scripts/benchmark_rigspace.py edits, for the feet of style edits."""
+    return _bandai_clip(tmp_path_factory, BANDAI_WALK_CLIP)
 
 
 # ---------------------------------------------------------------------------------------------

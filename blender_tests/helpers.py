@@ -15,6 +15,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DATA_DIR = Path(os.environ.get("REFIT_DATA", ROOT.parent / "shared" / "data"))
 BANDAI_CLIP = "dataset-1_bye_feminine_001.bvh"
+BANDAI_WALK_CLIP = "dataset-2_walk_normal_001.bvh"
 EXTENSION_MODULE = "bl_ext.user_default.refit"
 #: The smallest denoiser the engine's and the training's machinery runs (quality aside).
 TINY_CONFIG = dict(d_model=32, n_layers=1, n_heads=2, ffn=64)

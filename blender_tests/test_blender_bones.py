@@ -51,8 +51,20 @@ def test_edits_on_a_bandai_bvh_are_right_in_the_bones(refit, bandai_bvh, text):
     assert report.kept_max_deg < 0.5, report.row()
     assert report.flips == 0, report.row()
     assert report.twist_max_deg < 30, report.row()
-    if text.startswith("raise"):
+    if text.startswith("raise"):   # the old man walks where the source stands: the feet must move
         assert report.sliding_result <= report.sliding_source + 0.02, report.row()
+
+
+def test_a_style_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, bandai_walk_bvh):
+    """Foot sliding on the rig's foot and toe bones after the fit, for a style instruction: at
+    most the source's plus 2 points (a foot swinging low, as an old man's does, is no slide)."""
+    obj = import_bvh(bandai_walk_bvh)
+    source = obj.animation_data.action
+    edits = [(20, 120, "walk like an old man")]
+    result = refit.api.edit_action(obj, edits, frame_range=(1, 150), continue_path=True)
+    report, _ = _measure(refit, obj, source, result.action, edits)
+    assert report.sliding_result <= report.sliding_source + 0.02, report.row()
+    assert report.kept_max_deg < 0.5 and report.flips == 0, report.row()
 
 
 def test_the_same_motion_lifted_or_under_a_moved_parent_gets_the_same_edit(refit, walking_rig):

@@ -15,7 +15,7 @@ from refit_addon.core import keypoints as kp
 from refit_addon.core import understanding
 from refit_addon.core.canonical import NormalizationStats
 from refit_addon.core.diffusion import SchedulerConfig
-from refit_addon.core.feet import FEET, ground_height, lock_feet
+from refit_addon.core.feet import CONTACT_MARGIN, FEET, ground_height, lock_feet
 from refit_addon.core.engine import (CHANGE_SMOOTHING, Editor, path_gaps, save_editor, smooth_change, smooth_in_time,
                                      validate_edits)
 from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
@@ -231,24 +231,30 @@ def test_the_papers_sampler_is_ddpm_with_every_one_of_its_steps(editor, walk, mo
     assert SAMPLERS["ddpm"] == 100 and seen[:100] == list(range(99, -1, -1)) and len(seen) % 100 == 0
 
 
-def test_foot_lock_holds_the_planted_feet_of_an_edit(editor, walk):
-    """With foot lock a foot on the ground travels less than the same edit without it."""
-    from refit_addon.core.feet import CONTACT_MARGIN
+@pytest.mark.parametrize("text", ["walk like an old man", "walk sadly"])
+def test_foot_lock_holds_the_planted_feet_of_an_edit(walk, text):
+    """With the shipped model, a foot on the ground travels less with foot lock than without,
+    and the sliding measure (core/rigspace.py) reads it: the source's, within 2 points."""
+    from refit_addon.core import rigspace
+    from refit_addon.core.engine import default_editor
 
-    edits = [(0, 89, "walk like an old man")]
+    editor = default_editor()
+    edits = [(0, 89, text)]
     free = editor.edit(walk, 30.0, edits, sampler="ddim", foot_lock=False)
     held = editor.edit(walk, 30.0, edits, sampler="ddim")
     ground = ground_height(walk)
-    for ball, _ in FEET:
+    balls = [ball for ball, _ in FEET]
+    for ball in balls:
         low = free[:, ball, 2] < ground + CONTACT_MARGIN
         steps = low[1:] & low[:-1]
-        if not steps.any():
-            continue
 
         def travel(x):
             return np.linalg.norm(np.diff(x[:, ball, :2], axis=0), axis=-1)[steps].sum()
 
-        assert travel(held) < travel(free) - 1e-3
+        assert travel(held) < 0.8 * travel(free)
+    source = rigspace.foot_sliding(walk[:, balls], 30.0, ground)
+    assert rigspace.foot_sliding(free[:, balls], 30.0, ground) > source + 0.1
+    assert rigspace.foot_sliding(held[:, balls], 30.0, ground) <= source + 0.02
 
 
 def test_boundaries_fade_without_a_pop(editor, walk):
@@ -528,6 +534,57 @@ def test_a_foot_travelling_along_the_ground_is_a_shuffle_and_is_not_held():
     long = joints.copy()                                   # 3 cm a frame over 20 frames: 60 cm, not a plant
     long[:, [ball, ankle], 0] += (0.02 * np.arange(len(joints)))[:, None]
     np.testing.assert_allclose(lock_feet(long, ground, 30.0, np.ones(len(long)))[:, ball], long[:, ball], atol=1e-12)
+
+
+def _swinging_foot(top: float, n=36, fps=30.0):
+    """A still body whose left ball swings 45 cm forward over frames 10-22 (up to 1.8 m/s, 0.4 s,
+    peaking ``top`` above the ground), planted before and after."""
+    joints = np.tile(walk_keypoints(1, fps=fps)[:1], (n, 1, 1)).astype(np.float64)
+    ball, ankle = FEET[0]
+    ground = ground_height(joints)
+    u = np.clip((np.arange(n) - 10) / 12, 0, 1)
+    forward = 0.45 * (1 - np.cos(np.pi * u)) / 2
+    lift = top * np.sin(np.pi * u)
+    joints[:, [ball, ankle], 0] += forward[:, None]
+    joints[:, ball, 2] = ground + lift
+    joints[:, ankle, 2] = ground + 0.08 + lift
+    return joints, ground, ball
+
+
+def test_a_foot_swinging_low_is_not_put_down_and_a_sliding_one_is():
+    from refit_addon.core.feet import SWING_SPEED, horizontal_speed, put_down
+
+    joints, ground, ball = _swinging_foot(top=0.03)       # under CONTACT_MARGIN all the way
+    height, speed = joints[:, ball, 2] - ground, horizontal_speed(joints[:, ball], 30.0)
+    assert height.max() < CONTACT_MARGIN and speed.max() > SWING_SPEED
+    down = put_down(height, speed, 30.0, CONTACT_MARGIN)
+    assert down[:10].all() and down[23:].all() and not down[14:19].any()
+    flat = put_down(np.zeros(len(height)), speed, 30.0, CONTACT_MARGIN)   # as fast, never lifted: a slide
+    assert flat.all()
+    brief = speed.copy()
+    brief[:] = 0.0
+    brief[15:17] = 2.0                                     # 2 frames (under SWING_SECONDS) fast: a slide
+    assert put_down(height, brief, 30.0, CONTACT_MARGIN)[15:17].all()
+
+
+def test_foot_lock_leaves_a_low_swing_moving_and_holds_the_plants_around_it():
+    joints, ground, ball = _swinging_foot(top=0.03)
+    joints[:10, ball, 0] += 0.005 * np.arange(10)          # the plant before creeps 5 mm a frame
+    out = lock_feet(joints, ground, 30.0, np.ones(len(joints)))
+    assert np.ptp(out[:7, ball, 0]) < 1e-9                 # held
+    np.testing.assert_allclose(out[16, ball], joints[16, ball], atol=1e-12)   # mid-swing, past the fades
+    assert np.diff(out[12:21, ball, 0]).min() > 0.02       # the swing keeps moving: no freeze
+
+
+def test_the_sliding_measure_reads_a_low_swing_as_no_slide():
+    """Only the step where the swing slows onto the ground counts (1 of 23 at 20 fps)."""
+    from refit_addon.core import rigspace
+
+    joints, ground, ball = _swinging_foot(top=0.03)
+    assert rigspace.foot_sliding(joints[:, [ball]], 30.0, ground) < 0.05
+    slid = joints.copy()
+    slid[:, ball, 2] = ground                              # the same travel on the ground: sliding
+    assert rigspace.foot_sliding(slid[:, [ball]], 30.0, ground) > 0.3
 
 
 def test_edit_options_are_checked_once_and_name_what_is_wrong():

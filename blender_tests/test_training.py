@@ -147,3 +147,17 @@ def test_a_run_can_start_from_exported_weights(synthetic_cache, tmp_path):  # no
     torch.testing.assert_close(b.residual_scale, a.residual_scale)
     b.train_step(b.sampler.sample(16))
     assert b.step == 4
+
+
+def test_train_script_reads_weight_pairs_and_refuses_others_in_words():
+    import importlib.util
+
+    from helpers import ROOT
+
+    spec = importlib.util.spec_from_file_location("train_script", ROOT / "scripts" / "train.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script._pairs("--task-weights", ["style=0.7", "fine=0.25"]) == {"style": 0.7, "fine": 0.25}
+    assert script._pairs("--task-weights", []) is None
+    with pytest.raises(SystemExit, match="--task-weights takes NAME=WEIGHT pairs, got style"):
+        script._pairs("--task-weights", ["style"])

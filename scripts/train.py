@@ -53,6 +53,9 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=DEFAULTS.lr)
     ap.add_argument("--total-steps", type=int, default=DEFAULTS.total_steps, help="length of the learning-rate schedule")
     ap.add_argument("--mcm-ratio", type=float, default=DEFAULTS.mcm_ratio, help="share of MotionCutMix samples")
+    ap.add_argument("--task-weights", nargs="+", default=[], metavar="TASK=W",
+                    help="shares of the style, fine and keep samples (default: sampler.DEFAULT_TASK_WEIGHTS), "
+                         "e.g. style=0.7 fine=0.25 keep=0.05")
     ap.add_argument("--kind-weights", nargs="+", default=[], metavar="KIND=W",
                     help="share of the fine-grained samples per adjustment kind (default 1 each), "
                          "e.g. speed=3 kick_height=3")
@@ -75,13 +78,11 @@ def main(argv=None) -> int:
     config = TrainConfig(denoiser=MODEL_SIZES[args.size], batch_size=args.batch, lr=args.lr,
                          total_steps=args.total_steps, mcm_ratio=args.mcm_ratio, seed=args.seed,
                          relative_floor=args.relative_floor or None, high_noise_share=args.high_noise_share)
-    try:
-        kind_weights = {k: float(w) for k, w in (item.split("=") for item in args.kind_weights)} or None
-    except ValueError:
-        raise SystemExit(f"--kind-weights takes KIND=WEIGHT pairs, got {' '.join(args.kind_weights)}")
+    kind_weights = _pairs("--kind-weights", args.kind_weights)
+    task_weights = _pairs("--task-weights", args.task_weights)
     rank = int(__import__("os").environ.get("RANK", 0))
     sampler = WindowSampler(cache, "train", window=config.denoiser.max_frames, mcm_ratio=config.mcm_ratio,
-                            kind_weights=kind_weights, seed=config.seed * 7919 + rank)
+                            task_weights=task_weights, kind_weights=kind_weights, seed=config.seed * 7919 + rank)
     trainer = Trainer(config, sampler, text_embeddings(cache, args.cache), state_dir, stats=cache.stats,
                       context=CONTEXT)
     resumed = trainer.load_state()
@@ -91,7 +92,8 @@ def main(argv=None) -> int:
              f"new run from {args.init_from} (step {trainer.step})" if args.init_from else "new run")
     trainer.log(f"{start}; "
                 f"{sum(p.numel() for p in trainer.denoiser.parameters()) / 1e6:.2f}M denoiser parameters; "
-                f"device {trainer.device}, world size {trainer.world}; kind weights {kind_weights}; "
+                f"device {trainer.device}, world size {trainer.world}; task weights {task_weights}; "
+                f"kind weights {kind_weights}; "
                 f"config {json.dumps(asdict(config.denoiser))}")
     if args.export_only and not resumed:
         raise SystemExit(f"no training state in {state_dir} to export")
@@ -103,6 +105,14 @@ def main(argv=None) -> int:
                               "mcm_ratio": config.mcm_ratio})
         trainer.log(f"exported {args.out} at step {trainer.step}")
     return 0
+
+
+def _pairs(flag: str, items: list[str]) -> dict[str, float] | None:
+    """NAME=WEIGHT items -> {name: weight}, None for none."""
+    try:
+        return {k: float(w) for k, w in (item.split("=") for item in items)} or None
+    except ValueError:
+        raise SystemExit(f"{flag} takes NAME=WEIGHT pairs, got {' '.join(items)}")
 
 
 if __name__ == "__main__":

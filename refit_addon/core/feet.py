@@ -3,13 +3,15 @@
 Sampled edits slide planted feet (several times as often as real mocap: model card,
 "Design choices, measured"). After an edit, a foot is planted where its ball (the contact
 point of the 28 keypoints) is within ``CONTACT_MARGIN`` of the lowest its source ever goes,
-for two frames or more; there the ball is held at its mean horizontal position, and the ankle
-takes the same shift, so the foot stays rigid and the leg follows in pose fitting. A contact
-that would need a shift over ``MAX_SHIFT`` is left as it is: that foot travels along the
-ground (a shuffle), and pinning it would tear it off the leg. The shift fades in and out over
-``FADE_SECONDS`` around each contact and is scaled by the edit's own weight, so frames the
-edit does not touch (weight 0) are never moved. Heights are left alone. Blender world (Z up,
-metres); no bpy.
+for two frames or more, and not swinging (``put_down``: a foot swinging low, as an old man's
+does, passes that height at walking speed); over that contact the ball is held at its mean
+horizontal position, and the ankle takes the same shift, so the foot stays rigid and the leg
+follows in pose fitting. A contact that would need a shift over ``MAX_SHIFT`` is left as it
+is: that foot travels along the ground (a shuffle), and pinning it would tear it off the leg.
+The shift fades in and out over ``FADE_SECONDS`` around each contact and is scaled by the
+edit's own weight, so frames the edit does not touch (weight 0) are never moved. Heights are
+left alone. ``put_down`` is also what the foot-sliding measure (core/rigspace.py) counts as a
+planted foot. Blender world (Z up, metres); no bpy.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ STANDING = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_fo
 REST_FEET_HEIGHT = float(refit_rest_keypoints()[STANDING, 2].min())
 CONTACT_MARGIN = 0.04   # m above the source's lowest ball height (the ReFit body's ball rests ~2.5 cm up)
 MAX_SHIFT = 0.15         # m
+SWING_SPEED = 1.0        # m/s along the ground for SWING_SECONDS or more, SWING_LIFT up:
+SWING_SECONDS = 0.2      # a swing, even near the ground (model card, "Design choices, measured")
+SWING_LIFT = 0.015       # m above the point's lowest
 FADE_SECONDS = 0.1
 
 
@@ -49,11 +54,33 @@ def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray)
     weight = np.broadcast_to(weight[:, None] if weight.ndim == 1 else weight, (len(out), len(FEET)))
     fade = max(int(round(FADE_SECONDS * fps)), 1)
     for (ball, ankle), w in zip(FEET, weight.T):
-        contact = (out[:, ball, 2] < ground + CONTACT_MARGIN) & (w > 0)
-        shift = _holding_shift(out[:, ball, :2], contact, fade) * w[:, None]
-        out[:, ball, :2] += shift
-        out[:, ankle, :2] += shift
+        down = put_down(out[:, ball, 2] - ground, horizontal_speed(out[:, ball], fps), fps, CONTACT_MARGIN)
+        shift = _holding_shift(out[:, ball, :2], down & (w > 0), fade)
+        out[:, ball, :2] += shift * w[:, None]
+        out[:, ankle, :2] += shift * w[:, None]
     return out
+
+
+def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
+    """(T, ...) m/s of points (T, ..., 3) along the ground, by central differences."""
+    points = np.asarray(points, np.float64)
+    if len(points) < 2:
+        return np.zeros(points.shape[:-1])
+    return np.linalg.norm(np.gradient(points[..., :2], axis=0), axis=-1) * fps
+
+
+def put_down(height: np.ndarray, speed: np.ndarray, fps: float, margin: float) -> np.ndarray:
+    """(T,) where a foot point is down: under ``margin`` (height (T,) above the ground) and not
+    in a swing, which is SWING_SECONDS or more faster than SWING_SPEED along the ground, at
+    some point SWING_LIFT or more above the lowest the point goes. A foot swinging low, as an
+    old man's does, passes that height at walking speed; one that travels as fast without
+    leaving the ground is sliding."""
+    height, fast = np.asarray(height, np.float64), np.asarray(speed) >= SWING_SPEED
+    swing = np.zeros_like(fast)
+    for first, last in _runs(fast):
+        if last - first + 1 >= SWING_SECONDS * fps and height[first:last + 1].max() - height.min() >= SWING_LIFT:
+            swing[first:last + 1] = True
+    return (height < margin) & ~swing
 
 
 def _holding_shift(xy: np.ndarray, contact: np.ndarray, fade: int) -> np.ndarray:

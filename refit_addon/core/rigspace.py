@@ -22,9 +22,10 @@ import numpy as np
 
 #: A frame step this much beyond the source's largest one on that bone counts as a flip.
 FLIP_MARGIN_DEG = 45.0
-#: Foot sliding: contact is within CONTACT_M of the clip's ground in both frames of a step,
-#: sliding is a contact step faster than SLIDE_MS horizontally, at SLIDING_FPS (the
-#: common form of the foot-skating measure, with the clip's own ground instead of Z = 0).
+#: Foot sliding: contact is a foot put down within CONTACT_M of the clip's ground in both
+#: frames of a step, sliding is a contact step faster than SLIDE_MS horizontally, at
+#: SLIDING_FPS (the common foot-skating measure, with the clip's own ground instead of Z = 0,
+#: and a low swing not taken for a contact: ``foot_sliding``).
 CONTACT_M = 0.05
 SLIDE_MS = 0.5
 SLIDING_FPS = 20.0
@@ -89,16 +90,21 @@ def flips(source: np.ndarray, result: np.ndarray, frames: np.ndarray) -> np.ndar
 
 def foot_sliding(feet: np.ndarray, fps: float, ground: float) -> float:
     """Share of frame steps (at SLIDING_FPS) in which a foot point (T, F, 3), world Z up, metres,
-    is on the ground (within CONTACT_M of ``ground``) and slides faster than SLIDE_MS."""
+    is put down (within CONTACT_M of ``ground``, ``feet.put_down``) and slides faster than
+    SLIDE_MS. A foot swinging low at walking speed is not put down: real walks of every
+    style read near zero (model card)."""
     from .canonical import resample
+    from .feet import horizontal_speed, put_down
 
     feet = resample(np.asarray(feet, np.float64), fps, SLIDING_FPS)
     if len(feet) < 2:
         return 0.0
-    low = feet[..., 2] < ground + CONTACT_M
-    contact = low[1:] & low[:-1]
-    speed = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * SLIDING_FPS
-    return float((contact & (speed > SLIDE_MS)).any(axis=1).mean())
+    speed = horizontal_speed(feet, SLIDING_FPS)
+    down = np.stack([put_down(feet[:, f, 2] - ground, speed[:, f], SLIDING_FPS, CONTACT_M)
+                     for f in range(feet.shape[1])], axis=1)
+    contact = down[1:] & down[:-1]
+    step = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * SLIDING_FPS
+    return float((contact & (step > SLIDE_MS)).any(axis=1).mean())
 
 
 @dataclass

@@ -10,8 +10,9 @@ Table A1), plus the edit-specific measures a keypoint editor can be held to:
   the target, not the source, says what "preserved" means;
 - fine-grained success: the measured quantity moved the asked way by at least half the
   asked amount (factors compared as logarithms, so 2x and 0.5x are equally far from 1);
-- foot skating: feet (joints 10, 11) at 20 fps, Z up; contact = below 5 cm in both adjacent
-  frames; skating = contact and horizontal speed > 0.5 m/s; share of frames where either skates;
+- foot skating: feet (joints 10, 11) at 20 fps, Z up; contact = down (below 5 cm and not in a
+  swing: ``core.feet.put_down``) in both adjacent frames; skating = contact and horizontal
+  speed > 0.5 m/s; share of frames where either skates (``core.rigspace.foot_sliding``);
 - jitter: mean acceleration magnitude of the edit over the source's (1 = as smooth);
 - retrieval: cosine similarity of edited vs source (E2S) or target (E2T) embeddings, rank of
   the true pair in its row, in batches of 32 under a fixed shuffle; R@k = share with rank
