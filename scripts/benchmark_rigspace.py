@@ -47,6 +47,9 @@ CASES = (
     ("Bandai BVH", "dataset-2_walk_normal_001", (1, 150), [(20, 120, "walk like an old man")]),
     ("CMU CC_Base BVH", "005_05", (1, 240), [(40, 120, "raise your right hand above your head")]),
     ("CMU CC_Base BVH", "006_01", (1, 240), [(40, 200, "walk like an old man")]),
+    ("Bandai BVH", "dataset-2_walk_normal_001", (1, 150), [(20, 120, "walk sadly")]),
+    ("Bandai BVH", "dataset-2_walk_normal_001", (1, 150), [(20, 120, "walk slower")]),
+    ("CMU CC_Base BVH", "006_01", (1, 240), [(40, 200, "walk faster")]),
 )
 
 SMPLX_NAMES = None   # filled from the repo's keypoints: ReFit bone -> SMPL-X joint name
