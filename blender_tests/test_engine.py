@@ -530,9 +530,12 @@ def test_foot_lock_only_moves_the_feet_inside_the_edit(editor, walk):
 
 
 def test_a_foot_travelling_along_the_ground_is_a_shuffle_and_is_not_held():
+    from refit_addon.core.feet import MAX_SHIFT
+
     joints, ground, ball, ankle = _sliding_foot()
-    long = joints.copy()                                   # 3 cm a frame over 20 frames: 60 cm, not a plant
-    long[:, [ball, ankle], 0] += (0.02 * np.arange(len(joints)))[:, None]
+    long = joints.copy()                                   # 7 cm a frame over 20 frames: 1.5 m, not a plant
+    long[:, [ball, ankle], 0] += (0.06 * np.arange(len(joints)))[:, None]
+    assert np.ptp(long[10:30, ball, 0]) / 2 > MAX_SHIFT
     np.testing.assert_allclose(lock_feet(long, ground, 30.0, np.ones(len(long)))[:, ball], long[:, ball], atol=1e-12)
 
 
