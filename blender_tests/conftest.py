@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import (BANDAI_CLIP, BANDAI_WALK_CLIP, DATA_DIR, EXTENSION_MODULE, ROOT, TINY_CONFIG, StandInEngine, animate_walk,
-                     build_refit_armature)
+from helpers import (BANDAI_CLIP, BANDAI_WALK_CLIP, DATA_DIR, EXTENSION_MODULE, ROOT, TINY_CONFIG, StandInEngine,
+                     animate_walk, build_refit_armature)
 
 _USER_DIR = tempfile.mkdtemp(prefix="refit-blender-user-")
 os.environ["BLENDER_USER_RESOURCES"] = _USER_DIR

@@ -564,8 +564,7 @@ def test_a_foot_swinging_low_is_not_put_down_and_a_sliding_one_is():
     assert down[:10].all() and down[23:].all() and not down[14:19].any()
     flat = put_down(np.zeros(len(height)), speed, 30.0, CONTACT_MARGIN)   # as fast, never lifted: a slide
     assert flat.all()
-    brief = speed.copy()
-    brief[:] = 0.0
+    brief = np.zeros_like(speed)
     brief[15:17] = 2.0                                     # 2 frames (under SWING_SECONDS) fast: a slide
     assert put_down(height, brief, 30.0, CONTACT_MARGIN)[15:17].all()
 
