@@ -770,6 +770,11 @@ def test_an_amount_past_the_trained_ones_is_said(editor):
                                            "from the result for more")
     assert trained.warning() is None and plain.warning() is None
     assert "asks for 30 cm; ReFit learned this edit up to 20 cm" in metres.warning()
+    # amounts in words, as training says them too ("by thirty degrees")
+    words, trained_words = editor.understand(["raise the right arm by ninety degrees",
+                                              "lean forward by twenty degrees"])
+    assert "asks for 90 degrees; ReFit learned this edit up to 45 degrees" in words.warning()
+    assert trained_words.warning() is None
 
 
 def test_kept_in_place_takes_off_the_added_travel_and_keeps_the_edits_own_sway():

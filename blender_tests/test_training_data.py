@@ -333,6 +333,36 @@ def test_instructions_have_many_paraphrases_and_name_the_amount():
     assert "lean forward a bit" in small and "lean forward by 10 degrees" in small
 
 
+def _every_template_instruction() -> set[str]:
+    """Every string the templates give any case a cache could hold, mirror images included."""
+    styles = ["normal", *instructions.STYLE_WORDS]
+    cases = [("style", s, t, c) for s in styles for t in styles if s != t for c in instructions.CONTENT_VERBS]
+    cases += [("part", a, side) for a in instructions._PART_TEMPLATES for side in ("left", "right", "both", "")]
+    cases += instructions.fine_cases() + [("keep",)]
+    strings = {s for case in cases for s in instructions.instructions_for(case)}
+    return strings | {instructions.mirror_text(s) for s in strings}
+
+
+def test_instructions_speak_an_animators_words_in_many_forms():
+    """Everyday and animation vocabulary, descriptive forms, analogies, amounts in words
+    (issue: a far wider instruction space), and no held-out phrasing among them."""
+    from refit_addon.training import heldout_phrasings as hp
+
+    old = instructions.style_instructions("normal", "elderly", "walk")
+    assert {"walk like a grandpa", "the character should walk like an old person", "make it look frail"} <= set(old)
+    tired = instructions.style_instructions("normal", "exhausted", "walk")
+    assert "walk dragging the feet" in tired and not set(tired) & set(old)
+    spec = adjustments.KINDS["arm_raise"]
+    raised = instructions.adjustment_instructions("arm_raise", 30.0, "right", spec.amounts, spec.unit)
+    assert {"raise the right arm by thirty degrees", "the right arm should be higher"} <= set(raised)
+    swing = instructions.instructions_for(("fine", "arm_swing", instructions.default_amount("arm_swing", 1), "both"))
+    assert {"pump the arms a bit more", "more arm swing"} <= set(swing)
+    everything = _every_template_instruction()
+    assert len(everything) > 50_000 and all(s == s.lower() for s in everything)
+    held = {t.lower() for texts in hp.heldout().values() for t in texts}
+    assert not held & everything, sorted(held & everything)
+
+
 def test_an_adjustment_instruction_asks_for_one_amount():
     # "make the arm swing smaller" once served 0.5 and 0.25: no edit could meet both
     amounts: dict[tuple[str, str], set[float]] = {}
@@ -408,6 +438,43 @@ def test_cache_saves_and_loads_unchanged(synthetic_cache, tmp_path):
         assert np.array_equal(getattr(loaded, name), getattr(synthetic_cache, name)), name
     assert np.array_equal(loaded.stats.lo, synthetic_cache.stats.lo)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["index.json", "motion.npz"]
+
+
+def test_prepare_data_lists_a_caches_instructions_anew_and_keeps_its_motion(synthetic_cache, tmp_path, capsys):
+    """--instructions-only: a template change reaches a cache without reading the mocap again."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("prepare_data", Path(__file__).parents[1] / "scripts" / "prepare_data.py")
+    prepare_data = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(prepare_data)
+    synthetic_cache.save(tmp_path)
+    stale = MotionCache.load(tmp_path)
+    stale.instructions = stale.instructions[: len(stale.instructions) // 2]     # as an older template set left it
+    stale.save(tmp_path)
+    assert prepare_data.main(["--out", str(tmp_path), "--instructions-only"]) == 0
+    fresh = MotionCache.load(tmp_path)
+    assert fresh.instructions == synthetic_cache.instructions and len(fresh.instructions) > len(stale.instructions)
+    assert fresh.clips == synthetic_cache.clips and np.array_equal(fresh.quats, synthetic_cache.quats)
+    assert np.array_equal(fresh.stats.lo, synthetic_cache.stats.lo)
+    assert f"{len(fresh.instructions)} instructions (were {len(stale.instructions)})" in capsys.readouterr().out
+
+
+def test_measure_instructions_labels_each_instruction_with_the_edit_it_asks_for(synthetic_cache, tmp_path):
+    """scripts/measure_instructions.py's labels: a mirror image asks for the same edit, a
+    direction is part of an adjustment's edit, and every cache instruction has one."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("measure_instructions",
+                                                  Path(__file__).parents[1] / "scripts" / "measure_instructions.py")
+    measure = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(measure)
+    synthetic_cache.save(tmp_path)
+    labels = measure.edit_labels(tmp_path)
+    assert set(labels) == set(synthetic_cache.instructions)
+    assert labels["walk like a grandpa"] == {"style old"} and labels["keep it as is"] == {"keep"}
+    assert labels["raise the right arm by thirty degrees"] == labels["raise the left arm a bit"] == {"fine arm_raise +"}
+    assert labels["do it twice as fast"] == {"fine speed +"} and labels["half as fast"] == {"fine speed -"}
+    assert labels["wave with the left hand"] == labels["wave with the right hand"] == {"part wave"}
 
 
 def test_alignment_recovers_a_time_warp():
@@ -560,6 +627,23 @@ def test_the_style_measure_sees_a_walk_the_same_wherever_it_is_and_however_it_fa
     plain, moved = window_features(walk), window_features(turned)
     assert plain.shape == (3, len(plain[0])) and len(walk) - WINDOW == 20
     np.testing.assert_allclose(moved, plain, atol=1e-9)
+
+
+def test_the_style_measures_evidence_adds_up_to_its_verdict(synthetic_cache):
+    """evidence(): posture, spread, limb speed and travel together are the whole logit
+    difference the measure sees between a style and normal (evaluate_phrasings.py's breakdown)."""
+    from refit_addon.training.style_measure import FEATURE_GROUPS, STYLES, StyleMeasure, window_features, walk_takes
+
+    measure = StyleMeasure.train(synthetic_cache)
+    covered = np.concatenate([np.arange(len(measure.mean))[g] for g in FEATURE_GROUPS.values()])
+    assert np.array_equal(np.sort(covered), np.arange(len(measure.mean)))          # the groups split the features
+    for clip, motion in walk_takes(synthetic_cache, "train"):
+        z = (window_features(motion) - measure.mean) / measure.scale @ measure.weight + measure.bias
+        old, normal = STYLES.index("elderly"), STYLES.index("normal")
+        evidence = measure.evidence(motion, "elderly")
+        assert sum(evidence.values()) == pytest.approx(float((z[:, old] - z[:, normal]).mean())
+                                                       - (measure.bias[old] - measure.bias[normal]), abs=1e-9)
+        assert (sum(evidence.values()) > 0) == (clip.style == "elderly")       # it tells the two apart
 
 
 def test_the_style_measure_names_every_held_out_real_take(real_cache):

@@ -44,8 +44,8 @@ from refit_addon.training.instructions import (adjustment_instructions, default_
                                                style_key)
 from refit_addon.training.metrics import fine_success  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
-from refit_addon.training.sampler import LOCOMOTION  # noqa: E402
-from refit_addon.training.style_measure import STYLES, StyleMeasure, walk_takes  # noqa: E402
+from refit_addon.training.sampler import LOCOMOTION, WindowSampler  # noqa: E402
+from refit_addon.training.style_measure import FEATURE_GROUPS, STYLES, WALKS, StyleMeasure, walk_takes  # noqa: E402
 
 
 def phrasings(style: str, content: str, n_train: int, rng: np.random.Generator) -> dict[str, list[str]]:
@@ -81,6 +81,20 @@ def clips_for(cache: MotionCache, split: str, kind: str, side: str, amount: floa
     return out
 
 
+def aligned_targets_read_right(cache: MotionCache, measure: StyleMeasure, split: str) -> dict[str, float]:
+    """Style -> the share of the split's normal walks' style pairs whose time-aligned target
+    (``WindowSampler.style_group`` over the whole clip) the measure reads as that style."""
+    sampler = WindowSampler(cache, split=split, normalize=False, proportion_spread=0.0, mirror_share=0.0)
+    right = defaultdict(list)
+    for p, (s, t, _) in enumerate(cache.pairs):
+        source, target = cache.clips[s], cache.clips[t]
+        if source.split == split and source.style == "normal" and source.content in WALKS \
+                and source.name.startswith("dataset-2") and target.style in STYLES:
+            group = sampler.style_group(np.array([p]), np.array([0]), source.n_frames)
+            right[target.style].append(measure.style(body.keypoints(*group.target)[0].numpy()) == target.style)
+    return {style: float(np.mean(right[style])) for style in STYLES[1:] if right[style]}
+
+
 def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generator) -> tuple[list[str], dict]:
     """Each held-out normal walk edited, whole, into the six other dataset-2 styles, judged by
     the style measure: the table's lines and the results."""
@@ -94,16 +108,31 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
              f"on the {len(real)} real takes of the {args.split} split it names "
              f"{sum(p == c.style for c, p in real)} right "
              f"({', '.join(f'{s} {100 * a:.0f}%' for s, a in accuracy.items())}).", ""]
+    aligned = aligned_targets_read_right(cache, measure, args.split)
+    lines += [f"The style pairs' time-aligned targets (what training asks of the network, whole clips, "
+              f"normal walks as sources) read as their style: "
+              + ", ".join(f"{s} {100 * a:.0f}%" for s, a in aligned.items()) + ".", ""]
     walks = [(clip, motion) for clip, motion in takes if clip.style == "normal"]
+    real = defaultdict(list)       # (content, style) -> each real take's evidence for its style
+    for clip, motion in takes:
+        if clip.style != "normal":
+            real[(clip.content, clip.style)].append(measure.evidence(motion, clip.style))
     results = []           # (style, group, text, walk, read as)
+    evidence = defaultdict(list)   # style -> (edit's, the real take's) evidence gained over the source
     start = time.perf_counter()
     for clip, motion in walks:
         for style in STYLES[1:]:
+            takes_of = real.get((clip.content, style))
+            base = measure.evidence(motion, style)
             for group, texts in phrasings(style, clip.content, args.train_phrasings, rng).items():
                 for text in texts:
                     edited = editor.edit(motion.astype(np.float32), 10.0, [(0, len(motion) - 1, text)],
                                          sampler=args.sampler, seed=args.seed)
                     results.append((style, group, text, clip.name, measure.style(edited)))
+                    if takes_of:
+                        gain = measure.evidence(edited, style)
+                        evidence[style].append(({k: gain[k] - base[k] for k in base},
+                                                {k: np.mean([t[k] for t in takes_of]) - base[k] for k in base}))
     seconds = time.perf_counter() - start
 
     def share(rows):
@@ -129,6 +158,16 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
     for (style, group, text), got in worst:
         common = Counter(got).most_common(1)[0][0]     # ties: the first read, the same every run
         tail.append(f"- {style}, {group}: '{text}' {100 * np.mean([g == style for g in got]):.0f}% (mostly {common})")
+    tail += ["", "What the edits change in the measure's eyes: the evidence for the style over normal that "
+             "each part of the features gains over the source walk (logit units, mean over edits), the edit's / the "
+             "real takes' of that style and content (this split's, on average):", "",
+             "| style | " + " | ".join(FEATURE_GROUPS) + " |", "|---|" + "---|" * len(FEATURE_GROUPS)]
+    for style in STYLES[1:]:
+        pairs = evidence.get(style)
+        if pairs:
+            tail.append(f"| {style} | " + " | ".join(
+                f"{np.mean([e[k] for e, _ in pairs]):+.1f} / {np.mean([r[k] for _, r in pairs]):+.1f}"
+                for k in FEATURE_GROUPS) + " |")
     edits = [dict(zip(("style", "group", "text", "walk", "read_as"), r)) for r in results]
     return lines + table + tail, {"measure_accuracy": {s: float(a) for s, a in accuracy.items()}, "edits": edits}
 

@@ -60,7 +60,7 @@ def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
     kinds = known_instructions(cache_dir)
     assert set(KINDS) >= {kind for kind, _ in kinds.values()}
     texts = list(kinds)
-    vectors = torch.from_numpy(TextEncoder().encode(texts))
+    vectors = torch.from_numpy(TextEncoder(cache_path=cache_dir / "text_embeddings.npz").encode(texts))  # the trainer's
     tmp = out.with_suffix(".tmp")
     save_file({"vectors": vectors.half().contiguous()}, str(tmp),
               metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t][0] for t in texts]),

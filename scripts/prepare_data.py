@@ -8,6 +8,9 @@ normalization stats on sampled training windows, and writes <out>/motion.npz + i
 
 --report prints counts per split, dataset, content, style and task, and draws a few
 evaluation triplets (source grey beside target in colour) into <out>/triplets.png.
+--instructions-only lists the instructions of an existing cache anew from the templates
+(``training/instructions.py``), leaving its motion, pairs and stats as they are: a template
+change needs no new read of the mocap.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from refit_addon.core.datasets import DATASETS, DEFAULT_DATA_DIR  # noqa: E402
 from refit_addon.training.evaluation import evaluation_triplets  # noqa: E402
-from refit_addon.training.motion_cache import MotionCache, build_cache  # noqa: E402
+from refit_addon.training.motion_cache import MotionCache, all_instructions, build_cache  # noqa: E402
 from refit_addon.training.report import plot_triplets, summary  # noqa: E402
 from refit_addon.training.sampler import fit_normalization  # noqa: E402
 
@@ -54,11 +57,20 @@ def main(argv=None) -> int:
     ap.add_argument("--stats-windows", type=int, default=20000, help="training windows the stats are fitted on")
     ap.add_argument("--report", action="store_true", help="print counts and draw triplets.png")
     ap.add_argument("--report-only", action="store_true", help="report on an existing cache, build nothing")
+    ap.add_argument("--instructions-only", action="store_true",
+                    help="list an existing cache's instructions anew from the templates, nothing else")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)  # many small tensors: extra threads only contend on a small machine
 
     if args.report_only:
         report(MotionCache.load(args.out), args.out)
+        return 0
+    if args.instructions_only:
+        cache = MotionCache.load(args.out)
+        before = len(cache.instructions)
+        cache.instructions = all_instructions(cache.clips, cache.pairs, cache.segments)
+        cache.save(args.out)
+        print(f"{args.out}: {len(cache.instructions)} instructions (were {before})")
         return 0
     start = time.monotonic()
     cache = build_cache(args.data, args.datasets)

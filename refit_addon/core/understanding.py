@@ -7,7 +7,8 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
 - the nearest instructions ReFit was trained on (``known_instructions.safetensors``, written
   by ``scripts/export_instructions.py``: every training instruction with its kind), with the
   cosine similarity;
-- the kind of edit: the similarity-weighted vote of the nearest ``VOTERS`` known ones;
+- the kind of edit: a vote of the nearest ``VOTERS`` known ones, each weighing
+  exp((its cosine - the nearest's) / ``VOTE_WIDTH``): the nearest decides unless others are as near;
 - the parts it will move (the part predictor's reading, ``parts.describe_moves``);
 - whether ReFit knows it: the nearest similarity at least ``KNOWN_SIMILARITY``, a threshold
   calibrated on held-out phrasings against nonsense and other languages
@@ -35,11 +36,35 @@ KNOWN_PATH = WEIGHTS_DIR / "known_instructions.safetensors"
 KINDS = ("style", "body part", "adjustment", "keep")
 #: Below this cosine to the nearest known instruction, ReFit says it does not know the text
 #: (model card, "Instructions ReFit knows": calibrated on held-out phrasings and unknown text).
-KNOWN_SIMILARITY = 0.55
+KNOWN_SIMILARITY = 0.62
 #: How many of the nearest known instructions vote on the kind, and how many are reported.
 VOTERS, REPORTED = 5, 3
-#: An amount with its unit in an instruction: "by 90 degrees", "20 cm", "0.3 m".
-_AMOUNT = re.compile(r"(\d+(?:\.\d+)?)\s*(degrees?|deg\b|°|centimet(?:re|er)s?|cm\b|met(?:re|er)s?\b|m\b)")
+#: Cosine width of the kind vote: styles are most of the table ("raise the right hand daintily"
+#: is 0.92 from "raise the right hand higher"), so a plain sum let near style strings outvote
+#: the nearest instruction (model card, "Instructions ReFit knows").
+VOTE_WIDTH = 0.02
+_UNITS = ("zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
+          "sixteen seventeen eighteen nineteen").split()
+_TENS = {w: 10 * i for i, w in enumerate("_ _ twenty thirty forty fifty sixty seventy eighty ninety".split()) if i > 1}
+_WORD = "|".join(_UNITS + list(_TENS) + ["hundred", "a", "and"])
+#: An amount with its unit in an instruction: "by 90 degrees", "20 cm", "0.3 m", "by ninety degrees".
+_AMOUNT = re.compile(rf"(\d+(?:\.\d+)?|(?:\b(?:{_WORD})\b[\s-]*)+)\s*"
+                     r"(degrees?|deg\b|°|centimet(?:re|er)s?|cm\b|met(?:re|er)s?\b|m\b)")
+
+
+def _number(said: str) -> float | None:
+    """"90", "ninety", "forty-five", "a hundred and twenty" -> the value; None for bare "a"."""
+    if said[0].isdigit():
+        return float(said)
+    value, seen = 0, False
+    for word in said.replace("-", " ").split():
+        if word in _TENS:
+            value, seen = value + _TENS[word], True
+        elif word in _UNITS:
+            value, seen = value + _UNITS.index(word), True
+        elif word == "hundred":
+            value, seen = max(value, 1) * 100, True
+    return float(value) if seen else None
 
 
 @dataclass(frozen=True)
@@ -109,7 +134,9 @@ class KnownInstructions:
         found = _AMOUNT.search(text.lower())
         if trained is None or found is None:
             return None
-        value, unit = float(found.group(1)), found.group(2)
+        value, unit = _number(found.group(1).strip()), found.group(2)
+        if value is None:
+            return None
         in_degrees = unit.startswith(("deg", "°"))
         if in_degrees != (trained["unit"] == "deg"):
             return None
@@ -139,7 +166,7 @@ def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -
     for text, idx, sim, move in zip(texts, order, sims, moves):
         votes = {}
         for i, s in zip(idx[:VOTERS], sim[:VOTERS]):
-            votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + float(s)
+            votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + float(np.exp((s - sim[0]) / VOTE_WIDTH))
         readings.append(Reading(text, max(votes, key=votes.get), describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
                                 bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0]))))

@@ -24,40 +24,80 @@ def style_key(label: str) -> str:
 
 #: style -> (ways to say "how", adjectives for "make it look ...").
 STYLE_WORDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "old": (("like an old person", "like an elderly person", "the way an old man would", "like a frail old person"),
-            ("old", "elderly", "aged")),
-    "proud": (("proudly", "with pride", "like a proud person", "with the chest out, proudly"),
-              ("proud", "self-satisfied", "dignified")),
-    "angry": (("angrily", "in an angry way", "like someone who is furious", "with anger"),
-              ("angry", "furious", "aggressive")),
-    "sad": (("sadly", "in a sad way", "like a depressed person", "dejectedly", "with a gloomy mood"),
-            ("sad", "depressed", "gloomy")),
-    "tired": (("tiredly", "like an exhausted person", "as if exhausted", "wearily", "like someone worn out"),
-              ("tired", "exhausted", "weary")),
-    "happy": (("happily", "cheerfully", "joyfully", "like a happy person", "in a cheerful way"),
-              ("happy", "cheerful", "joyful")),
-    "childish": (("childishly", "like a child", "playfully", "in a playful, childlike way"),
-                 ("childish", "playful", "childlike")),
-    "feminine": (("in a feminine way", "femininely", "with a feminine style"),
-                 ("feminine", "ladylike")),
-    "masculine": (("in a masculine way", "with a masculine style", "in a manly way"),
-                  ("masculine", "manly")),
-    "active": (("energetically", "actively", "with lots of energy", "vigorously", "in a lively way"),
-               ("energetic", "active", "lively")),
-    "youthful": (("youthfully", "like a young person", "in a youthful way", "with youthful energy"),
-                 ("youthful", "young")),
-    "not-confident": (("without confidence", "timidly", "shyly", "hesitantly", "like an insecure person"),
-                      ("unconfident", "timid", "insecure", "shy")),
-    "giant": (("like a giant", "like a huge, heavy giant", "as if you were a giant", "heavily, like a giant"),
-              ("giant-like", "huge and heavy")),
+    "old": (("like an old person", "like an elderly person", "the way an old man would", "like a frail old person",
+             "like a grandpa", "like a grandma", "like someone with a bad back", "like a ninety-year-old",
+             "stiffly, like an old man", "with stiff old joints", "shuffling like an old man",
+             "hunched over like an old lady", "with the careful steps of an old person"),
+            ("old", "elderly", "aged", "frail", "decrepit", "ancient", "old and frail")),
+    "proud": (("proudly", "with pride", "like a proud person", "with the chest out, proudly",
+               "with the chin held high", "strutting proudly", "like someone who just won a medal",
+               "with a puffed-up chest", "haughtily", "with great dignity", "like a champion on parade"),
+              ("proud", "self-satisfied", "dignified", "haughty", "regal", "triumphant", "lordly")),
+    "angry": (("angrily", "in an angry way", "like someone who is furious", "with anger",
+               "furiously", "in a rage", "with clenched fists, angrily", "stomping angrily", "irritably",
+               "like someone who is fuming", "with barely contained rage", "like someone who is really mad",
+               "in a huff"),
+              ("angry", "furious", "aggressive", "mad", "enraged", "irritated", "livid", "hostile")),
+    "sad": (("sadly", "in a sad way", "like a depressed person", "dejectedly", "with a gloomy mood",
+             "sorrowfully", "miserably", "like someone who just got bad news", "with the head hanging, sadly",
+             "mournfully", "like someone who is heartbroken", "glumly", "downheartedly"),
+            ("sad", "depressed", "gloomy", "sorrowful", "miserable", "heartbroken", "melancholic", "downcast")),
+    "tired": (("tiredly", "like an exhausted person", "as if exhausted", "wearily", "like someone worn out",
+               "dragging the feet", "like someone who hasn't slept", "sluggishly", "drowsily",
+               "like after a long shift", "with no energy remaining", "as if about to fall asleep",
+               "like someone who just ran a marathon", "dragging the feet, completely spent"),
+              ("tired", "exhausted", "weary", "worn out", "sleepy", "drained", "fatigued", "sluggish")),
+    "happy": (("happily", "cheerfully", "joyfully", "like a happy person", "in a cheerful way",
+               "with a spring in the step", "with a happy bounce", "like someone in a great mood", "gleefully",
+               "merrily", "in high spirits", "like someone who just got good news", "joyously",
+               "with a big smile, happily"),
+              ("happy", "cheerful", "joyful", "upbeat", "jolly", "glad", "delighted", "bubbly")),
+    "childish": (("childishly", "like a child", "playfully", "in a playful, childlike way",
+                  "like a little kid", "like a toddler", "like a five-year-old", "skipping like a kid",
+                  "in a kiddish way", "like a child at play", "immaturely", "like a little boy"),
+                 ("childish", "playful", "childlike", "kiddish", "immature", "kid-like", "babyish")),
+    "feminine": (("in a feminine way", "femininely", "with a feminine style",
+                  "with feminine grace", "like a woman", "girlishly", "with swaying hips",
+                  "daintily", "in a womanly way", "elegantly, like a lady"),
+                 ("feminine", "ladylike", "womanly", "girly", "dainty", "graceful and feminine")),
+    "masculine": (("in a masculine way", "with a masculine style", "in a manly way",
+                   "like a man", "like a macho man", "in a macho way", "with a broad, masculine posture", "manfully",
+                   "like a strong man", "in a rugged, manly way", "with masculine strength"),
+                  ("masculine", "manly", "macho", "rugged", "manful")),
+    "active": (("energetically", "actively", "with lots of energy", "vigorously", "in a lively way",
+                "dynamically", "full of energy", "like an athlete", "with vigor",
+                "peppily", "like someone full of beans", "spiritedly", "with lots of drive"),
+               ("energetic", "active", "lively", "dynamic", "vigorous", "peppy", "spirited", "athletic")),
+    "youthful": (("youthfully", "like a young person", "in a youthful way", "with youthful energy",
+                  "like someone in their twenties", "like a young adult", "with youthful vigor",
+                  "like a young man", "with the ease of youth", "like a college student", "like a young woman"),
+                 ("youthful", "young", "young-looking", "fresh", "teenage", "spry")),
+    "not-confident": (("without confidence", "timidly", "shyly", "hesitantly", "like an insecure person",
+                       "nervously", "insecurely", "awkwardly, without confidence", "like someone who is unsure",
+                       "self-consciously", "like someone afraid of being noticed", "meekly", "anxiously",
+                       "with hesitation", "bashfully"),
+                      ("unconfident", "timid", "insecure", "shy", "nervous", "meek", "self-conscious", "unsure",
+                       "bashful")),
+    "giant": (("like a giant", "like a huge, heavy giant", "as if you were a giant", "heavily, like a giant",
+               "like a huge troll", "like an ogre", "like a lumbering giant", "with big, heavy steps like a giant",
+               "with heavy, lumbering steps", "ponderously", "like a massive creature", "as if ten feet tall",
+               "like a colossus", "like a big, heavy monster"),
+              ("giant-like", "huge and heavy", "enormous", "hulking", "lumbering", "colossal", "massive")),
     "musical": (("like in a musical", "theatrically, like a musical performer", "in a musical style",
-                 "with musical flair"),
-                ("theatrical", "musical")),
+                 "with musical flair", "like a broadway performer", "like on stage in a musical",
+                 "dramatically, like on stage", "like a song-and-dance number", "showily, like a stage performer",
+                 "with showbiz flair", "as if singing on stage", "like a musical theatre actor",
+                 "rhythmically, like in a musical"),
+                ("theatrical", "musical", "broadway-like", "showy", "stagey", "flamboyant")),
     "chimpira": (("like a thug", "like a street punk", "in a thuggish way", "like a delinquent",
-                  "with a swaggering thug attitude"),
-                 ("thuggish", "delinquent")),
+                  "with a swaggering thug attitude", "like a gangster", "like a hoodlum", "with a swagger",
+                  "like a punk", "like a yakuza underling", "like a street thug looking for trouble",
+                  "menacingly, like a thug", "with a cocky swagger", "like a troublemaker"),
+                 ("thuggish", "delinquent", "thug-like", "gangster-like", "punkish", "cocky")),
 }
-NEUTRAL_HOW = ("normally", "in a neutral way", "without any particular style", "in a plain, ordinary way")
+NEUTRAL_HOW = ("normally", "in a neutral way", "without any particular style", "in a plain, ordinary way",
+               "in a normal way", "like a regular person", "naturally", "with no style", "in a standard way",
+               "plainly", "like an average person")
 
 #: What the performer does in each content, as a verb phrase ("{verb} like an old person").
 CONTENT_VERBS: dict[str, tuple[str, ...]] = {
@@ -74,11 +114,18 @@ CONTENT_VERBS: dict[str, tuple[str, ...]] = {
 _GENERIC_VERBS = ("move", "do it")
 
 _STYLE_TEMPLATES = ("{verb} {how}", "{verb} {how} instead", "now {verb} {how}", "do the same motion {how}",
-                    "perform it {how}", "same motion, but {how}", "redo this {how}")
+                    "perform it {how}", "same motion, but {how}", "redo this {how}",
+                    "make them {verb} {how}", "the character should {verb} {how}", "the character moves {how}",
+                    "same thing, {how}", "play it {how}", "act it out {how}", "more {how}", "try it {how}")
 _ADJ_TEMPLATES = ("make it look {adj}", "make the motion {adj}", "make the movement look {adj}",
-                  "the motion should look {adj}")
+                  "the motion should look {adj}",
+                  "make it {adj}", "make them look {adj}", "give it an overall {adj} feel", "make it more {adj}",
+                  "the character should look {adj}", "give the motion a more {adj} feel", "go for a more {adj} look")
 _NEUTRAL_TEMPLATES = ("{verb} {how}", "just {verb} {how}", "do it {how}", "perform it {how}",
-                      "remove the style", "make it look normal", "go back to a neutral style")
+                      "remove the style", "make it look normal", "go back to a neutral style",
+                      "make them {verb} {how}", "the character should {verb} {how}", "{verb} {how} again",
+                      "take the style out", "make it neutral", "strip out the styling", "no style, just the plain motion",
+                      "back to a normal motion", "the character moves {how}")
 _FROM_TEMPLATES = ("{verb} {how} instead of {how_from}", "stop looking {adj_from}",
                    "{verb} {how}, not {adj_from}")
 
@@ -115,27 +162,48 @@ _LEG = {"left": "the left leg", "right": "the right leg"}
 
 #: donor action -> templates ({hand}, {arm}, {leg} filled from the side).
 _PART_TEMPLATES: dict[str, tuple[str, ...]] = {
-    "wave": ("wave {hand}", "wave with {hand}", "wave {arm}", "raise {hand} and wave", "wave hello with {hand}"),
+    "wave": ("wave {hand}", "wave with {hand}", "wave {arm}", "raise {hand} and wave", "wave hello with {hand}",
+             "wave {hand} in greeting", "greet someone by waving {hand}",
+             "do a friendly wave with {hand}"),
     "raise": ("raise {hand}", "lift {arm} up", "put {hand} up", "raise {arm} above the head",
-              "put {hand} up in the air"),
-    "bye": ("wave goodbye with {hand}", "say goodbye with {hand}", "wave {hand} to say goodbye"),
-    "byebye": ("wave bye-bye with {hand}", "wave {hand} to say bye-bye", "say bye-bye with {hand}"),
-    "call": ("call someone over with {hand}", "beckon with {hand}", "call out with {hand} raised"),
+              "put {hand} up in the air", "{hand} up", "put {hand} up high", "reach {arm} up toward the sky"),
+    "bye": ("wave goodbye with {hand}", "say goodbye with {hand}", "wave {hand} to say goodbye",
+            "wave farewell with {hand}", "give a goodbye wave with {hand}", "see someone off with a wave of {hand}"),
+    "byebye": ("wave bye-bye with {hand}", "wave {hand} to say bye-bye", "say bye-bye with {hand}",
+               "do a bye-bye wave with {hand}", "wave {hand} bye-bye", "give a little bye-bye with {hand}"),
+    "call": ("call someone over with {hand}", "beckon with {hand}", "call out with {hand} raised",
+             "motion someone to come closer with {hand}",
+             "signal someone to come with {hand}"),
     "guide": ("show the way with {hand}", "point the way with {arm}", "guide someone with {hand}",
-              "gesture the direction with {hand}"),
-    "respond": ("respond with {hand}", "answer with a gesture of {hand}", "react with {hand}"),
-    "punch": ("punch with {arm}", "throw a punch with {hand}", "punch forward with {arm}", "strike with {hand}"),
-    "slash": ("slash with {arm}", "make a slashing motion with {arm}", "swing {arm} like a sword"),
-    "bow": ("bow", "do a bow", "do a bow with the upper body", "take a bow", "bend forward in a bow"),
-    "kick": ("kick with {leg}", "kick forward with {leg}", "do a kick with {leg}", "kick"),
-    "walk": ("walk forward", "walk", "start walking", "take steps forward", "walk with the legs"),
-    "run": ("run", "run forward", "jog forward", "run with the legs"),
-    "walk-back": ("walk backwards", "step backwards", "take steps backwards"),
-    "walk-left": ("walk to the left", "step sideways to the left", "side-step to the left"),
-    "walk-right": ("walk to the right", "step sideways to the right", "side-step to the right"),
-    "walk-turn-left": ("walk and turn left", "walk in a curve to the left", "turn left while walking"),
-    "walk-turn-right": ("walk and turn right", "walk in a curve to the right", "turn right while walking"),
+              "gesture the direction with {hand}", "direct someone with {hand}", "indicate the way with {arm}",
+              "usher someone along with {hand}", "show the direction with {hand}"),
+    "respond": ("respond with {hand}", "answer with a gesture of {hand}", "react with {hand}",
+                "reply with {hand}", "give a response with {hand}", "acknowledge someone with {hand}"),
+    "punch": ("punch with {arm}", "throw a punch with {hand}", "punch forward with {arm}", "strike with {hand}",
+              "jab with {hand}", "throw a jab with {arm}", "punch straight ahead with {hand}", "hit forward with {arm}"),
+    "slash": ("slash with {arm}", "make a slashing motion with {arm}", "swing {arm} like a sword",
+              "cut through the air with {arm}", "do a sword slash with {arm}", "chop with {arm} like a blade",
+              "hack with {arm} like a sword"),
+    "bow": ("bow", "do a bow", "do a bow with the upper body", "take a bow", "bend forward in a bow",
+            "bow down", "give a bow", "bow politely", "bend at the waist in a bow"),
+    "kick": ("kick with {leg}", "kick forward with {leg}", "do a kick with {leg}", "kick",
+             "kick out with {leg}", "throw a kick with {leg}", "kick {leg} forward", "do a front kick with {leg}"),
+    "walk": ("walk forward", "walk", "start walking", "take steps forward", "walk with the legs",
+             "walk ahead", "walk straight ahead", "take a few steps forward"),
+    "run": ("run", "run forward", "jog forward", "run with the legs", "run ahead", "break into a run", "start running",
+            "run straight ahead"),
+    "walk-back": ("walk backwards", "step backwards", "take steps backwards",
+                  "back up", "walk in reverse", "back away", "take a few steps back"),
+    "walk-left": ("walk to the left", "step sideways to the left", "side-step to the left",
+                  "walk sideways to the left", "move sideways to the left", "sidestep left",
+                  "take a few steps to the left"),
+    "walk-turn-left": ("walk and turn left", "walk in a curve to the left", "turn left while walking",
+                       "turn left as you walk", "walk and veer left", "curve to the left while walking",
+                       "walk, then turn to the left"),
 }
+# Walking to the right is walking to the left, mirrored (word for word, as ``mirror_text``).
+_PART_TEMPLATES["walk-right"] = tuple(mirror_text(t) for t in _PART_TEMPLATES["walk-left"])
+_PART_TEMPLATES["walk-turn-right"] = tuple(mirror_text(t) for t in _PART_TEMPLATES["walk-turn-left"])
 
 
 def part_instructions(action: str, side: str) -> list[str]:
@@ -162,7 +230,15 @@ def _amount_words(amount: float, options: tuple[float, ...], unit: str) -> tuple
     size = abs(amount)
     number = {"deg": f"by {size:g} degrees", "m": f"by {size * 100:g} centimetres"}.get(unit)
     words = {"small": ("a bit", "slightly", "a little"), "middle": ("",), "large": ("a lot", "considerably")}
-    return words[_size(amount, options)] + ((number,) if number else ())
+    value = round(size * 100) if unit == "m" else round(size)
+    spelled = {"deg": f"by {_NUMBER_WORDS.get(value)} degrees",
+               "m": f"by {_NUMBER_WORDS.get(value)} centimetres"}.get(unit) if value in _NUMBER_WORDS else None
+    return words[_size(amount, options)] + ((number,) if number else ()) + ((spelled,) if spelled else ())
+
+
+#: The numbers ``adjustments.KINDS`` asks for (degrees, centimetres) in words.
+_NUMBER_WORDS = {5: "five", 10: "ten", 15: "fifteen", 20: "twenty", 30: "thirty", 40: "forty",
+                 45: "forty-five", 60: "sixty"}
 
 
 def _comparatives(amount: float, options: tuple[float, ...]) -> dict[str, tuple[str, ...]]:
@@ -173,40 +249,79 @@ def _comparatives(amount: float, options: tuple[float, ...]) -> dict[str, tuple[
 
 
 _ARM_RAISE = {
-    1: ("raise {arm} {amt}", "lift {arm} {amt}", "raise {hand} {amt}", "hold {arm} {higher}", "keep {arm} {higher}"),
-    -1: ("lower {arm} {amt}", "drop {arm} {amt}", "lower {hand} {amt}", "hold {arm} {lower}", "keep {arm} {lower}"),
+    1: ("raise {arm} {amt}", "lift {arm} {amt}", "raise {hand} {amt}", "hold {arm} {higher}", "keep {arm} {higher}",
+        "bring {arm} up {amt}", "{arm} should be {higher}", "elevate {arm} {amt}", "lift {arm} {higher}",
+        "angle {arm} upward {amt}", "don't let {arm} hang so low"),
+    -1: ("lower {arm} {amt}", "drop {arm} {amt}", "lower {hand} {amt}", "hold {arm} {lower}", "keep {arm} {lower}",
+         "bring {arm} down {amt}", "{arm} should be {lower}", "let {arm} hang {lower}", "drop {hand} {amt}",
+         "angle {arm} downward {amt}", "don't hold {arm} up so high"),
 }
 _SIMPLE = {  # kind -> direction -> templates
     "crouch": {-1: ("crouch lower {amt}", "bend the knees {more}", "lower the hips {amt}", "squat down {amt}",
-                    "get {lower}", "crouch down {amt}"),
+                    "get {lower}", "crouch down {amt}",
+                    "drop the hips {amt}", "sink the hips {lower}", "bend the legs {more}", "the hips should be {lower}",
+                    "lower the pelvis {amt}", "more knee bend", "sink the weight down into the legs"),
                1: ("stand taller {amt}", "bend the knees {less}", "raise the hips {amt}",
-                   "straighten the legs {amt}", "stand up {taller}")},
+                   "straighten the legs {amt}", "stand up {taller}",
+                   "lift the hips {amt}", "the hips should be {higher}", "raise the pelvis {amt}",
+                   "don't crouch so much", "extend the legs {amt}")},
     "lean": {1: ("lean forward {amt}", "bend the upper body forward {amt}", "lean the torso forward {amt}",
-                 "hunch forward {amt}", "tilt the upper body forward {amt}"),
+                 "hunch forward {amt}", "tilt the upper body forward {amt}",
+                 "lean in {amt}", "tip the torso forward {amt}", "bend forward at the waist {amt}",
+                 "the upper body should lean forward {more}", "lean the chest forward {amt}", "more forward lean"),
              -1: ("lean back {amt}", "lean backwards {amt}", "tilt the torso back {amt}",
-                  "bend the upper body backwards {amt}")},
+                  "bend the upper body backwards {amt}",
+                  "lean the chest back {amt}", "tip the torso back {amt}", "arch the upper body back {amt}",
+                  "the torso should lean back {more}", "recline the torso {amt}", "less forward lean")},
     "head_turn": {1: ("turn the head to the left {amt}", "look to the left {amt}", "turn the head left {amt}",
-                      "face the head to the left {amt}"),
+                      "face the head to the left {amt}",
+                      "look over to the left {amt}", "peek over the left shoulder",
+                      "rotate the head to the left {amt}", "swivel the head left {amt}",
+                      "point the face to the left {amt}"),
                   -1: ("turn the head to the right {amt}", "look to the right {amt}", "turn the head right {amt}",
-                       "face the head to the right {amt}")},
-    "head_pitch": {1: ("look up {amt}", "tilt the head up {amt}", "raise the chin {amt}", "lift the head {amt}"),
+                       "face the head to the right {amt}",
+                       "look over to the right {amt}", "peek over the right shoulder",
+                       "rotate the head to the right {amt}", "swivel the head right {amt}",
+                       "point the face to the right {amt}")},
+    "head_pitch": {1: ("look up {amt}", "tilt the head up {amt}", "raise the chin {amt}", "lift the head {amt}",
+                       "lift the chin {amt}", "look upward {amt}", "tip the head back {amt}",
+                       "raise the gaze {amt}", "the head should tilt up {more}"),
                    -1: ("look down {amt}", "tilt the head down {amt}", "lower the head {amt}",
-                        "drop the chin {amt}")},
+                        "drop the chin {amt}",
+                        "chin down", "tuck the chin {amt}", "look downward {amt}", "lower the gaze {amt}",
+                        "drop the head {amt}", "the head should tilt down {more}")},
     "stance": {1: ("widen the stance {amt}", "spread the feet {wider}", "keep the feet {wider} apart",
-                   "use a wider stance", "place the feet further apart {amt}"),
+                   "use a wider stance", "place the feet further apart {amt}",
+                   "plant the feet {wider} apart", "open up the stance {amt}", "stand with the feet {wider} apart",
+                   "take a broader stance", "the feet should be {wider} apart", "spread the legs {wider}"),
                -1: ("narrow the stance {amt}", "keep the feet closer together {amt}", "bring the feet closer {amt}",
-                    "use a narrower stance")},
+                    "use a narrower stance",
+                    "tighten the stance", "stand with the feet closer together {amt}",
+                    "the feet should be closer together", "close up the stance {amt}", "pull the feet in {amt}")},
     "kick_height": {1: ("kick {higher}", "raise the kick {amt}", "lift {leg} {higher} in the kick",
-                        "make the kick higher {amt}")},
+                        "make the kick higher {amt}",
+                        "kick up {higher}", "lift the kick {amt}", "aim the kick {higher}",
+                        "get {leg} {higher} on the kick", "throw a higher kick", "the kick should go {higher}")},
 }
-_SWING = {1: ("swing {arms} {more}", "make the arm swing bigger", "use a bigger arm swing"),
-          -1: ("swing {arms} {less}", "make the arm swing smaller", "reduce the arm swing", "keep {arms} stiller")}
+_SWING = {1: ("swing {arms} {more}", "make the arm swing bigger", "use a bigger arm swing",
+              "{arms} should swing {more}", "pump {arms} {more}", "more arm swing",
+              "exaggerate the arm swing", "let {arms} swing more freely"),
+          -1: ("swing {arms} {less}", "make the arm swing smaller", "reduce the arm swing", "keep {arms} stiller",
+               "{arms} should swing {less}", "tone down the arm swing",
+               "dampen the arm swing", "hold {arms} stiffer while moving")}
 _SWING_ARMS = {"left": "the left arm", "right": "the right arm", "both": "the arms"}
-_SPEED = {1.25: ("do it a bit faster", "speed up a little", "move slightly faster"),
-          1.5: ("do it faster", "speed it up", "move faster", "go quicker"),
-          2.0: ("do it twice as fast", "much faster", "double the speed", "move a lot faster"),
-          0.75: ("do it a bit slower", "slow down a little", "move slightly slower"),
-          0.5: ("do it slower", "slow it down", "half the speed", "move in slow motion")}
+_SPEED = {1.25: ("do it a bit faster", "speed up a little", "move slightly faster",
+                 "a little quicker", "speed it up slightly", "a touch faster",
+                 "slightly quicker tempo"),
+          1.5: ("do it faster", "speed it up", "move faster", "go quicker",
+                "faster", "increase the speed", "make it faster", "faster tempo"),
+          2.0: ("do it twice as fast", "much faster", "double the speed", "move a lot faster",
+                "twice the speed", "at double speed", "way faster", "speed it up a lot", "2x speed"),
+          0.75: ("do it a bit slower", "slow down a little", "move slightly slower",
+                 "a little slower", "ease off the pace a bit", "slow it down slightly", "a touch slower",
+                 "slightly slower tempo"),
+          0.5: ("do it slower", "slow it down", "half the speed", "move in slow motion",
+                "slower", "at half speed", "half as fast", "reduce the speed", "make it slower", "slower tempo")}
 
 
 def adjustment_instructions(kind: str, amount: float, side: str, options: tuple[float, ...], unit: str) -> list[str]:
@@ -271,7 +386,9 @@ def _expand(templates, **slots) -> list[str]:
 
 
 KEEP_INSTRUCTIONS = ("keep the motion the same", "no change", "leave it as it is", "keep everything unchanged",
-                     "don't change anything", "keep it exactly like this", "same motion, no edits")
+                     "don't change anything", "keep it exactly like this", "same motion, no edits",
+                     "leave it alone", "no edits, please", "keep it as is", "don't touch the motion",
+                     "it's fine as it is", "keep the animation unchanged", "don't modify anything")
 
 
 # ---------------------------------------------------------------------------------------------

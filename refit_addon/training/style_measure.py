@@ -29,6 +29,10 @@ STYLES = ("normal", "active", "elderly", "exhausted", "feminine", "masculine", "
 WALKS = ("walk", "walk-turn-left", "walk-turn-right")
 WINDOW = 30                 # frames at 10 fps: 3 s, more than one stride of the slowest walk
 HOP = 10
+_K = kp.NUM_KEYPOINTS * 3
+#: The parts of ``window_features``: posture, how far the limbs swing, how fast, and travel.
+FEATURE_GROUPS = {"posture": slice(0, _K), "pose spread": slice(_K, 2 * _K), "limb speed": slice(2 * _K, 3 * _K),
+                  "travel and bob": slice(3 * _K, 3 * _K + 3)}
 
 
 def _local(joints: np.ndarray, size: float) -> np.ndarray:
@@ -101,6 +105,14 @@ class StyleMeasure:
 
     def style(self, joints: np.ndarray, fps: float = 10.0) -> str:
         return STYLES[int(np.argmax(self.log_probabilities(joints, fps)))]
+
+    def evidence(self, joints: np.ndarray, style: str, fps: float = 10.0) -> dict[str, float]:
+        """How much each FEATURE_GROUPS group says ``style`` rather than normal: its share of
+        the logit difference, averaged over the windows. The difference of two motions' evidence
+        says what one changed of the other in the measure's eyes (posture or dynamics)."""
+        z = (window_features(joints, fps) - self.mean) / self.scale
+        towards = self.weight[:, STYLES.index(style)] - self.weight[:, STYLES.index("normal")]
+        return {name: float((z[:, part] @ towards[part]).mean()) for name, part in FEATURE_GROUPS.items()}
 
 
 def walk_takes(cache: MotionCache, split: str):
