@@ -133,6 +133,21 @@ def test_high_noise_share_and_relative_loss(synthetic_cache, tmp_path):  # noqa:
     assert relative["loss"] > 1.2 * relative["mse"] and plain["loss"] == plain["mse"]
 
 
+def test_velocity_weight_adds_the_error_of_the_steps(synthetic_cache, tmp_path):  # noqa: F811
+    """--velocity-weight: the loss gains the error of the change's frame-to-frame steps; 0 adds nothing."""
+    batch = None
+    losses = {}
+    for weight in (0.0, 5.0):
+        t = _trainer(synthetic_cache, tmp_path / str(weight))       # same seed: the same draws and weights
+        t.config.relative_floor, t.config.velocity_weight = None, weight
+        t.residual_scale = torch.ones(3)                             # not measured on the sampler's draws
+        batch = batch or t.sampler.sample(16)
+        torch.manual_seed(0)                                         # the same dropout masks
+        losses[weight] = t.train_step(batch)
+    assert losses[0.0]["loss"] == losses[0.0]["mse"] and losses[5.0]["mse"] == pytest.approx(losses[0.0]["mse"])
+    assert losses[5.0]["loss"] > 1.5 * losses[5.0]["mse"]
+
+
 def test_a_run_can_start_from_exported_weights(synthetic_cache, tmp_path):  # noqa: F811
     a = _trainer(synthetic_cache, tmp_path / "a")
     for _ in range(3):

@@ -63,6 +63,8 @@ def main(argv=None) -> int:
                     help="weigh each window's loss by 1 / max(its edit's mean square, this); 0: unweighted")
     ap.add_argument("--high-noise-share", type=float, default=DEFAULTS.high_noise_share,
                     help="share of windows trained at the noisiest 30%% of steps")
+    ap.add_argument("--velocity-weight", type=float, default=DEFAULTS.velocity_weight,
+                    help="add this x the error of the edit's frame-to-frame steps to the loss (0: none)")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     ap.add_argument("--seed", type=int, default=DEFAULTS.seed)
     ap.add_argument("--init-from", type=Path, default=None,
@@ -77,7 +79,8 @@ def main(argv=None) -> int:
     cache = MotionCache.load(args.cache)
     config = TrainConfig(denoiser=MODEL_SIZES[args.size], batch_size=args.batch, lr=args.lr,
                          total_steps=args.total_steps, mcm_ratio=args.mcm_ratio, seed=args.seed,
-                         relative_floor=args.relative_floor or None, high_noise_share=args.high_noise_share)
+                         relative_floor=args.relative_floor or None, high_noise_share=args.high_noise_share,
+                         velocity_weight=args.velocity_weight)
     kind_weights = _pairs("--kind-weights", args.kind_weights)
     task_weights = _pairs("--task-weights", args.task_weights)
     rank = int(__import__("os").environ.get("RANK", 0))

@@ -52,6 +52,7 @@ class TrainConfig:
     mcm_ratio: float = MCM_RATIO
     relative_floor: float | None = 0.003   # each window's loss / max(its residual's mean square, floor)
     high_noise_share: float = 0.5        # share of windows whose step is drawn from the noisiest 30%
+    velocity_weight: float = 0.0         # + this x the error of the change's frame-to-frame steps (MDM's L_vel)
     seed: int = 0
     # x0 clamp for the residual divided by measure_residual_scale: 99.9% of its values lie
     # within +-8.3 (largest 23, MotionCutMix and speed), so +-10 only catches a runaway sample
@@ -225,12 +226,16 @@ class Trainer:
         drop = torch.rand(b, generator=g).to(dev) < c.text_dropout
         text = torch.where(drop[:, None], torch.zeros_like(text), text)
         pred = self._train_denoiser(x_t, source, t, batch["progress"].to(dev).float(), text)
-        per = (pred - residual)[:, context:].square().mean((1, 2))
+        error = pred - residual
+        per = error[:, context:].square().mean((1, 2))
+        weighed = per
+        if c.velocity_weight:   # a style lives in how the limbs move; from the last context frame on
+            weighed = per + c.velocity_weight * error[:, context - 1:].diff(dim=1).square().mean((1, 2))
         if c.relative_floor is None:
-            denoise_loss = per.mean()
+            denoise_loss = weighed.mean()
         else:
             energy = residual[:, context:].square().mean((1, 2))
-            denoise_loss = (per / energy.clamp_min(c.relative_floor)).mean()
+            denoise_loss = (weighed / energy.clamp_min(c.relative_floor)).mean()
 
         t_c = torch.randint(0, c.coordinator_steps, (b,), generator=g).to(dev)
         x_c = self.scheduler.add_noise(target, torch.randn(target.shape, generator=g).to(dev), t_c)
