@@ -113,16 +113,17 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
               f"normal walks as sources) read as their style: "
               + ", ".join(f"{s} {100 * a:.0f}%" for s, a in aligned.items()) + ".", ""]
     walks = [(clip, motion) for clip, motion in takes if clip.style == "normal"]
-    real = defaultdict(list)       # (content, style) -> each real take's evidence for its style
+    per_take = defaultdict(list)   # (content, style) -> each real take's evidence for its style
     for clip, motion in takes:
         if clip.style != "normal":
-            real[(clip.content, clip.style)].append(measure.evidence(motion, clip.style))
+            per_take[(clip.content, clip.style)].append(measure.evidence(motion, clip.style))
+    real = {key: {k: np.mean([e[k] for e in found]) for k in FEATURE_GROUPS} for key, found in per_take.items()}
     results = []           # (style, group, text, walk, read as)
     evidence = defaultdict(list)   # style -> (edit's, the real take's) evidence gained over the source
     start = time.perf_counter()
     for clip, motion in walks:
         for style in STYLES[1:]:
-            takes_of = real.get((clip.content, style))
+            takes_of = real.get((clip.content, style))     # their mean evidence
             base = measure.evidence(motion, style)
             for group, texts in phrasings(style, clip.content, args.train_phrasings, rng).items():
                 for text in texts:
@@ -132,7 +133,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
                     if takes_of:
                         gain = measure.evidence(edited, style)
                         evidence[style].append(({k: gain[k] - base[k] for k in base},
-                                                {k: np.mean([t[k] for t in takes_of]) - base[k] for k in base}))
+                                                {k: takes_of[k] - base[k] for k in base}))
     seconds = time.perf_counter() - start
 
     def share(rows):

@@ -33,6 +33,7 @@ def edit_labels(cache_dir: Path) -> dict[str, set[str]]:
     on the other side, which the label leaves out)."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
+    from refit_addon.training.adjustments import KINDS
     from refit_addon.training.motion_cache import MotionCache, instruction_cases
 
     cache = MotionCache.load(cache_dir)
@@ -45,7 +46,7 @@ def edit_labels(cache_dir: Path) -> dict[str, set[str]]:
             label = f"part {args[0]}"
         elif task == "fine":
             kind, amount = args[0], args[1]
-            label = f"fine {kind} {'+' if amount > (1.0 if kind in ('speed', 'arm_swing') else 0.0) else '-'}"
+            label = f"fine {kind} {'+' if amount > (1.0 if KINDS[kind].relative else 0.0) else '-'}"
         else:
             label = "keep"
         for text in instructions.instructions_for(case):
@@ -67,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(2)
     labels = edit_labels(args.cache)
     known = KnownInstructions.load(args.known)
-    new = [t for t in labels if t not in set(known.texts)]
+    texts = set(known.texts)
+    new = [t for t in labels if t not in texts]
     missing = [t for t in known.texts if t not in labels]
     print(f"{len(labels)} instructions from the templates; {len(known.texts)} known ({args.known.name}), "
           f"{len(new)} new, {len(missing)} known ones the templates no longer give")
