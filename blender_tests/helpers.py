@@ -113,7 +113,7 @@ class StandInEngine:
             weight[first:last + 1] = 1.0
         moves = weight[:, None] * self.kp.part_mask("right_arm")[None]
         return types.SimpleNamespace(joints=out, moves=moves, weight=weight, unfaded=out,
-                                     shift=np.zeros((len(joints), 3)), kept_in_place=False)
+                                     shift=np.zeros((len(joints), 3)), kept_in_place=False, retimed=())
 
     def answer_with(self, monkeypatch, change) -> None:
         """Make ``edit_motion`` answer with the fields ``change(answer, joints)`` returns in place

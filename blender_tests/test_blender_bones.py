@@ -55,12 +55,14 @@ def test_edits_on_a_bandai_bvh_are_right_in_the_bones(refit, bandai_bvh, text):
         assert report.sliding_result <= report.sliding_source + 0.02, report.row()
 
 
-def test_a_style_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, bandai_walk_bvh):
-    """Foot sliding on the rig's foot and toe bones after the fit, for a style instruction: at
-    most the source's plus 2 points (a foot swinging low, as an old man's does, is no slide)."""
+@pytest.mark.parametrize("text", ["walk like an old man", "walk slower"])
+def test_a_style_or_speed_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, bandai_walk_bvh, text):
+    """Foot sliding on the rig's foot and toe bones after the fit, for a style and a speed
+    instruction: at most the source's plus 2 points (a foot swinging low, as an old man's does,
+    is no slide; a speed re-times the source's own steps)."""
     obj = import_bvh(bandai_walk_bvh)
     source = obj.animation_data.action
-    edits = [(20, 120, "walk like an old man")]
+    edits = [(20, 120, text)]
     result = refit.api.edit_action(obj, edits, frame_range=(1, 150), continue_path=True)
     report, _ = _measure(refit, obj, source, result.action, edits)
     assert report.sliding_result <= report.sliding_source + 0.02, report.row()
@@ -84,3 +86,23 @@ def test_the_same_motion_lifted_or_under_a_moved_parent_gets_the_same_edit(refit
     bpy.context.view_layer.update()
     there = world_keypoints(refit, walking_rig, refit.api.edit_action(walking_rig, edits, action=source).action)
     assert np.abs(there - np.array([2.0, -1.0, 0.5]) - here).max() < 0.01
+
+
+def test_the_speed_reference_reads_the_source_at_its_own_speed_as_the_report_does(refit, bandai_walk_bvh):
+    """scripts/benchmark_rigspace.py --speed-reference: the source played at 1x is the rig
+    report's own source figure, and each factor is measured over the span."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "benchmark_rigspace", Path(__file__).parents[1] / "scripts" / "benchmark_rigspace.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    obj = import_bvh(bandai_walk_bvh)
+    source = obj.animation_data.action
+    edits = [(20, 120, "walk slower")]
+    report, _ = _measure(refit, obj, source, source, edits)
+    shares = bench.retimed_sliding(obj, source, edits[0][:2])
+    assert len(shares) == len(bench.SPEEDS) and all(0.0 <= s <= 1.0 for s in shares)
+    assert shares[bench.SPEEDS.index(1.0)] == pytest.approx(report.sliding_source, abs=1e-12)
+    assert report.sliding_source > 0.0 and max(shares) > min(shares)   # the walk slides a little, unevenly

@@ -710,7 +710,7 @@ def test_continue_path_keeps_the_frames_after_a_range_as_the_source_carried(edit
     weight[20:61] = 1.0
     weight[55:61] = np.linspace(1.0, 0.0, 6)
     monkeypatch.setattr(editor, "_edit", lambda joints, fps, edits, options, progress: (
-        behind + (joints - walk), moves, weight))
+        behind + (joints - walk), moves, weight, ()))
     edits = [(20, 60, "walk like an old man")]
     rejoin = editor.edit_motion(walk, 30.0, edits, sampler="ddim")
     carried = editor.edit_motion(walk, 30.0, edits, sampler="ddim", continue_path=True)
@@ -729,7 +729,7 @@ def test_a_range_after_a_carried_one_is_edited_where_the_body_now_is(editor, wal
     weight = np.zeros(len(walk))
     weight[20:61] = weight[70:86] = 1.0
     monkeypatch.setattr(editor, "_edit", lambda joints, fps, edits, options, progress: (
-        behind + (joints - walk), np.zeros(walk.shape[:2]), weight))
+        behind + (joints - walk), np.zeros(walk.shape[:2]), weight, ()))
     carried = editor.edit_motion(walk, 30.0, [(20, 60, "walk like an old man"), (70, 85, "wave")], sampler="ddim",
                                  continue_path=True)
     assert np.linalg.norm(carried.shift[70]) > 0.6
@@ -749,7 +749,7 @@ def test_an_in_place_motion_is_kept_in_place_unless_travel_is_allowed(editor, wa
     travelled[:, :, 0] += np.linspace(0.0, 2.0, len(cycle))[:, None]       # 2 m of travel added
     moves = np.ones(cycle.shape[:2])
     monkeypatch.setattr(editor, "_edit", lambda joints, fps, edits, options, progress: (
-        travelled + (joints - cycle), moves, np.ones(len(cycle))))
+        travelled + (joints - cycle), moves, np.ones(len(cycle)), ()))
     edits = [(0, len(cycle) - 1, "walk faster")]
     kept = editor.edit_motion(cycle.astype(np.float32), 30.0, edits, sampler="ddim")
     free = editor.edit_motion(cycle.astype(np.float32), 30.0, edits, sampler="ddim", allow_travel=True)
@@ -826,3 +826,106 @@ def test_edit_keypoints_edits_with_the_shipped_model():
     right_wrist = kp.KEYPOINT_INDEX["right_wrist"]
     assert np.abs(out[10:50, right_wrist] - walk[10:50, right_wrist]).max() > 0.02      # the hand moved
     np.testing.assert_array_equal(out[:5], walk[:5])                                     # before the edit: the source
+
+
+def test_a_speed_reads_as_one_in_other_words_and_nothing_else_does(editor):
+    """"walk slower" is nearest to "walk" in the known table, yet reads as a speed
+    (SPEED_SIMILARITY, SPEED_MARGIN); no held-out phrasing of another kind does, and no
+    unknown text reads as a known speed (the engine re-times only those)."""
+    from refit_addon.training import heldout_phrasings as hp
+
+    speed = [t for (kind, _), texts in hp.ADJUSTMENT.items() if kind == "speed" for t in texts]
+    other = [t for texts in hp.heldout().values() for t in texts if t not in speed] + ["walk sadly",
+                                                                                      "walk like an old man"]
+    unknown = [t for texts in hp.UNKNOWN.values() for t in texts]
+    named = ["walk slower", "walk faster", "do it twice as fast", "slow it down"]
+    readings = {r.text: r for r in editor.understand(speed + other + unknown + named)}
+    assert all((readings[t].kind, readings[t].adjustment) == ("adjustment", "speed") for t in named)
+    assert np.mean([readings[t].adjustment == "speed" for t in speed]) >= 0.85
+    assert [t for t in other if readings[t].adjustment == "speed"] == []
+    assert not any(readings[t].known and readings[t].adjustment == "speed" for t in unknown)
+    assert editor.understand(["raise the right hand higher"])[0].adjustment == "arm_raise"
+    assert readings["walk sadly"].to_dict()["adjustment"] == ""
+
+
+def test_the_source_played_faster_or_slower_is_the_source_retimed():
+    from refit_addon.core.retime import SPEED_RANGE, mean_speed, retimed, speed_factor
+
+    source = walk_keypoints(120, fps=30.0).astype(np.float64)
+    np.testing.assert_allclose(retimed(source, 10, 1.0, np.ones(40)), source[10:50])
+    double = retimed(source, 10, 2.0, np.ones(40))
+    np.testing.assert_allclose(double, source[10:90:2], atol=1e-12)
+    np.testing.assert_allclose(retimed(source, 10, 1.5, np.ones(4))[1], (source[11] + source[12]) / 2, atol=1e-12)
+    held = retimed(source, 100, 2.0, np.ones(30))
+    np.testing.assert_allclose(held[-5:], np.repeat(source[-1:], 5, 0))       # the clip ran out: its last frame
+    ramp = np.clip(np.arange(60) / 10, 0, 1)
+    for rate in (0.5, 0.75, 1.5):
+        played = retimed(source, 0, rate, ramp)
+        assert speed_factor(source[:60], played, 30.0, ramp) == pytest.approx(rate, rel=0.08)
+    assert speed_factor(source[:60], np.repeat(source[:1], 60, 0), 30.0, ramp) == SPEED_RANGE[0]
+    still = np.repeat(source[:1], 60, 0)
+    assert mean_speed(still, 30.0) == 0.0 and speed_factor(still, source[:60], 30.0, ramp) == 1.0
+    assert speed_factor(source[:60], source[:60], 30.0, np.zeros(60)) == 1.0
+
+
+def test_a_range_plays_faster_only_with_the_frames_after_it():
+    """Playing faster takes source frames from after the range: with none left (the range
+    ends the clip), the network's own edit stands (speed_edit -> None); slower always plays."""
+    from refit_addon.core.retime import largest_rate, speed_edit
+
+    long = walk_keypoints(240, fps=30.0).astype(np.float64)
+    source, ramp, none = long[:120], np.ones(60), np.array([], int)
+    assert largest_rate(120, 10, np.ones(40)) == pytest.approx(1 + 70 / 39)
+    assert largest_rate(120, 60, ramp) == 1.0
+    faster = np.concatenate([source[:60], long[60:180:2]])                 # what a 2x edit shows
+    assert speed_edit(source, faster, 30.0, 60, ramp, none) is None
+    played, rate = speed_edit(long, np.concatenate([faster, long[120:]]), 30.0, 60, ramp, none)
+    assert rate == pytest.approx(2.0, rel=0.05) and played.shape == (60, kp.NUM_KEYPOINTS, 3)
+    slower = np.concatenate([source[:60], long[60 + np.arange(60) // 2]])        # each frame twice: half speed
+    played, rate = speed_edit(source, slower, 30.0, 60, ramp, none)
+    assert rate < 0.6
+
+
+def test_the_rate_moves_to_where_the_range_meets_the_source_in_step():
+    """phase_matched: where the range fades out, the re-timed frames meet the source's own
+    (feet within PHASE_M of where they are, relative to the pelvis), at a rate at least half
+    as far from 1 as asked; with nothing fading, the rate asked."""
+    from refit_addon.core.feet import STANDING
+    from refit_addon.core.retime import PHASE_M, phase_matched, retimed
+
+    source = walk_keypoints(200, fps=30.0).astype(np.float64)
+    ramp = np.clip(np.minimum(np.arange(101), 100 - np.arange(101)) / 6, 0, 1)
+    fading = np.arange(115, 121)
+    body = source[:, STANDING] - source[:, :1]
+    for asked in (0.7, 1.3):
+        rate = phase_matched(source, 20, asked, ramp, fading)
+        assert abs(rate - 1) >= abs(asked - 1) / 2 and (rate - 1) * (asked - 1) > 0
+        meets = np.linalg.norm(retimed(body, 20, rate, ramp)[fading - 20] - body[fading], axis=-1).mean()
+        assert meets <= PHASE_M
+        before = np.linalg.norm(retimed(body, 20, asked, ramp)[fading - 20] - body[fading], axis=-1).mean()
+        assert before > 3 * PHASE_M                       # as asked, the range ended mid-step
+    assert phase_matched(source, 20, 0.7, ramp, np.array([], int)) == 0.7
+
+
+def test_a_speed_edit_plays_the_source_at_the_networks_rate():
+    """With the shipped model: every frame of "walk slower" is a source pose (re-timed), the
+    rate is the network's within SPEED_RANGE and slower, the feet slide no more than the
+    source's plus 2 points, and the result says so; a style is the network's own."""
+    from refit_addon.core import rigspace
+    from refit_addon.core.engine import default_editor, edit_weight
+    from refit_addon.core.retime import SPEED_RANGE, retimed
+
+    editor = default_editor()
+    walk = walk_keypoints(150, fps=30.0).astype(np.float32)
+    span = (20, 120, "walk slower")
+    edited = editor.edit_motion(walk, 30.0, [span], sampler="ddim", foot_lock=False)
+    ((said, rate),) = edited.retimed
+    assert said == span and SPEED_RANGE[0] <= rate < 0.9
+    ramp = edit_weight(len(walk), 30.0, [span])[20:121]
+    np.testing.assert_allclose(edited.unfaded[20:121], retimed(walk, 20, rate, ramp), atol=1e-5)
+    feet = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
+    ground = float(walk[:, feet, 2].min())
+    locked = editor.edit_motion(walk, 30.0, [span], sampler="ddim", continue_path=True)
+    assert rigspace.foot_sliding(locked.joints[20:121, feet], 30.0, ground) <= \
+        rigspace.foot_sliding(walk[20:121, feet], 30.0, ground) + 0.02
+    assert editor.edit_motion(walk, 30.0, [(20, 120, "walk sadly")], sampler="ddim").retimed == ()

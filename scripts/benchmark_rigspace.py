@@ -11,6 +11,10 @@ and compared bone by bone (``core/rigspace.py``):
 - sliding: share of frames a planted foot or toe bone slides, source and result;
 - fit: mean keypoint distance of the written pose to the engine's keypoints.
 
+``--speed-reference`` adds, under each row, the sliding of that source only re-timed (played
+0.5 to 2 times as fast from the range's first frame): what a speed edit that kept the
+source's own steps would read.
+
 Rigs: the ReFit body, an SMPL-X-named and a Mixamo-named and a Rigify-named copy of it with
 other bone rolls, Blender's import of a Bandai Namco BVH and of a CMU ``CC_Base_*`` BVH (both
 from --data, test-split or held-out takes). Runs on the bpy module:
@@ -116,6 +120,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repo", type=Path, default=ROOT, help="the checkout whose refit_addon is measured")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     ap.add_argument("--only", help="run only rigs whose name contains this")
+    ap.add_argument("--speed-reference", action="store_true",
+                    help="also the sliding of each source only played faster or slower (SPEEDS): what a "
+                         "speed edit that kept the source's own steps would read")
     ap.add_argument("--real-walks", type=int, default=4, metavar="N",
                     help="also the foot sliding of N real Bandai walks per style, for reference (0: none)")
     args = ap.parse_args(argv)
@@ -156,6 +163,10 @@ def main(argv=None) -> int:
             rows.append(row)
             print(f"{rig_name:<16} {edits[0][2][:34]:<34} {report.row()}, fit {result.fit_error_cm:.2f} cm, "
                   f"{seconds:.1f} s", flush=True)
+            if args.speed_reference:
+                shares = retimed_sliding(obj, source, edits[0][:2])
+                print(" " * 17 + "the source played at " + ", ".join(
+                    f"{factor:g}x {100 * share:.1f}%" for factor, share in zip(SPEEDS, shares)), flush=True)
     if args.real_walks and args.data.exists():
         print("\nFoot sliding of real Bandai walks (dataset-2, their ankles and balls), by style:")
         for style, shares in real_walk_sliding(args.data, args.real_walks).items():
@@ -163,6 +174,36 @@ def main(argv=None) -> int:
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0
+
+
+#: Speed factors of ``--speed-reference`` (the training's speed amounts, training/adjustments.py).
+SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
+
+
+def retimed_sliding(obj, source, span: tuple[int, int]) -> list[float]:
+    """Foot sliding (the rig's foot and toe bones, as ``edit_in_bones`` measures it) of the
+    source's own motion from the span's first frame played at each of SPEEDS, over the span's
+    length (fewer frames where the clip runs out)."""
+    from refit_addon.blender.measure import FEET
+    from refit_addon.blender.read import sample_motion
+    from refit_addon.core import rigspace
+    from refit_addon.core.rigmaps import detect_rig_map
+
+    rig_map = detect_rig_map([b.name for b in obj.pose.bones])
+    start, end = (int(round(f)) for f in source.frame_range)
+    motion = sample_motion(obj, np.arange(start, end + 1), action=source)
+    heads = motion.world_heads()[:, [motion.bone_names.index(rig_map.bones[k]) for k in FEET if k in rig_map.bones]]
+    fps = obj.users_scene[0].render.fps / obj.users_scene[0].render.fps_base
+    first, last = span[0] - start, span[1] - start
+    ground = float(heads[..., 2].min())           # as rig_space_report takes it
+    shares = []
+    for factor in SPEEDS:
+        t = first + factor * np.arange(last - first + 1)
+        t = t[t <= len(heads) - 1]
+        played = np.stack([[np.interp(t, np.arange(len(heads)), heads[:, f, c]) for c in range(3)]
+                           for f in range(heads.shape[1])]).transpose(2, 0, 1)
+        shares.append(rigspace.foot_sliding(played, fps, ground))
+    return shares
 
 
 def real_walk_sliding(data: Path, per_style: int) -> dict[str, list[float]]:

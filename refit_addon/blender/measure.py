@@ -12,7 +12,7 @@ from ..core.rigmaps import detect_rig_map
 from .read import sample_motion
 
 #: The bones whose heads stand on the ground: ankles and toes.
-_FEET = ("left_ankle", "right_ankle", "left_foot", "right_foot")
+FEET = ("left_ankle", "right_ankle", "left_foot", "right_foot")
 
 
 def edit_in_bones(obj, source, result, edits: Sequence, moves_of: Callable[[str], np.ndarray],
@@ -35,7 +35,7 @@ def edit_in_bones(obj, source, result, edits: Sequence, moves_of: Callable[[str]
         edited |= inside
         moves = moves_of(text)
         kept[inside] = [moves[kp.KEYPOINT_INDEX[k]] == 0 for k in keys]
-    feet = [src.bone_names.index(rig_map.bones[k]) for k in _FEET if k in rig_map.bones]
+    feet = [src.bone_names.index(rig_map.bones[k]) for k in FEET if k in rig_map.bones]
     axes = np.tile([0.0, 1.0, 0.0], (len(keys), 1))      # a Blender bone's own axis is its local Y
     fps = obj.users_scene[0].render.fps / obj.users_scene[0].render.fps_base
     return rigspace.rig_space_report(local_src, local_new, axes, kept, edited, src.world_heads()[:, feet],

@@ -30,7 +30,9 @@ How an edit runs (appendix B.1-B.6, E.1):
 5. The body parts an instruction does not name are put back on the source's pose
    (``keep_other_parts``, core/parts.py: a small network reads which keypoints the
    instruction moves), before the change is taken.
-6. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
+6. An instruction that reads as a speed plays the source at the rate the network chose
+   (core/retime.py): the source's own poses, re-timed, so its feet step as they did.
+7. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
 
 The engine works relative to the clip's own floor: it lifts the clip so its feet stand
 where the training clips' do (``feet.standing_lift``) and lowers the result again, so the
@@ -60,6 +62,7 @@ from .options import ENGINE_DEFAULTS, EditOptions, check_edits
 from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
 from .parts import PARTS_PATH, hold_parts, load_part_predictor, read_instructions, with_source_bone_lengths
+from .retime import speed_edit
 from .rigmaps import PLAUSIBLE_SIZE, body_size
 from .skeleton import refit_rest_keypoints
 from .text import TextEncoder
@@ -103,6 +106,7 @@ class EditedMotion:
     unfaded: np.ndarray     # (T, 28, 3) the whole edit on every frame of a range (weight > 0)
     shift: np.ndarray       # (T, 3) how far the source is carried on each frame (continue_path; else 0)
     kept_in_place: bool = False   # the source stays on the spot, and so was the edit (allow_travel off)
+    retimed: tuple = ()           # ((first, last, text), rate) of each speed edit: the source played at that rate
 
 
 
@@ -254,6 +258,7 @@ class Editor:
         self.text = TextEncoder()
         self.metadata = meta
         self._known: KnownInstructions | None = None   # loaded on the first ``understand``
+        self._readings: dict[str, Reading] = {}
         self._lock = threading.Lock()
 
     # -- the API --------------------------------------------------------------------------------
@@ -262,9 +267,16 @@ class Editor:
         """How each instruction reads: its kind, the parts it moves, the nearest known
         instructions, and whether ReFit knows it (``core/understanding.py``)."""
         with self._lock, torch.no_grad():
-            if self._known is None:
-                self._known = KnownInstructions.load()
-            return understand(self.parts, self.text, self._known, list(texts))
+            return self._understood(list(texts))
+
+    def _understood(self, texts: list[str]) -> list[Reading]:
+        """``understand`` without the lock, each text read once per editor (the API reads an
+        edit's instructions before it, the engine again inside it)."""
+        if self._known is None:
+            self._known = KnownInstructions.load()
+        new = [t for t in dict.fromkeys(texts) if t not in self._readings]
+        self._readings.update(zip(new, understand(self.parts, self.text, self._known, new)))
+        return [self._readings[t] for t in texts]
 
     def edit(self, joints, fps: float, edits: Sequence, options: EditOptions | None = None, **overrides) -> np.ndarray:
         """See `edit_keypoints`; the keypoints of ``edit_motion``."""
@@ -286,7 +298,7 @@ class Editor:
                                 np.zeros((len(joints), 3)))
         lift = np.array([0.0, 0.0, standing_lift(joints)])
         with self._lock, torch.no_grad(), single_threaded_torch():
-            unfaded, moves, weight = self._edit(joints + lift, float(fps), edits, options, progress)
+            unfaded, moves, weight, rates = self._edit(joints + lift, float(fps), edits, options, progress)
         unfaded = unfaded - lift
         stay = not options.allow_travel and in_place(joints)
         if stay:
@@ -296,7 +308,7 @@ class Editor:
             shift_edit, shift = path_shifts(joints, unfaded, fps, edits)
         unfaded = np.where((weight > 0)[:, None, None], unfaded + shift_edit[:, None], joints + shift[:, None])
         faded = joints + shift[:, None] + weight[:, None, None] * (unfaded - joints - shift[:, None])
-        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift, stay)
+        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift, stay, rates)
 
     def _check_motion(self, joints: np.ndarray, fps: float) -> None:
         """ValueError for a motion the model cannot edit: too short for one window's context
@@ -318,9 +330,11 @@ class Editor:
         """Plan the windows, read the instructions, sample the windows, finish."""
         source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
         plan = plan_windows(edits, fps, len(source10), self.window, self.context)
-        reading = self._read(sorted({w.text for w in plan}), options)
+        texts = sorted({w.text for w in plan})
+        reading = self._read(texts, options)
         out10, moves10 = self._sample(plan, source10, reading, options, progress)
-        return self._finish(joints, fps, edits, source10, out10, moves10, options)
+        speeds = {r.text for r in self._understood(texts) if r.adjustment == "speed" and r.known}
+        return self._finish(joints, fps, edits, source10, out10, moves10, options, speeds)
 
     def _read(self, texts: list[str], options: EditOptions) -> dict[str, tuple[torch.Tensor, np.ndarray, float]]:
         """text -> (its embedding, what it moves (28,), its guidance scale)."""
@@ -352,9 +366,10 @@ class Editor:
             progress(1.0)
         return out10, moves10
 
-    def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions):
-        """Hold the parts not named, smooth the change, bring it to the input's frames, lock
-        planted feet: -> the unfaded edit, what each keypoint took of it, the fade."""
+    def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions, speeds=frozenset()):
+        """Hold the parts not named, smooth the change, bring it to the input's frames, play
+        the source at the network's rate for a speed (``speeds``: those texts), lock planted
+        feet: -> the unfaded edit, what each keypoint took of it, the fade, the rates."""
         if options.keep_other_parts:
             out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))
@@ -363,10 +378,23 @@ class Editor:
         out[weight == 0] = joints[weight == 0]
         moves = self._upsampled(_moved_keypoints(moves10, len(CHANGE_SMOOTHING) // 2), len(joints), fps)
         moves = moves * (weight > 0)[:, None]
+        rates = []
+        for first, last, text in edits:
+            if text not in speeds:
+                continue
+            span, frames = slice(first, last + 1), np.arange(first, last + 1)
+            ramp = edit_weight(len(joints), fps, [(first, last, text)])[span]
+            played = speed_edit(joints, out, fps, first, ramp, frames[(weight[span] < 1) & (frames > (first + last) / 2)])
+            if played is None:
+                continue
+            handover = (ramp / weight[span])[:, None]   # 1 except where the range hands over to the next
+            out[span] += handover[..., None] * (played[0] - out[span])
+            moves[span] = np.maximum(moves[span], handover)
+            rates.append(((first, last, text), played[1]))
         if options.foot_lock:   # a held foot is the source's own: only feet that moved are locked
             balls = [ball for ball, _ in FEET]
             out = lock_feet(out, ground_height(joints), fps, moves[:, balls])
-        return out, moves, weight
+        return out, moves, weight, tuple(rates)
 
     def _window_inputs(self, out10, source10, a):
         """The window at frame a: the source (model space, W frames), its normalized canonical

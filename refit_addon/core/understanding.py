@@ -9,6 +9,9 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   cosine similarity;
 - the kind of edit: a vote of the nearest ``VOTERS`` known ones, each weighing
   exp((its cosine - the nearest's) / ``VOTE_WIDTH``): the nearest decides unless others are as near;
+  for an adjustment, which one (the nearest of that kind's). A speed is read apart
+  (``SPEED_SIMILARITY``, ``SPEED_MARGIN``): its templates are few among the styles, and the
+  engine re-times the source for it (core/retime.py);
 - the parts it will move (the part predictor's reading, ``parts.describe_moves``);
 - whether ReFit knows it: the nearest similarity at least ``KNOWN_SIMILARITY``, a threshold
   calibrated on held-out phrasings against nonsense and other languages
@@ -43,6 +46,11 @@ VOTERS, REPORTED = 5, 3
 #: is 0.92 from "raise the right hand higher"), so a plain sum let near style strings outvote
 #: the nearest instruction (model card, "Instructions ReFit knows").
 VOTE_WIDTH = 0.02
+#: An instruction reads as a speed when a known speed instruction is at least this near and
+#: within this much of the nearest known one: "walk slower" is nearest to "walk" (0.75) and
+#: 0.05 further from a speed; no held-out phrasing of another kind reads as one (model card,
+#: "Instructions ReFit knows").
+SPEED_SIMILARITY, SPEED_MARGIN = 0.55, 0.06
 _UNITS = ("zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
           "sixteen seventeen eighteen nineteen").split()
 _TENS = {w: 10 * i for i, w in enumerate("_ _ twenty thirty forty fifty sixty seventy eighty ninety".split()) if i > 1}
@@ -77,6 +85,7 @@ class Reading:
     nearest: tuple[tuple[str, float], ...]      # known instructions and their cosine, nearest first
     known: bool
     beyond_training: str | None = None          # an amount past the trained ones, said in words
+    adjustment: str = ""                        # for an adjustment, which (training/adjustments.py KINDS)
 
     @property
     def similarity(self) -> float:
@@ -99,7 +108,7 @@ class Reading:
     def to_dict(self) -> dict:
         return {"text": self.text, "kind": self.kind, "parts": self.parts, "known": self.known,
                 "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest],
-                "beyond_training": self.beyond_training}
+                "beyond_training": self.beyond_training, "adjustment": self.adjustment}
 
 
 class KnownInstructions:
@@ -148,6 +157,13 @@ class KnownInstructions:
         return (f"'{text}' asks for {shown(asked)}; ReFit learned this edit up to {shown(largest)}, and the "
                 f"result stays near that: edit again from the result for more")
 
+    def nearest_of(self, vectors: np.ndarray, adjustment: str) -> np.ndarray:
+        """(N,) cosine of each vector's nearest known instruction of ``adjustment`` (-1 if none)."""
+        rows = [i for i, a in enumerate(self.adjustments) if a == adjustment]
+        if not rows:
+            return np.full(len(vectors), -1.0, np.float32)
+        return (np.asarray(vectors, np.float32) @ self.vectors[rows].T).max(axis=1)
+
     def nearest(self, vectors: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(N, k) indices and cosines of each vector's k nearest known instructions."""
         sims = np.asarray(vectors, np.float32) @ self.vectors.T
@@ -160,14 +176,22 @@ def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -
     texts = list(texts)
     if not texts:
         return []
-    order, sims = known.nearest(encoder.encode(texts), max(VOTERS, REPORTED))
+    vectors = encoder.encode(texts)
+    order, sims = known.nearest(vectors, max(VOTERS, REPORTED))
+    speeds = known.nearest_of(vectors, "speed")
     moves, _ = read_instructions(predictor, encoder, texts)
     readings = []
-    for text, idx, sim, move in zip(texts, order, sims, moves):
+    for text, idx, sim, move, speed in zip(texts, order, sims, moves, speeds):
         votes = {}
         for i, s in zip(idx[:VOTERS], sim[:VOTERS]):
             votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + float(np.exp((s - sim[0]) / VOTE_WIDTH))
-        readings.append(Reading(text, max(votes, key=votes.get), describe_moves(move),
+        kind = max(votes, key=votes.get)
+        adjustment = next(known.adjustments[i] for i in idx[:VOTERS] if known.kinds[i] == kind) \
+            if kind == "adjustment" else ""
+        if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
+            kind, adjustment = "adjustment", "speed"
+        readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
-                                bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0]))))
+                                bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0])),
+                                adjustment))
     return readings
