@@ -187,6 +187,7 @@ def retimed_sliding(obj, source, span: tuple[int, int]) -> list[float]:
     from refit_addon.blender.measure import FEET
     from refit_addon.blender.read import sample_motion
     from refit_addon.core import rigspace
+    from refit_addon.core.retime import retimed
     from refit_addon.core.rigmaps import detect_rig_map
 
     rig_map = detect_rig_map([b.name for b in obj.pose.bones])
@@ -198,11 +199,8 @@ def retimed_sliding(obj, source, span: tuple[int, int]) -> list[float]:
     ground = float(heads[..., 2].min())           # as rig_space_report takes it
     shares = []
     for factor in SPEEDS:
-        t = first + factor * np.arange(last - first + 1)
-        t = t[t <= len(heads) - 1]
-        played = np.stack([[np.interp(t, np.arange(len(heads)), heads[:, f, c]) for c in range(3)]
-                           for f in range(heads.shape[1])]).transpose(2, 0, 1)
-        shares.append(rigspace.foot_sliding(played, fps, ground))
+        frames = min(last - first, int((len(heads) - 1 - first) / factor)) + 1   # before the clip runs out
+        shares.append(rigspace.foot_sliding(retimed(heads, first, factor, np.ones(frames)), fps, ground))
     return shares
 
 
