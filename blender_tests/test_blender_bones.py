@@ -67,6 +67,12 @@ def test_a_style_or_speed_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, ba
     report, _ = _measure(refit, obj, source, result.action, edits)
     assert report.sliding_result <= report.sliding_source + 0.02, report.row()
     assert report.kept_max_deg < 0.5 and report.flips == 0, report.row()
+    retimed = [n for n in result.notes if "plays the original" in n]
+    if "old man" in text:          # a style is the network's own edit
+        assert not retimed, result.notes
+    else:                          # a speed: the source re-timed, slower, at the rate the note says
+        assert len(retimed) == 1 and retimed[0].startswith(
+            "'walk slower' over frames 20-120 plays the original 0."), result.notes
 
 
 def test_the_same_motion_lifted_or_under_a_moved_parent_gets_the_same_edit(refit, walking_rig):
