@@ -291,6 +291,17 @@ def test_the_batch_prints_how_it_read_each_instruction(refit, walk_blend):
     assert "; warning: ReFit does not know 'asdfgh'; closest: '" in line
 
 
+def test_the_batch_says_when_a_speed_re_timed_the_source(refit, walk_blend):
+    """A speed reads as one and re-times the source; the job's line says at what rate."""
+    import re
+
+    done = _batch(walk_blend, "--object", "Armature", "--edit", "5:30:walk slower", "--sampler", "ddim")
+    assert done.returncode == 0, done.stderr
+    line = done.stdout.strip().splitlines()[-1]
+    assert "; understood 'walk slower': adjustment edit of " in line
+    assert re.search(r"; note: 'walk slower' over frames 5-30 plays the original \d\.\d\d times as fast", line), line
+
+
 def _ray_processes(title: str) -> list[int]:
     """PIDs of the Ray worker processes whose title is ``title`` (Ray names them after the task)."""
     done = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True)

@@ -17,7 +17,8 @@ objects with the same keys as the options (``blend``, ``object``, ``edits`` as
 ``[[first, last, text], ...]``, ``save``, ``bvh``, ``bvh_out``, ``seed``, ...); each job
 starts from an empty scene (or its own .blend).
 
-Prints one line per finished job, and for several jobs a summary (done, failed with reasons,
+Prints one line per finished job (how each instruction was read, the edit's notes and
+warnings), and for several jobs a summary (done, failed with reasons,
 skipped, times); on any failure prints a one-line reason to stderr and exits non-zero (1: a
 job failed, 2: bad arguments). With previews, one HTML page links every contact sheet.
 """
@@ -363,6 +364,7 @@ def run_job(job: Job, *, opened_by_blender: bool) -> str:
     return (f"{obj.name}: {result.action.name} ({what}), fit error {result.fit_error_cm:.2f} cm"
             + (f" -> {', '.join(outputs)}" if outputs else "")
             + "".join(f"; understood {r.summary()}" for r in result.readings)
+            + "".join(f"; note: {n}" for n in result.notes)
             + "".join(f"; warning: {w}" for w in result.warnings))
 
 
