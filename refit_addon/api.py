@@ -216,9 +216,6 @@ def _path_messages(source, edited, fps, spans, first_frame) -> tuple[tuple[str, 
     carried = [(text, float(np.linalg.norm(shift[last] - shift[first]))) for first, last, text in spans]
     notes = tuple(f"'{text}' ends {gap:.2f} m off the original path: the rest of the action continues from "
                   "there (Continue Path)" for text, gap in carried if gap >= PATH_GAP_M)
-    notes += tuple(f"'{text}' over frames {first + first_frame}-{last + first_frame} plays the original "
-                   f"{rate:.2f} times as fast: its own poses and steps, re-timed" for (first, last, text), rate in
-                   edited.retimed)
     gaps = [f"'{text}' ends {gap:.2f} m off the original path: over the {BLEND_SECONDS:g} s "
             f"before frame {last + first_frame + 1} the character slides back to it; end the range "
             "on the action's last frame, or turn on Continue Path, to keep the new path"
@@ -325,6 +322,9 @@ class EditJob:
             shift = np.asarray(edited.shift, np.float64) / self.unit_scale
             written |= np.abs(shift).max(axis=1) > 0   # continue_path: the frames after follow the edit
             self.notes = (_part_notes(self.readings) if self.options.keep_other_parts else ()) + path_notes
+            self.notes += tuple(f"'{text}' over frames {first + f0}-{last + f0} plays the original {rate:.2f} "
+                                "times as fast: its own poses and steps, re-timed"
+                                for (first, last, text), rate in edited.retimed)
             if edited.kept_in_place:
                 self.notes += ("the source stays on the spot, so the edit was kept there (Allow Travel lets "
                                "it move the character)",)
