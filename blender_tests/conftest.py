@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import (BANDAI_CLIP, BANDAI_WALK_CLIP, DATA_DIR, EXTENSION_MODULE, ROOT, TINY_CONFIG, StandInEngine,
+from helpers import (BANDAI_CLIP, BANDAI_WALK_CLIP, CMU_WALK_CLIP, DATA_DIR, EXTENSION_MODULE, ROOT, TINY_CONFIG, StandInEngine,
                      animate_walk, build_refit_armature)
 
 _USER_DIR = tempfile.mkdtemp(prefix="refit-blender-user-")
@@ -124,11 +124,11 @@ def walking_rig(refit):
     return obj
 
 
-def _bandai_clip(tmp_path_factory, name: str) -> Path:
-    """A Bandai Namco clip, streamed out of the shared archive (skips without the data)."""
-    archive = DATA_DIR / "bandai-namco.tar.xz"
+def _shared_clip(tmp_path_factory, archive_name: str, name: str) -> Path:
+    """A BVH clip, streamed out of a shared archive (skips without the data)."""
+    archive = DATA_DIR / archive_name
     if not archive.exists():
-        pytest.skip(f"Bandai Namco data not found at {archive}")
+        pytest.skip(f"{archive_name} not found at {archive}")
     out = tmp_path_factory.mktemp("bvh") / name
     with tarfile.open(archive, "r:xz") as tf:
         for member in tf:
@@ -141,13 +141,19 @@ def _bandai_clip(tmp_path_factory, name: str) -> Path:
 @pytest.fixture(scope="session")
 def bandai_bvh(tmp_path_factory) -> Path:
     """A standing Bandai Namco take (waving goodbye)."""
-    return _bandai_clip(tmp_path_factory, BANDAI_CLIP)
+    return _shared_clip(tmp_path_factory, "bandai-namco.tar.xz", BANDAI_CLIP)
 
 
 @pytest.fixture(scope="session")
 def bandai_walk_bvh(tmp_path_factory) -> Path:
     """The Bandai Namco walk that scripts/benchmark_rigspace.py edits, for the feet of style edits."""
-    return _bandai_clip(tmp_path_factory, BANDAI_WALK_CLIP)
+    return _shared_clip(tmp_path_factory, "bandai-namco.tar.xz", BANDAI_WALK_CLIP)
+
+
+@pytest.fixture(scope="session")
+def cmu_walk_bvh(tmp_path_factory) -> Path:
+    """The CMU walk (CC_Base rig) that scripts/benchmark_rigspace.py edits faster."""
+    return _shared_clip(tmp_path_factory, "cmu-iclone.tar.xz", CMU_WALK_CLIP)
 
 
 # ---------------------------------------------------------------------------------------------

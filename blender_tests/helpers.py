@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA_DIR = Path(os.environ.get("REFIT_DATA", ROOT.parent / "shared" / "data"))
 BANDAI_CLIP = "dataset-1_bye_feminine_001.bvh"
 BANDAI_WALK_CLIP = "dataset-2_walk_normal_001.bvh"
+CMU_WALK_CLIP = "006_01.bvh"   # a held-out CMU walk on the iClone CC_Base rig
 EXTENSION_MODULE = "bl_ext.user_default.refit"
 #: The smallest denoiser the engine's and the training's machinery runs (quality aside).
 TINY_CONFIG = dict(d_model=32, n_layers=1, n_heads=2, ffn=64)
@@ -113,7 +114,8 @@ class StandInEngine:
             weight[first:last + 1] = 1.0
         moves = weight[:, None] * self.kp.part_mask("right_arm")[None]
         return types.SimpleNamespace(joints=out, moves=moves, weight=weight, unfaded=out,
-                                     shift=np.zeros((len(joints), 3)), kept_in_place=False, retimed=())
+                                     shift=np.zeros((len(joints), 3)), kept_in_place=False, retimed=(),
+                                     out_of_step=())
 
     def answer_with(self, monkeypatch, change) -> None:
         """Make ``edit_motion`` answer with the fields ``change(answer, joints)`` returns in place

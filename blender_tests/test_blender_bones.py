@@ -55,11 +55,12 @@ def test_edits_on_a_bandai_bvh_are_right_in_the_bones(refit, bandai_bvh, text):
         assert report.sliding_result <= report.sliding_source + 0.02, report.row()
 
 
-@pytest.mark.parametrize("text", ["walk like an old man", "walk slower"])
+@pytest.mark.parametrize("text", ["walk like an old man", "walk sadly", "walk slower"])
 def test_a_style_or_speed_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, bandai_walk_bvh, text):
-    """Foot sliding on the rig's foot and toe bones after the fit, for a style and a speed
-    instruction: at most the source's plus 2 points (a foot swinging low, as an old man's does,
-    is no slide; a speed re-times the source's own steps)."""
+    """Foot sliding on the rig's foot and toe bones after the fit, for style and speed
+    instructions: at most the source's plus 2 points (a foot swinging low, as an old man's does,
+    is no slide; a foot down where the range fades out is held where the source has it; a
+    speed re-times the source's own steps)."""
     obj = import_bvh(bandai_walk_bvh)
     source = obj.animation_data.action
     edits = [(20, 120, text)]
@@ -68,11 +69,29 @@ def test_a_style_or_speed_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, ba
     assert report.sliding_result <= report.sliding_source + 0.02, report.row()
     assert report.kept_max_deg < 0.5 and report.flips == 0, report.row()
     retimed = [n for n in result.notes if "plays the original" in n]
-    if "old man" in text:          # a style is the network's own edit
+    if not text.endswith("slower"):   # a style is the network's own edit
         assert not retimed, result.notes
     else:                          # a speed: the source re-timed, slower, at the rate the note says
         assert len(retimed) == 1 and retimed[0].startswith(
             "'walk slower' over frames 20-120 plays the original 0."), result.notes
+        assert not [w for w in result.warnings if "in step" in w], result.warnings
+
+
+def test_a_faster_walk_on_a_cmu_rig_keeps_its_feet_planted(refit, cmu_walk_bvh):
+    """A CMU walk on the iClone CC_Base rig, "walk faster" over frames 40-200 of 240: too few
+    frames after the range to land a whole step ahead, so the rate is the one nearest in step
+    (retime.phase_matched); the feet still slide at most the source's plus 2 points."""
+    obj = import_bvh(cmu_walk_bvh)
+    source = obj.animation_data.action
+    edits = [(40, 200, "walk faster")]
+    result = refit.api.edit_action(obj, edits, frame_range=(1, 240), continue_path=True)
+    report, _ = _measure(refit, obj, source, result.action, edits)
+    assert report.sliding_result <= report.sliding_source + 0.02, report.row()
+    assert report.kept_max_deg < 0.5 and report.flips == 0, report.row()
+    (note,) = [n for n in result.notes if "plays the original" in n]
+    assert note.startswith("'walk faster' over frames 40-200 plays the original 1."), note
+    (warning,) = [w for w in result.warnings if "in step" in w]     # and the animator hears why
+    assert warning.startswith("'walk faster' over frames 40-200: no rate within reach meets the original"), warning
 
 
 def test_the_same_motion_lifted_or_under_a_moved_parent_gets_the_same_edit(refit, walking_rig):

@@ -517,6 +517,29 @@ def test_a_planted_foot_is_held_and_nothing_else_moves():
     np.testing.assert_array_equal(lock_feet(joints, ground, 30.0, np.zeros(len(joints))), joints)
 
 
+def test_a_contact_that_runs_on_into_the_source_is_held_where_the_source_has_it():
+    """Where the lock may not move a foot (weight 0: the unedited source after a range), a
+    contact the edit puts down that runs on into those frames is held where they have it, so
+    the fade does not slide the foot from the edit's plant to the source's."""
+    joints, ground, ball, ankle = _sliding_foot()
+    weight = np.ones(len(joints))
+    weight[25:] = 0.0                                        # the contact's last 5 frames are the source's
+    out = lock_feet(joints, ground, 30.0, weight)
+    held = joints[25:30, ball, :2].mean(axis=0)
+    np.testing.assert_allclose(out[10:25, ball, :2], np.broadcast_to(held, (15, 2)), atol=1e-12)
+    np.testing.assert_array_equal(out[25:], joints[25:])     # the source's frames are not moved
+    np.testing.assert_allclose(out[:, ankle] - joints[:, ankle], out[:, ball] - joints[:, ball], atol=1e-12)
+    # a foot the edit never lifts (down from before the range to after it, or to the clip's
+    # end: a wider stance) keeps the edit's place, held at its own mean
+    joints[:, ball, 2] = ground
+    for last in (29, len(joints) - 1):
+        weight = np.zeros(len(joints))
+        weight[10:last + 1] = 1.0
+        out = lock_feet(joints, ground, 30.0, weight)
+        mine = joints[10:last + 1, ball, :2].mean(axis=0)
+        np.testing.assert_allclose(out[10:last + 1, ball, :2], np.broadcast_to(mine, (last - 9, 2)), atol=1e-12)
+
+
 def test_foot_lock_only_moves_the_feet_inside_the_edit(editor, walk):
     edits = [(20, 70, "walk like an old man")]
     free = editor.edit(walk, 30.0, edits, sampler="ddim", foot_lock=False)
@@ -879,10 +902,11 @@ def test_a_range_plays_faster_only_with_the_frames_after_it():
     assert largest_rate(120, 60, ramp) == 1.0
     faster = np.concatenate([source[:60], long[60:180:2]])                 # what a 2x edit shows
     assert speed_edit(source, faster, 30.0, 60, ramp, none) is None
-    played, rate = speed_edit(long, np.concatenate([faster, long[120:]]), 30.0, 60, ramp, none)
+    played, rate, in_step = speed_edit(long, np.concatenate([faster, long[120:]]), 30.0, 60, ramp, none)
     assert rate == pytest.approx(2.0, rel=0.05) and played.shape == (60, kp.NUM_KEYPOINTS, 3)
+    assert in_step                                         # nothing fades out: nothing to meet
     slower = np.concatenate([source[:60], long[60 + np.arange(60) // 2]])        # each frame twice: half speed
-    played, rate = speed_edit(source, slower, 30.0, 60, ramp, none)
+    played, rate, _ = speed_edit(source, slower, 30.0, 60, ramp, none)
     assert rate < 0.6
 
 
@@ -898,13 +922,21 @@ def test_the_rate_moves_to_where_the_range_meets_the_source_in_step():
     fading = np.arange(115, 121)
     body = source[:, STANDING] - source[:, :1]
     for asked in (0.7, 1.3):
-        rate = phase_matched(source, 20, asked, ramp, fading)
+        rate, in_step = phase_matched(source, 20, asked, ramp, fading)
+        assert in_step
         assert abs(rate - 1) >= abs(asked - 1) / 2 and (rate - 1) * (asked - 1) > 0
         meets = np.linalg.norm(retimed(body, 20, rate, ramp)[fading - 20] - body[fading], axis=-1).mean()
         assert meets <= PHASE_M
         before = np.linalg.norm(retimed(body, 20, asked, ramp)[fading - 20] - body[fading], axis=-1).mean()
         assert before > 3 * PHASE_M                       # as asked, the range ended mid-step
-    assert phase_matched(source, 20, 0.7, ramp, np.array([], int)) == 0.7
+    assert phase_matched(source, 20, 0.7, ramp, np.array([], int)) == (0.7, True)
+    # too few frames after the range to land a whole step ahead: the rate nearest in step
+    gap = lambda r: np.linalg.norm(retimed(body, 20, r, ramp)[fading - 20] - body[fading], axis=-1).mean()  # noqa: E731
+    fastest = 1.2
+    tried = np.arange(1.1, fastest + 0.005, 0.01)
+    assert min(gap(r) for r in tried) > PHASE_M
+    rate, in_step = phase_matched(source, 20, fastest, ramp, fading, fastest=fastest)   # asked 1.3, capped
+    assert 1.1 <= rate <= fastest and gap(rate) == pytest.approx(min(gap(r) for r in tried)) and not in_step
 
 
 def test_a_speed_edit_plays_the_source_at_the_networks_rate():
@@ -920,7 +952,7 @@ def test_a_speed_edit_plays_the_source_at_the_networks_rate():
     span = (20, 120, "walk slower")
     edited = editor.edit_motion(walk, 30.0, [span], sampler="ddim", foot_lock=False)
     ((said, rate),) = edited.retimed
-    assert said == span and SPEED_RANGE[0] <= rate < 0.9
+    assert said == span and SPEED_RANGE[0] <= rate < 0.9 and edited.out_of_step == ()
     ramp = edit_weight(len(walk), 30.0, [span])[20:121]
     np.testing.assert_allclose(edited.unfaded[20:121], retimed(walk, 20, rate, ramp), atol=1e-5)
     feet = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]

@@ -295,6 +295,7 @@ class EditJob:
 
     def solve(self) -> None:
         """Engine (if there are edits) and pose fit. Safe to run on a worker thread."""
+        from .core.engine import BLEND_SECONDS
         from .core.feet import ground_height
         from .core.posefit import fit_edit
         from .core.threads import single_threaded_torch
@@ -325,6 +326,13 @@ class EditJob:
             self.notes += tuple(f"'{text}' over frames {first + f0}-{last + f0} plays the original {rate:.2f} "
                                 "times as fast: its own poses and steps, re-timed"
                                 for (first, last, text), rate in edited.retimed)
+            rates = dict(edited.retimed)
+            self.warnings += tuple(
+                f"'{text}' over frames {first + f0}-{last + f0}: no rate within reach meets the original in step "
+                f"where the range fades out, so it plays {rates[first, last, text]:.2f} times as fast, the rate "
+                f"nearest in step, and the feet may slide in its last {BLEND_SECONDS:g} s (a range that runs to "
+                "the action's last frame does not fade out)"
+                for first, last, text in edited.out_of_step)
             if edited.kept_in_place:
                 self.notes += ("the source stays on the spot, so the edit was kept there (Allow Travel lets "
                                "it move the character)",)

@@ -32,7 +32,9 @@ How an edit runs (appendix B.1-B.6, E.1):
    instruction moves), before the change is taken.
 6. An instruction that reads as a speed plays the source at the rate the network chose
    (core/retime.py): the source's own poses, re-timed, so its feet step as they did.
-7. Planted feet are held where they were put down (``foot_lock``, core/feet.py).
+7. Planted feet are held where they were put down (``foot_lock``, core/feet.py), after the
+   path is carried (``continue_path``); a foot still down where a range fades into the
+   source is held where the source has it, so the fade does not slide it.
 
 The engine works relative to the clip's own floor: it lifts the clip so its feet stand
 where the training clips' do (``feet.standing_lift``) and lowers the result again, so the
@@ -107,6 +109,7 @@ class EditedMotion:
     shift: np.ndarray       # (T, 3) how far the source is carried on each frame (continue_path; else 0)
     kept_in_place: bool = False   # the source stays on the spot, and so was the edit (allow_travel off)
     retimed: tuple = ()           # ((first, last, text), rate) of each speed edit: the source played at that rate
+    out_of_step: tuple = ()       # (first, last, text) of each whose fade-out no rate in reach brings in step
 
 
 
@@ -307,8 +310,12 @@ class Editor:
         if options.continue_path:
             shift_edit, shift = path_shifts(joints, unfaded, fps, edits)
         unfaded = np.where((weight > 0)[:, None, None], unfaded + shift_edit[:, None], joints + shift[:, None])
+        if options.foot_lock:   # a held foot is the source's own: only feet that moved are locked
+            unfaded = lock_feet(unfaded, ground_height(joints), fps, moves[:, [ball for ball, _ in FEET]])
         faded = joints + shift[:, None] + weight[:, None, None] * (unfaded - joints - shift[:, None])
-        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift, stay, rates)
+        return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift, stay,
+                            tuple((span, rate) for span, rate, _ in rates),
+                            tuple(span for span, _, in_step in rates if not in_step))
 
     def _check_motion(self, joints: np.ndarray, fps: float) -> None:
         """ValueError for a motion the model cannot edit: too short for one window's context
@@ -368,8 +375,9 @@ class Editor:
 
     def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions, speeds=frozenset()):
         """Hold the parts not named, smooth the change, bring it to the input's frames, play
-        the source at the network's rate for a speed (``speeds``: those texts), lock planted
-        feet: -> the unfaded edit, what each keypoint took of it, the fade, the rates."""
+        the source at the network's rate for a speed (``speeds``: those texts): -> the
+        unfaded edit, what each keypoint took of it, the fade, and (range, rate, in step) of
+        each re-timed speed."""
         if options.keep_other_parts:
             out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))
@@ -390,10 +398,7 @@ class Editor:
             handover = (ramp / weight[span])[:, None]   # 1 except where the range hands over to the next
             out[span] += handover[..., None] * (played[0] - out[span])
             moves[span] = np.maximum(moves[span], handover)
-            rates.append(((first, last, text), played[1]))
-        if options.foot_lock:   # a held foot is the source's own: only feet that moved are locked
-            balls = [ball for ball, _ in FEET]
-            out = lock_feet(out, ground_height(joints), fps, moves[:, balls])
+            rates.append(((first, last, text), played[1], played[2]))
         return out, moves, weight, tuple(rates)
 
     def _window_inputs(self, out10, source10, a):

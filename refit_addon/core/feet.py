@@ -6,11 +6,14 @@ point of the 28 keypoints) is within ``CONTACT_MARGIN`` of the lowest its source
 for two frames or more, and not swinging (``put_down``: a foot swinging low, as an old man's
 does, passes that height at walking speed); over that contact the ball is held at its mean
 horizontal position, and the ankle takes the same shift, so the foot stays rigid and the leg
-follows in pose fitting. A contact that would need a shift over ``MAX_SHIFT`` is left as it
-is: that foot travels along the ground (a shuffle), and pinning it would tear it off the leg.
-The shift fades in and out over ``FADE_SECONDS`` around each contact and is scaled by the
-edit's own weight, so frames the edit does not touch (weight 0) are never moved. Heights are
-left alone. ``put_down`` is also what the foot-sliding measure (core/rigspace.py) counts as a
+follows in pose fitting. A foot the edit puts down that stays down into frames the lock may
+not move (the unedited source after a range; before it, one the edit lifts) is held where
+those frames have it: the fade at the range's end then blends two feet in one place instead
+of sliding one from the edit's plant to the source's (model card, "Design choices,
+measured"). A contact that would need a shift over ``MAX_SHIFT`` is left as it is: that foot
+travels along the ground (a shuffle), and pinning it would tear it off the leg. The shift
+fades in and out over ``FADE_SECONDS`` around each contact and is scaled by the edit's own
+weight, so frames the edit does not touch (weight 0) are never moved. Heights are left alone. ``put_down`` is also what the foot-sliding measure (core/rigspace.py) counts as a
 planted foot. Blender world (Z up, metres); no bpy.
 """
 
@@ -55,7 +58,7 @@ def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray)
     fade = max(int(round(FADE_SECONDS * fps)), 1)
     for (ball, ankle), w in zip(FEET, weight.T):
         down = put_down(out[:, ball, 2] - ground, horizontal_speed(out[:, ball], fps), fps, CONTACT_MARGIN)
-        shift = _holding_shift(out[:, ball, :2], down & (w > 0), fade)
+        shift = _holding_shift(out[:, ball, :2], down, w > 0, fade)
         out[:, ball, :2] += shift * w[:, None]
         out[:, ankle, :2] += shift * w[:, None]
     return out
@@ -83,13 +86,25 @@ def put_down(height: np.ndarray, speed: np.ndarray, fps: float, margin: float) -
     return (height < margin) & ~swing
 
 
-def _holding_shift(xy: np.ndarray, contact: np.ndarray, fade: int) -> np.ndarray:
-    """(T, 2) the shift that holds ``xy`` at its mean over each contact of 2+ frames, faded out
-    over ``fade`` frames either side; where fades meet, the stronger one wins."""
+def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fade: int) -> np.ndarray:
+    """(T, 2) the shift that holds ``xy`` still over each contact of 2+ frames that has
+    ``movable`` frames, faded out over ``fade`` frames either side; where fades meet, the
+    stronger one wins.
+
+    A contact is held at the mean of its movable frames, except one that the edit puts down
+    (or lifts) and that runs on into frames that may not move: that one is held where those
+    frames have it, so the step lands where the source's foot stands. A foot the edit never
+    lifts (a wider stance, held from before the range to after it or to the clip's end) keeps
+    the edit's place."""
     shift = np.zeros_like(xy)
     strength = np.zeros(len(xy))
     for first, last in _runs(contact):
-        held = xy[first:last + 1].mean(axis=0)
+        fixed = ~movable[first:last + 1]
+        if fixed.all():
+            continue
+        put_down_in_edit = fixed[-1] and not fixed[0] and first > 0
+        lifted_in_edit = fixed[0] and not fixed[-1] and last < len(xy) - 1
+        held = xy[first:last + 1][fixed if put_down_in_edit or lifted_in_edit else ~fixed].mean(axis=0)
         if last == first or np.linalg.norm(held - xy[first:last + 1], axis=-1).max() > MAX_SHIFT:
             continue   # one low frame is not a contact; a long slide is a shuffle
         idx = np.arange(max(first - fade, 0), min(last + fade, len(xy) - 1) + 1)

@@ -14,8 +14,9 @@ frames from after the range; where the clip has too few for at least half the ch
 Where the range fades back into the source, the re-timed frames and the source's own are a
 different moment of the motion, and blending them slides the feet (a step half done, blended
 with the next). The rate is moved to the nearest one, at least half as far from 1, at which
-the two line up (``phase_matched``: a walk a whole number of steps ahead or behind). Blender
-world; no bpy.
+the two line up (``phase_matched``: a walk a whole number of steps ahead or behind); where
+none does (too few frames after the range to play a whole step more), the one nearest to it,
+and the edit says so. Blender world; no bpy.
 """
 
 from __future__ import annotations
@@ -32,18 +33,19 @@ PHASE_M, RATE_STEP = 0.03, 0.01
 
 
 def speed_edit(source: np.ndarray, edited: np.ndarray, fps: float, first: int, profile: np.ndarray,
-               fading: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """(the range re-timed (T, 28, 3), its rate) for the range from ``first`` whose ramp is
-    ``profile`` (T,) and whose fade-out frames are ``fading``: the source at the rate
-    ``edited`` (the network's edit) plays it, in step where it fades out; None where the clip
-    has too few frames after the range to play it at least half as much faster."""
+               fading: np.ndarray) -> tuple[np.ndarray, float, bool] | None:
+    """(the range re-timed (T, 28, 3), its rate, whether it meets the source in step) for the
+    range from ``first`` whose ramp is ``profile`` (T,) and whose fade-out frames are
+    ``fading``: the source at the rate ``edited`` (the network's edit) plays it, in step where
+    it fades out if a rate in reach is; None where the clip has too few frames after the range
+    to play it at least half as much faster."""
     span = slice(first, first + len(profile))
     asked = speed_factor(source[span], edited[span], fps, profile)
     fastest = largest_rate(len(source), first, profile)
     if asked > 1 and fastest - 1 < (asked - 1) / 2:
         return None
-    rate = phase_matched(source, first, min(asked, fastest), profile, fading, fastest)
-    return retimed(source, first, rate, profile), rate
+    rate, in_step = phase_matched(source, first, min(asked, fastest), profile, fading, fastest)
+    return retimed(source, first, rate, profile), rate, in_step
 
 
 def mean_speed(joints: np.ndarray, fps: float) -> float:
@@ -82,26 +84,27 @@ def retimed(source: np.ndarray, first: int, factor: float, profile: np.ndarray) 
 
 
 def phase_matched(source: np.ndarray, first: int, rate: float, profile: np.ndarray, fading: np.ndarray,
-                  fastest: float = SPEED_RANGE[1]) -> float:
-    """The rate nearest ``rate``, in SPEED_RANGE, at most ``fastest`` and at least half as far
-    from 1, at which the re-timed source from ``first`` meets the source's own frames on
-    ``fading`` (frame indices, where the range fades out) within PHASE_M; ``rate`` itself
-    where none does or nothing fades."""
+                  fastest: float = SPEED_RANGE[1]) -> tuple[float, bool]:
+    """(rate, in step): the rate nearest ``rate``, in SPEED_RANGE, at most ``fastest`` and at
+    least half as far from 1, at which the re-timed source from ``first`` meets the source's
+    own frames on ``fading`` (frame indices, where the range fades out) within PHASE_M; where
+    none does, the one that comes nearest, not in step (the fade blends the two moments, and
+    the nearer they are, the less the feet slide); ``rate`` itself where nothing fades."""
     source = np.asarray(source, np.float64)
     fading = np.asarray(fading, int)
     if not len(fading) or abs(rate - 1.0) < RATE_STEP:
-        return rate
+        return rate, True
     body = source[:, STANDING] - source[:, :1]          # where the body is does not say which moment
     half = 1.0 + (rate - 1.0) / 2           # a match nearer 1 would undo most of the change
     low, high = (SPEED_RANGE[0], half) if rate < 1 else (half, min(SPEED_RANGE[1], fastest))
     candidates = np.arange(low, high + RATE_STEP / 2, RATE_STEP)
-    best = None
+    gaps = []
     for candidate in candidates[np.argsort(np.abs(candidates - rate))]:
         played = retimed(body, first, candidate, profile)[fading - first]
-        if np.linalg.norm(played - body[fading], axis=-1).mean() <= PHASE_M:
-            best = float(candidate)
+        gaps.append((float(np.linalg.norm(played - body[fading], axis=-1).mean()), float(candidate)))
+        if gaps[-1][0] <= PHASE_M:
             break
-    return rate if best is None else best
+    return (gaps[-1][1], True) if gaps[-1][0] <= PHASE_M else (min(gaps)[1], False)
 
 
 def largest_rate(n_frames: int, first: int, profile: np.ndarray) -> float:
