@@ -176,3 +176,21 @@ def test_train_script_reads_weight_pairs_and_refuses_others_in_words():
     assert script._pairs("--task-weights", []) is None
     with pytest.raises(SystemExit, match="--task-weights takes NAME=WEIGHT pairs, got style"):
         script._pairs("--task-weights", ["style"])
+
+
+def test_the_wide_size_is_the_one_the_model_card_measures():
+    """scripts/train.py --size wide: twice the shipped width, 3.59M parameters (model card,
+    "The instruction space")."""
+    import importlib.util
+
+    from helpers import ROOT
+
+    from refit_addon.core.model import DenoiserConfig, MotionDenoiser
+
+    spec = importlib.util.spec_from_file_location("train_script", ROOT / "scripts" / "train.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    wide = script.MODEL_SIZES["wide"]
+    assert wide == DenoiserConfig.wide() and wide.d_model == 2 * DenoiserConfig.cpu().d_model
+    params = sum(p.numel() for p in MotionDenoiser(wide).parameters())
+    assert round(params / 1e6, 2) == 3.59

@@ -33,6 +33,7 @@ from refit_addon.core.model import (  # noqa: E402
 CONFIGS = {
     "default (d128 L4 H4 ffn512)": DenoiserConfig(),
     "d256 L4 H4 ffn512": DenoiserConfig(d_model=256),
+    "wide (d256 L4 H8 ffn1024)": DenoiserConfig.wide(),
     "narrow-deep (d192 L8 H4 ffn384)": DenoiserConfig(d_model=192, n_layers=8, n_heads=4, ffn=384),
     "wide-shallow (d384 L2 H6 ffn768)": DenoiserConfig(d_model=384, n_layers=2, n_heads=6, ffn=768),
 }

@@ -31,7 +31,7 @@ from refit_addon.training.trainer import TrainConfig, Trainer  # noqa: E402
 
 DEFAULTS = TrainConfig()   # the command line's defaults are the config's
 
-MODEL_SIZES = {"cpu": DenoiserConfig.cpu(), "paper": DenoiserConfig.paper()}
+MODEL_SIZES = {"cpu": DenoiserConfig.cpu(), "wide": DenoiserConfig.wide(), "paper": DenoiserConfig.paper()}
 
 
 def text_embeddings(cache: MotionCache, cache_dir: Path) -> torch.Tensor:

@@ -64,6 +64,13 @@ class DenoiserConfig:
         return cls(d_model=512, n_layers=6, n_heads=16, ffn=2048)
 
     @classmethod
+    def wide(cls) -> "DenoiserConfig":
+        """Twice the default's width (d=256, 8 heads, FFN 1024, 4 layers): the larger
+        configuration in training on the CPU for the wider instruction space (model card,
+        "The instruction space")."""
+        return cls(d_model=256, n_heads=8, ffn=1024)
+
+    @classmethod
     def cpu(cls) -> "DenoiserConfig":
         """The default, sized for 2 CPU cores: d=128, 4 layers, FFN 512, 0.94M parameters.
 
