@@ -498,6 +498,20 @@ def test_an_edit_kept_on_the_spot_says_so(refit, walking_rig, stand_in_engine, m
     assert "allow_travel" in {f.name for f in dataclasses.fields(refit.api.EditOptions)}
 
 
+def test_a_speed_that_fades_out_of_step_says_so(refit, walking_rig, stand_in_engine, monkeypatch):
+    """A re-timed speed whose fade-out no rate in reach brings in step: the note gives the
+    rate, and a warning says the feet may slide where the range fades out."""
+    span = (9, 29, "walk faster")                          # scene frames 10-30 of an action from frame 1
+    stand_in_engine.answer_with(monkeypatch, lambda m, joints: dict(retimed=((span, 1.27),), out_of_step=(span,)))
+    result = refit.api.edit_action(walking_rig, [(10, 30, "walk faster")])
+    assert ("'walk faster' over frames 10-30 plays the original 1.27 times as fast: its own poses and steps, "
+            "re-timed") in result.notes, result.notes
+    assert ("'walk faster' over frames 10-30: no rate within reach meets the original in step where the range "
+            "fades out, so it plays 1.27 times as fast, the rate nearest in step, and the feet may slide in its "
+            "last 0.2 s (a range that runs to the action's last frame does not fade out)") in result.warnings, \
+        result.warnings
+
+
 def test_edit_action_uses_the_bone_map_it_is_given(refit, walking_rig):
     """A bone_map replaces the detected rig map: one that lacks a required bone is refused in
     words, and nothing is written."""

@@ -79,8 +79,9 @@ def test_a_style_or_speed_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, ba
 
 def test_a_faster_walk_on_a_cmu_rig_keeps_its_feet_planted(refit, cmu_walk_bvh):
     """A CMU walk on the iClone CC_Base rig, "walk faster" over frames 40-200 of 240: too few
-    frames after the range to land a whole step ahead, so the rate is the one nearest in step
-    (retime.phase_matched); the feet still slide at most the source's plus 2 points."""
+    frames after the range to play it a whole stride ahead, so the walk runs on a stride at a
+    time past the clip's end (retime.continued); the feet slide at most the source's plus 2
+    points, and the range meets the source in step where it fades out (no warning)."""
     obj = import_bvh(cmu_walk_bvh)
     source = obj.animation_data.action
     edits = [(40, 200, "walk faster")]
@@ -90,8 +91,7 @@ def test_a_faster_walk_on_a_cmu_rig_keeps_its_feet_planted(refit, cmu_walk_bvh):
     assert report.kept_max_deg < 0.5 and report.flips == 0, report.row()
     (note,) = [n for n in result.notes if "plays the original" in n]
     assert note.startswith("'walk faster' over frames 40-200 plays the original 1."), note
-    (warning,) = [w for w in result.warnings if "in step" in w]     # and the animator hears why
-    assert warning.startswith("'walk faster' over frames 40-200: no rate within reach meets the original"), warning
+    assert not [w for w in result.warnings if "in step" in w], result.warnings
 
 
 def test_the_same_motion_lifted_or_under_a_moved_parent_gets_the_same_edit(refit, walking_rig):

@@ -893,7 +893,9 @@ def test_the_source_played_faster_or_slower_is_the_source_retimed():
 
 def test_a_range_plays_faster_only_with_the_frames_after_it():
     """Playing faster takes source frames from after the range: with none left (the range
-    ends the clip), the network's own edit stands (speed_edit -> None); slower always plays."""
+    ends a clip that does not repeat), the network's own edit stands (speed_edit -> None);
+    a walk runs on a stride at a time; slower always plays."""
+    from refit_addon.core.feet import STANDING
     from refit_addon.core.retime import largest_rate, speed_edit
 
     long = walk_keypoints(240, fps=30.0).astype(np.float64)
@@ -901,13 +903,40 @@ def test_a_range_plays_faster_only_with_the_frames_after_it():
     assert largest_rate(120, 10, np.ones(40)) == pytest.approx(1 + 70 / 39)
     assert largest_rate(120, 60, ramp) == 1.0
     faster = np.concatenate([source[:60], long[60:180:2]])                 # what a 2x edit shows
-    assert speed_edit(source, faster, 30.0, 60, ramp, none) is None
+    played, rate, _ = speed_edit(source, faster, 30.0, 60, ramp, none)     # the walk runs on
+    assert rate == pytest.approx(2.0, rel=0.05)
+    stops = source.copy()                                 # the feet part more every frame to the end
+    stops[60:, STANDING, 1] += 0.01 * np.arange(60)[:, None] * np.sign(stops[60:, STANDING, 1] - stops[60:, :1, 1])
+    assert speed_edit(stops, np.concatenate([stops[:60], faster[60:]]), 30.0, 60, ramp, none) is None
     played, rate, in_step = speed_edit(long, np.concatenate([faster, long[120:]]), 30.0, 60, ramp, none)
     assert rate == pytest.approx(2.0, rel=0.05) and played.shape == (60, kp.NUM_KEYPOINTS, 3)
     assert in_step                                         # nothing fades out: nothing to meet
     slower = np.concatenate([source[:60], long[60 + np.arange(60) // 2]])        # each frame twice: half speed
     played, rate, _ = speed_edit(source, slower, 30.0, 60, ramp, none)
     assert rate < 0.6
+
+
+def test_a_walk_that_repeats_runs_on_a_stride_at_a_time_and_another_does_not():
+    """continued: a motion that repeats at its end (stride_period) gets frames past it, each a
+    cycle earlier carried along the ground, without a pop at the seam, so a speed-up near the
+    clip's end has source poses to play; one that does not repeat gets none."""
+    from refit_addon.core.feet import STANDING
+    from refit_addon.core.retime import CYCLE_M, continued, stride_period
+
+    walk = walk_keypoints(200, fps=30.0).astype(np.float64)
+    assert 30 <= stride_period(walk[:120], 30.0) <= 36         # the procedural walk's stride, 1.1 s
+    more = continued(walk[:120], 30.0, 40)
+    assert more.shape == (160, kp.NUM_KEYPOINTS, 3)
+    np.testing.assert_array_equal(more[:120], walk[:120])
+    np.testing.assert_allclose(more[120:, 0, :2], walk[120:160, 0, :2], atol=1e-6)   # the root walks on
+    body = lambda x: x[:, STANDING] - x[:, :1]                 # noqa: E731
+    assert np.linalg.norm(body(more[120:]) - body(walk[120:160]), axis=-1).mean(axis=1).max() <= CYCLE_M
+    step = lambda x: np.linalg.norm(np.diff(x, axis=0), axis=-1).max()   # noqa: E731
+    assert step(more) <= step(walk[:160]) + 1e-9                # no pop where it runs on
+    drift = walk[:120].copy()                                   # the feet part more every frame: no repeat
+    drift[60:, STANDING, 1] += 0.01 * np.arange(60)[:, None] * np.sign(drift[60:, STANDING, 1] - drift[60:, :1, 1])
+    assert stride_period(drift, 30.0) is None
+    np.testing.assert_array_equal(continued(drift, 30.0, 40), drift)
 
 
 def test_the_rate_moves_to_where_the_range_meets_the_source_in_step():

@@ -30,6 +30,9 @@ SPEED_RANGE = (0.5, 2.0)
 #: Two frames are the same moment of a motion when their feet, relative to the pelvis, are
 #: this close on average (m); the rates tried for it are this far apart.
 PHASE_M, RATE_STEP = 0.03, 0.01
+#: A motion repeats at its end where its last CYCLE_SECONDS meet a cycle earlier within
+#: CYCLE_M (m, feet relative to the pelvis; one real stride is not the next: 4.8 cm on CMU 006_01).
+CYCLE_SECONDS, CYCLE_M = 0.5, 0.06
 
 
 def speed_edit(source: np.ndarray, edited: np.ndarray, fps: float, first: int, profile: np.ndarray,
@@ -41,11 +44,46 @@ def speed_edit(source: np.ndarray, edited: np.ndarray, fps: float, first: int, p
     to play it at least half as much faster."""
     span = slice(first, first + len(profile))
     asked = speed_factor(source[span], edited[span], fps, profile)
+    source = continued(source, fps, int(np.ceil((SPEED_RANGE[1] - 1) * len(profile))))
     fastest = largest_rate(len(source), first, profile)
     if asked > 1 and fastest - 1 < (asked - 1) / 2:
         return None
     rate, in_step = phase_matched(source, first, min(asked, fastest), profile, fading, fastest)
     return retimed(source, first, rate, profile), rate, in_step
+
+
+def stride_period(source: np.ndarray, fps: float) -> int | None:
+    """Frames in one cycle of a motion that repeats at its end (a walk: one stride), or None:
+    the shortest lag, 0.6-2 s, at which its last CYCLE_SECONDS meet themselves one lag earlier
+    within CYCLE_M (feet relative to the pelvis)."""
+    source = np.asarray(source, np.float64)
+    body = source[:, STANDING] - source[:, :1]
+    tail = max(int(round(CYCLE_SECONDS * fps)), 1)
+    gaps = {lag: float(np.linalg.norm(body[-tail:] - body[-tail - lag:-lag], axis=-1).mean())
+            for lag in range(int(0.6 * fps), int(2.0 * fps) + 1) if lag + tail <= len(body)}
+    lag = next((lag for lag in sorted(gaps) if gaps[lag] <= CYCLE_M), None)
+    while lag is not None and gaps.get(lag + 1, np.inf) < gaps[lag]:
+        lag += 1                                           # down to the best match near it
+    return lag
+
+
+def continued(source: np.ndarray, fps: float, extra: int) -> np.ndarray:
+    """``source`` with ``extra`` frames more where it repeats at its end (``stride_period``):
+    each new frame the one a cycle earlier, carried as far along the ground as the last cycle
+    went, so a speed-up has source poses to play past the clip's end; ``source`` where it
+    does not repeat. One stride is not the last one exactly: the difference at the seam fades
+    out over the first cycle, so the motion runs on without a pop."""
+    source = np.asarray(source, np.float64)
+    period = stride_period(source, fps) if extra > 0 else None
+    if period is None:
+        return source
+    step = np.zeros(3)
+    step[:2] = source[-1, 0, :2] - source[-1 - period, 0, :2]
+    seam = source[-1] - (source[-1 - period] + step)
+    out = np.concatenate([source, np.zeros((extra,) + source.shape[1:])])
+    for j, t in enumerate(range(len(source), len(out))):
+        out[t] = out[t - period] + step + max(1.0 - (j + 1) / period, 0.0) * seam
+    return out
 
 
 def mean_speed(joints: np.ndarray, fps: float) -> float:
@@ -87,9 +125,11 @@ def phase_matched(source: np.ndarray, first: int, rate: float, profile: np.ndarr
                   fastest: float = SPEED_RANGE[1]) -> tuple[float, bool]:
     """(rate, in step): the rate nearest ``rate``, in SPEED_RANGE, at most ``fastest`` and at
     least half as far from 1, at which the re-timed source from ``first`` meets the source's
-    own frames on ``fading`` (frame indices, where the range fades out) within PHASE_M; where
-    none does, the one that comes nearest, not in step (the fade blends the two moments, and
-    the nearer they are, the less the feet slide); ``rate`` itself where nothing fades."""
+    own frames on ``fading`` (frame indices, where the range fades out) within PHASE_M, else
+    within CYCLE_M (as near as one stride of a real walk comes to the next: a walk run on past
+    the clip's end, ``continued``, meets it no nearer); where none does, the one that comes
+    nearest, not in step (the fade blends the two moments, and the nearer they are, the less
+    the feet slide); ``rate`` itself where nothing fades."""
     source = np.asarray(source, np.float64)
     fading = np.asarray(fading, int)
     if not len(fading) or abs(rate - 1.0) < RATE_STEP:
@@ -98,13 +138,13 @@ def phase_matched(source: np.ndarray, first: int, rate: float, profile: np.ndarr
     half = 1.0 + (rate - 1.0) / 2           # a match nearer 1 would undo most of the change
     low, high = (SPEED_RANGE[0], half) if rate < 1 else (half, min(SPEED_RANGE[1], fastest))
     candidates = np.arange(low, high + RATE_STEP / 2, RATE_STEP)
-    gaps = []
-    for candidate in candidates[np.argsort(np.abs(candidates - rate))]:
-        played = retimed(body, first, candidate, profile)[fading - first]
-        gaps.append((float(np.linalg.norm(played - body[fading], axis=-1).mean()), float(candidate)))
-        if gaps[-1][0] <= PHASE_M:
-            break
-    return (gaps[-1][1], True) if gaps[-1][0] <= PHASE_M else (min(gaps)[1], False)
+    candidates = candidates[np.argsort(np.abs(candidates - rate))]      # nearest the asked rate first
+    gaps = np.array([np.linalg.norm(retimed(body, first, c, profile)[fading - first] - body[fading], axis=-1).mean()
+                     for c in candidates])
+    for within in (PHASE_M, CYCLE_M):
+        if (gaps <= within).any():
+            return float(candidates[np.argmax(gaps <= within)]), True
+    return float(candidates[np.argmin(gaps)]), False
 
 
 def largest_rate(n_frames: int, first: int, profile: np.ndarray) -> float:
