@@ -8,15 +8,15 @@ the engine keeps the speed the network chose, measured as training measures it (
 keypoint speed, within ``SPEED_RANGE``), and plays the source at that rate: every pose is the
 source's, so a planted foot stays planted and nothing changes shape. The rate ramps in and
 out with the edit's fade, as the training's speed profiles do. Playing faster takes source
-frames from after the range; where the clip has too few for at least half the change
-(``largest_rate``), the network's own edit stands.
+frames from after the range; a motion that repeats at its end (a walk) runs on past it a
+cycle at a time (``continued``), and where one that does not has too few for at least half
+the change (``largest_rate``), the network's own edit stands.
 
 Where the range fades back into the source, the re-timed frames and the source's own are a
 different moment of the motion, and blending them slides the feet (a step half done, blended
 with the next). The rate is moved to the nearest one, at least half as far from 1, at which
 the two line up (``phase_matched``: a walk a whole number of steps ahead or behind); where
-none does (too few frames after the range to play a whole step more), the one nearest to it,
-and the edit says so. Blender world; no bpy.
+none does, the one nearest to it, and the edit says so. Blender world; no bpy.
 """
 
 from __future__ import annotations
