@@ -937,6 +937,12 @@ def test_a_walk_that_repeats_runs_on_a_stride_at_a_time_and_another_does_not():
     drift[60:, STANDING, 1] += 0.01 * np.arange(60)[:, None] * np.sign(drift[60:, STANDING, 1] - drift[60:, :1, 1])
     assert stride_period(drift, 30.0) is None
     np.testing.assert_array_equal(continued(drift, 30.0, 40), drift)
+    waving = np.repeat(walk[:1], 120, axis=0)                  # still on its feet, the arms never the same
+    hands = [kp.KEYPOINT_INDEX[f"{side}_{joint}"] for side in ("left", "right")
+             for joint in ("elbow", "wrist", "index1", "ring1")]
+    waving[:, hands] += np.cumsum(np.random.default_rng(0).normal(0.0, 0.08, (120, 1, 3)), axis=0)
+    assert np.ptp(waving[:, STANDING] - waving[:, :1], axis=0).max() == 0   # the feet alone repeat
+    assert stride_period(waving, 30.0) is None
 
 
 def test_the_rate_moves_to_where_the_range_meets_the_source_in_step():

@@ -31,7 +31,7 @@ SPEED_RANGE = (0.5, 2.0)
 #: this close on average (m); the rates tried for it are this far apart.
 PHASE_M, RATE_STEP = 0.03, 0.01
 #: A motion repeats at its end where its last CYCLE_SECONDS meet a cycle earlier within
-#: CYCLE_M (m, feet relative to the pelvis; one real stride is not the next: 4.8 cm on CMU 006_01).
+#: CYCLE_M (m, relative to the pelvis; one real stride is not the next: 4.8 cm on CMU 006_01).
 CYCLE_SECONDS, CYCLE_M = 0.5, 0.06
 
 
@@ -55,12 +55,17 @@ def speed_edit(source: np.ndarray, edited: np.ndarray, fps: float, first: int, p
 def stride_period(source: np.ndarray, fps: float) -> int | None:
     """Frames in one cycle of a motion that repeats at its end (a walk: one stride), or None:
     the shortest lag, 0.6-2 s, at which its last CYCLE_SECONDS meet themselves one lag earlier
-    within CYCLE_M (feet relative to the pelvis)."""
+    within CYCLE_M, relative to the pelvis, the feet and the whole body alike (a body standing
+    still on its feet while it waves does not repeat)."""
     source = np.asarray(source, np.float64)
-    body = source[:, STANDING] - source[:, :1]
+    body = source - source[:, :1]
     tail = max(int(round(CYCLE_SECONDS * fps)), 1)
-    gaps = {lag: float(np.linalg.norm(body[-tail:] - body[-tail - lag:-lag], axis=-1).mean())
-            for lag in range(int(0.6 * fps), int(2.0 * fps) + 1) if lag + tail <= len(body)}
+
+    def gap(lag: int) -> float:
+        apart = np.linalg.norm(body[-tail:] - body[-tail - lag:-lag], axis=-1)
+        return float(max(apart[:, STANDING].mean(), apart.mean()))
+
+    gaps = {lag: gap(lag) for lag in range(int(0.6 * fps), int(2.0 * fps) + 1) if lag + tail <= len(body)}
     lag = next((lag for lag in sorted(gaps) if gaps[lag] <= CYCLE_M), None)
     while lag is not None and gaps.get(lag + 1, np.inf) < gaps[lag]:
         lag += 1                                           # down to the best match near it
