@@ -323,16 +323,15 @@ class EditJob:
             shift = np.asarray(edited.shift, np.float64) / self.unit_scale
             written |= np.abs(shift).max(axis=1) > 0   # continue_path: the frames after follow the edit
             self.notes = (_part_notes(self.readings) if self.options.keep_other_parts else ()) + path_notes
-            self.notes += tuple(f"'{text}' over frames {first + f0}-{last + f0} plays the original {rate:.2f} "
-                                "times as fast: its own poses and steps, re-timed"
-                                for (first, last, text), rate in edited.retimed)
-            rates = dict(edited.retimed)
-            self.warnings += tuple(
-                f"'{text}' over frames {first + f0}-{last + f0}: no rate within reach meets the original in step "
-                f"where the range fades out, so it plays {rates[first, last, text]:.2f} times as fast, the rate "
-                f"nearest in step, and the feet may slide in its last {BLEND_SECONDS:g} s (a range that runs to "
-                "the action's last frame does not fade out)"
-                for first, last, text in edited.out_of_step)
+            for (first, last, text), rate in edited.retimed:
+                said = f"'{text}' over frames {first + f0}-{last + f0}"
+                self.notes += (f"{said} plays the original {rate:.2f} times as fast: its own poses and steps, "
+                               "re-timed",)
+                if (first, last, text) in edited.out_of_step:
+                    self.warnings += (f"{said}: no rate within reach meets the original in step where the range "
+                                      f"fades out, so it plays {rate:.2f} times as fast, the rate nearest in step, "
+                                      f"and the feet may slide in its last {BLEND_SECONDS:g} s (a range that runs "
+                                      "to the action's last frame does not fade out)",)
             if edited.kept_in_place:
                 self.notes += ("the source stays on the spot, so the edit was kept there (Allow Travel lets "
                                "it move the character)",)

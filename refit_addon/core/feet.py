@@ -13,7 +13,8 @@ of sliding one from the edit's plant to the source's (model card, "Design choice
 measured"). A contact that would need a shift over ``MAX_SHIFT`` is left as it is: that foot
 travels along the ground (a shuffle), and pinning it would tear it off the leg. The shift
 fades in and out over ``FADE_SECONDS`` around each contact and is scaled by the edit's own
-weight, so frames the edit does not touch (weight 0) are never moved. Heights are left alone. ``put_down`` is also what the foot-sliding measure (core/rigspace.py) counts as a
+weight, so frames the edit does not touch (weight 0) are never moved. Heights are left
+alone. ``put_down`` is also what the foot-sliding measure (core/rigspace.py) counts as a
 planted foot. Blender world (Z up, metres); no bpy.
 """
 

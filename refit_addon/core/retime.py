@@ -44,7 +44,8 @@ def speed_edit(source: np.ndarray, edited: np.ndarray, fps: float, first: int, p
     to play it at least half as much faster."""
     span = slice(first, first + len(profile))
     asked = speed_factor(source[span], edited[span], fps, profile)
-    source = continued(source, fps, int(np.ceil((SPEED_RANGE[1] - 1) * len(profile))))
+    if asked > 1:   # playing faster may need frames past the clip's end
+        source = continued(source, fps, int(np.ceil((SPEED_RANGE[1] - 1) * len(profile))))
     fastest = largest_rate(len(source), first, profile)
     if asked > 1 and fastest - 1 < (asked - 1) / 2:
         return None
@@ -66,7 +67,7 @@ def stride_period(source: np.ndarray, fps: float) -> int | None:
         return float(max(apart[:, STANDING].mean(), apart.mean()))
 
     gaps = {lag: gap(lag) for lag in range(int(0.6 * fps), int(2.0 * fps) + 1) if lag + tail <= len(body)}
-    lag = next((lag for lag in sorted(gaps) if gaps[lag] <= CYCLE_M), None)
+    lag = next((lag for lag in gaps if gaps[lag] <= CYCLE_M), None)
     while lag is not None and gaps.get(lag + 1, np.inf) < gaps[lag]:
         lag += 1                                           # down to the best match near it
     return lag
