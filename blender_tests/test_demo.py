@@ -136,9 +136,9 @@ def test_demo_runs_end_to_end(refit, tmp_path):
     if trained:
         assert "not trained yet" not in run.stdout
         assert "edit       5-18 'raise the right hand higher'" in run.stdout
-        assert "edit       19-40 'walk like a woman'" in run.stdout
+        assert "edit       19-40 'walk in a masculine way'" in run.stdout
         assert "parts      'raise the right hand higher' moved the right arm; the rest kept its pose" in run.stdout
-        assert "'walk like a woman' moved" not in run.stdout      # the whole body: nothing to say
+        assert "'walk in a masculine way' moved" not in run.stdout      # the whole body: nothing to say
     else:
         assert ("the editing model is not trained yet (refit_addon/weights/refit_editor.safetensors missing): "
                 "re-fitting the walk without edits") in run.stdout

@@ -659,18 +659,19 @@ def test_the_style_measure_names_every_held_out_real_take(real_cache):
 
 
 def test_the_demos_style_instruction_moves_its_walk_toward_that_style(real_cache):
-    """scripts/demo_style.py's figure: on the demo walk's last range, "walk like a woman" (the
-    demo's default) takes the feminine log-probability from far behind to within 2 of the
-    style read first, with the shipped model and the demo's seed."""
+    """scripts/demo_style.py's figure: on the demo walk's last range, "walk in a masculine way"
+    (the demo's default) turns a walk the measure reads as another style into one it reads as
+    masculine, by at least 1 log-probability over the next style, with the shipped model and
+    the demo's seed."""
     from refit_addon.core import engine
     from refit_addon.core.procedural import walk_keypoints
     from refit_addon.training.style_measure import STYLES, StyleMeasure
 
     measure = StyleMeasure.train(real_cache)
     walk = walk_keypoints(150, fps=30.0).astype(np.float32)
-    edits = [(19, 69, "raise the right hand higher"), (70, 149, "walk like a woman")]
+    edits = [(19, 69, "raise the right hand higher"), (70, 149, "walk in a masculine way")]
     edited = engine.default_editor().edit(walk, 30.0, edits, sampler="ddim", seed=0, continue_path=True)
-    feminine = STYLES.index("feminine")
+    masculine = STYLES.index("masculine")
     before, after = (measure.log_probabilities(m[70:], fps=30.0) for m in (walk, edited))
-    assert before[feminine] < before.max() - 5
-    assert after[feminine] > before[feminine] + 4 and after[feminine] >= after.max() - 2
+    assert before.argmax() != masculine
+    assert after.argmax() == masculine and after[masculine] >= np.sort(after)[-2] + 1

@@ -31,7 +31,7 @@ from refit_batch import parse_edit  # noqa: E402  (scripts/, beside this file)
 
 FPS = 30
 DEFAULT_FRAMES = 150
-DEFAULT_EDITS = ((20, 70, "raise the right hand higher"), (71, 150, "walk like a woman"))
+DEFAULT_EDITS = ((20, 70, "raise the right hand higher"), (71, 150, "walk in a masculine way"))
 
 SOURCE_COLOR = "#adb5bd"                  # the source: a wide light "ghost" behind the result
 KEPT_COLOR = "#343a40"                    # the result outside every edit
