@@ -110,6 +110,18 @@ def _triplet(source, target, mask=None, task="style"):
                    ("clip",))
 
 
+def test_explained_share_is_one_for_the_change_zero_for_none_and_skips_the_context():
+    rng = np.random.default_rng(0)
+    change = rng.normal(size=(4, 16, 84))
+    assert metrics.explained_share(change, change, 2) == pytest.approx(1.0)
+    assert metrics.explained_share(np.zeros_like(change), change, 2) == pytest.approx(0.0)
+    assert metrics.explained_share(change / 2, change, 2) == pytest.approx(0.75)
+    wrong_context = change.copy()
+    wrong_context[:, :2] = 0.0                      # only the new frames count
+    assert metrics.explained_share(wrong_context, change, 2) == pytest.approx(1.0)
+    assert metrics.explained_share(-change, change, 2) == pytest.approx(-3.0)
+
+
 def test_edit_range_is_where_the_target_leaves_the_source(walk10):
     target = walk10.copy()
     target[12:30, kp.KEYPOINT_INDEX["right_wrist"], 2] += 0.1

@@ -675,3 +675,21 @@ def test_the_demos_style_instruction_moves_its_walk_toward_that_style(real_cache
     before, after = (measure.log_probabilities(m[70:], fps=30.0) for m in (walk, edited))
     assert before.argmax() != masculine
     assert after.argmax() == masculine and after[masculine] >= np.sort(after)[-2] + 1
+
+
+def test_style_fit_sees_what_the_instruction_tells_the_shipped_network(real_cache):
+    """scripts/style_fit.py's figure: on training style windows whose context is the source's
+    (where an edit begins), the shipped network's prediction at the noisiest step explains a
+    share of the change with the instruction and none of it with the null text."""
+    import importlib.util
+
+    from refit_addon.core import engine
+
+    spec = importlib.util.spec_from_file_location("style_fit", Path(__file__).parents[1] / "scripts" / "style_fit.py")
+    style_fit = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(style_fit)
+    editor = engine.default_editor()
+    sampler, pair, start = style_fit.style_windows(real_cache, "train", 60, editor.window, seed=0)
+    windows, told, untold = style_fit.fit_table(editor, sampler, pair, start, onset=1.0, seed=0)["all"]
+    assert windows == 60
+    assert abs(untold) < 0.05 and told > untold + 0.2

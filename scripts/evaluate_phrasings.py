@@ -7,7 +7,8 @@ edited over its whole length into each of the six other dataset-2 styles, once p
 style (``training/heldout_phrasings.py``, never trained on). The style measure
 (``training/style_measure.py``, trained on the train split's real takes only; its accuracy on
 the split's real takes is printed first) judges each result: an edit succeeds when it reads
-as the style asked for.
+as the style asked for. ``--split train --walks N`` edits walks training saw instead: whether
+the network fits its own training walks, not whether it generalizes.
 
 Adjustments: for each kind and direction with held-out phrasings, ``--clips`` held-out clips
 (locomotion for arm swing and speed; ones where the amount fits, ``adjustments.feasible``)
@@ -103,7 +104,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
     takes = list(walk_takes(cache, args.split))
     real = [(clip, measure.style(motion)) for clip, motion in takes]
     accuracy = {s: np.mean([p == c.style for c, p in real if c.style == s]) for s in STYLES}
-    lines = ["## Style instructions on held-out normal walks", "",
+    lines = [f"## Style instructions on the {args.split} split's normal walks", "",
              f"Style measure: trained in {time.perf_counter() - start:.1f} s on the train split's real takes; "
              f"on the {len(real)} real takes of the {args.split} split it names "
              f"{sum(p == c.style for c, p in real)} right "
@@ -112,7 +113,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
     lines += [f"The style pairs' time-aligned targets (what training asks of the network, whole clips, "
               f"normal walks as sources) read as their style: "
               + ", ".join(f"{s} {100 * a:.0f}%" for s, a in aligned.items()) + ".", ""]
-    walks = [(clip, motion) for clip, motion in takes if clip.style == "normal"]
+    walks = [(clip, motion) for clip, motion in takes if clip.style == "normal"][:args.walks]
     per_take = defaultdict(list)   # (content, style) -> each real take's evidence for its style
     for clip, motion in takes:
         if clip.style != "normal":
@@ -218,10 +219,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cache", type=Path, default=ROOT.parent / "cache" / "refit_data", help="prepare_data.py output")
     ap.add_argument("--weights", type=Path, default=EDITOR_PATH, help="editing checkpoint")
-    ap.add_argument("--split", default="test", choices=("test", "val"))
+    ap.add_argument("--split", default="test", choices=("test", "val", "train"),
+                    help="train: whether the network fits the walks it was trained on")
     ap.add_argument("--sampler", default="ddim")
     ap.add_argument("--only", choices=("styles", "adjustments"), help="one of the two tables (default both)")
     ap.add_argument("--clips", type=int, default=6, help="adjustments: clips per kind and direction")
+    ap.add_argument("--walks", type=int, default=None, help="styles: the split's first this many normal walks")
     ap.add_argument("--train-phrasings", type=int, default=3, help="training instructions per clip (or walk and style)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, help="write phrasings.md and phrasings.json here")

@@ -80,6 +80,14 @@ def fine_success(spec: AdjustmentSpec, source: np.ndarray, edited: np.ndarray) -
     return bool(np.sign(achieved) == np.sign(asked) and abs(achieved) >= 0.5 * abs(asked))
 
 
+def explained_share(predicted, actual, context: int) -> float:
+    """R² of a predicted residual (B, W, F) against the actual one on the new frames (after
+    ``context``): 1 = the whole change, 0 = no nearer than the source (a zero residual)."""
+    error = (np.asarray(predicted) - np.asarray(actual))[:, context:]
+    energy = np.square(np.asarray(actual)[:, context:]).sum()
+    return float(1.0 - np.square(error).sum() / energy) if energy > 0 else float("nan")
+
+
 def retrieval_ranks(queries: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """(N,) 0-based rank of keys[i] among all keys by cosine similarity to queries[i]."""
     q = queries / np.linalg.norm(queries, axis=1, keepdims=True)
