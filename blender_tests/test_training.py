@@ -194,3 +194,31 @@ def test_the_wide_size_is_the_one_the_model_card_measures():
     assert wide == DenoiserConfig.wide() and wide.d_model == 2 * DenoiserConfig.cpu().d_model
     params = sum(p.numel() for p in MotionDenoiser(wide).parameters())
     assert round(params / 1e6, 2) == 3.59
+
+
+def test_widening_keeps_what_the_network_computes_and_noise_breaks_the_copies_apart():
+    """training/widen.py: twice the width and heads, the same prediction (Net2WiderNet), the
+    shipped size widened to the one --size wide trains; with noise the copies differ a little."""
+    from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
+    from refit_addon.training.widen import wider_config, widen_coordinator, widen_denoiser
+
+    torch.manual_seed(0)
+    config = DenoiserConfig(d_model=32, n_layers=2, n_heads=2, ffn=64, dropout=0.0)
+    small, coordinator = MotionDenoiser(config).eval(), BodyPartCoordinator(config).eval()
+    with torch.no_grad():            # a trained network's text statistics, not the identity
+        small.set_text_statistics(torch.randn(50, config.text_dim))
+    x, source, text = torch.randn(3, 16, 84), torch.randn(3, 16, 84), torch.randn(3, 384)
+    text[0] = 0.0                    # the null text too
+    t, progress = torch.tensor([0, 42, 99]), torch.tensor([0.0, 0.3, 0.89])
+    big, big_coordinator = widen_denoiser(small).eval(), widen_coordinator(coordinator).eval()
+    assert big.config == wider_config(config) and big.config.d_model == 64 and big.config.n_heads == 4
+    with torch.no_grad():
+        torch.testing.assert_close(big(x, source, t, progress, text), small(x, source, t, progress, text),
+                                   atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(big_coordinator(x, t), coordinator(x, t), atol=1e-5, rtol=1e-4)
+        noised = widen_denoiser(small, noise=0.01).eval()
+        gap = (noised(x, source, t, progress, text) - small(x, source, t, progress, text)).abs()
+    assert 0 < float(gap.mean()) < 0.05
+    w = noised.backbone.blocks[0].ffn_in.weight
+    assert not torch.equal(w[:, :64], w[:, 64:])     # a unit and its copy are no longer one
+    assert wider_config(DenoiserConfig.cpu()) == DenoiserConfig.wide()
