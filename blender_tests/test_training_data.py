@@ -685,6 +685,8 @@ def test_style_fit_sees_what_the_instruction_tells_the_shipped_network(real_cach
 
     from refit_addon.core import engine
 
+    from refit_addon.training.style_measure import STYLES
+
     spec = importlib.util.spec_from_file_location("style_fit", Path(__file__).parents[1] / "scripts" / "style_fit.py")
     style_fit = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(style_fit)
@@ -693,3 +695,5 @@ def test_style_fit_sees_what_the_instruction_tells_the_shipped_network(real_cach
     windows, told, untold = style_fit.fit_table(editor, sampler, pair, start, onset=1.0, seed=0)["all"]
     assert windows == 60
     assert abs(untold) < 0.05 and told > untold + 0.2
+    ceiling = style_fit.takes_ceiling(editor, sampler, pair, start)   # the takes differ: below 1
+    assert set(ceiling) <= {"all", *STYLES[1:]} and 0.3 < ceiling["all"] < 0.95

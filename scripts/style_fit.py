@@ -12,7 +12,10 @@ writes; one drawn from the pairs' own spread would score 2 R² - 1.
 
 The window's context frames are the source's own ("from source": where every edit begins,
 the change ramping in after them as in training) or the target's ("from target": where an
-edit goes on). Several ``--weights`` are measured on the same windows.
+edit goes on). Each source clip is paired with two or three takes of a style, so no
+prediction from the source and the instruction alone explains all of each take: "the takes'
+own mean" is what their mean explains (``takes_ceiling``), about the most a network can reach
+from the source's context. Several ``--weights`` are measured on the same windows.
 
     python scripts/style_fit.py --cache cache/refit_data [--weights A.safetensors B.safetensors]
                                 [--split train] [--windows 600]
@@ -37,6 +40,7 @@ from refit_addon.training.metrics import explained_share  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import WindowSampler  # noqa: E402
 from refit_addon.training.style_measure import STYLES  # noqa: E402
+
 
 def style_windows(cache: MotionCache, split: str, n: int, window: int, seed: int):
     """n style windows as (sampler, pair ids, starts): the training sampler's pair weights."""
@@ -78,6 +82,33 @@ def fit_table(editor: engine.Editor, sampler: WindowSampler, pair, start, onset:
     return table
 
 
+def takes_ceiling(editor: engine.Editor, sampler: WindowSampler, pair, start) -> dict:
+    """Style -> R² of the mean of all the takes of that style paired with each window's source
+    clip, on those takes (2-3 each), corrected for their number (n / (n - 1) the spread about
+    their own mean): what a prediction that knows only the source and the style can reach."""
+    cache, c = sampler.cache, editor.context
+    takes = {}
+    for p in sampler.pair_ids:
+        s, t, _ = cache.pairs[p]
+        takes.setdefault((s, cache.clips[t].style), []).append(p)
+    sampler.stats, sampler.onset_share = editor.stats, 0.0
+    sums = {}
+    for p, a in zip(pair, start):
+        s, t, _ = cache.pairs[p]
+        style = cache.clips[t].style
+        group = np.array(takes[(s, style)])
+        if len(group) < 2:
+            continue
+        batch = sampler.finish([sampler.style_group(group, np.full(len(group), a), editor.window)],
+                               proportions=False, mirror=False, shuffle=False)
+        change = ((batch["target"] - batch["source"]) / editor.residual_scale).numpy()[:, c:]
+        spread = np.square(change - change.mean(0)).sum() * len(group) / (len(group) - 1)
+        for key in (style, "all"):
+            old = sums.get(key, (0.0, 0.0))
+            sums[key] = (old[0] + spread, old[1] + np.square(change).sum())
+    return {k: 1.0 - spread / energy for k, (spread, energy) in sums.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cache", type=Path, default=ROOT / "cache" / "refit_data", help="prepare_data.py output")
@@ -93,13 +124,15 @@ def main(argv=None) -> int:
         sampler, pair, start = style_windows(cache, args.split, args.windows, editor.window, args.seed)
         print(f"\n{weights} ({sum(p.numel() for p in editor.denoiser.parameters()) / 1e6:.2f}M parameters), "
               f"{args.split} split, {args.windows} style windows, R² of the change on the new frames:\n")
-        print("| style | windows | from source: text / null | from target: text / null |")
-        print("|---|---:|---|---|")
+        print("| style | windows | from source: text / null | from target: text / null | the takes' own mean |")
+        print("|---|---:|---|---|---:|")
         tables = [fit_table(editor, sampler, pair, start, onset, args.seed) for onset in (1.0, 0.0)]
+        ceiling = takes_ceiling(editor, sampler, pair, start)
         for style, (n, *source_fit) in tables[0].items():
             target_fit = tables[1][style][1:]
             print(f"| {style} | {n} | " + " | ".join(" / ".join(f"{v:+.2f}" for v in fit)
-                                                    for fit in (source_fit, target_fit)) + " |")
+                                                    for fit in (source_fit, target_fit))
+                  + f" | {ceiling.get(style, float('nan')):+.2f} |")
     return 0
 
 
