@@ -684,7 +684,6 @@ def test_style_fit_sees_what_the_instruction_tells_the_shipped_network(real_cach
     import importlib.util
 
     from refit_addon.core import engine
-
     from refit_addon.training.style_measure import STYLES
 
     spec = importlib.util.spec_from_file_location("style_fit", Path(__file__).parents[1] / "scripts" / "style_fit.py")

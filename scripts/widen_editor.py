@@ -22,10 +22,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.canonical import NormalizationStats  # noqa: E402
-from refit_addon.core.diffusion import SchedulerConfig  # noqa: E402
 from refit_addon.core.engine import EDITOR_PATH, Editor, save_editor  # noqa: E402
-from refit_addon.core.model import load_checkpoint  # noqa: E402
 from refit_addon.training.widen import widen_coordinator, widen_denoiser  # noqa: E402
 
 
@@ -39,8 +36,7 @@ def main(argv=None) -> int:
     if args.out.resolve() == args.weights.resolve():
         raise SystemExit("--out must not be the input")
     editor = Editor(args.weights)
-    _, meta = load_checkpoint(args.weights)
-    cfg = meta["config"]
+    meta = editor.metadata
     denoiser = widen_denoiser(editor.denoiser, args.noise, args.seed).eval()
     coordinator = widen_coordinator(editor.coordinator, args.noise, args.seed + 1).eval()
     generator = torch.Generator().manual_seed(args.seed)
@@ -51,9 +47,8 @@ def main(argv=None) -> int:
     with torch.no_grad():
         before, after = editor.denoiser(x, source, t, progress, text), denoiser(x, source, t, progress, text)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    save_editor(args.out, denoiser, coordinator, NormalizationStats.from_dict(meta["normalization"]),
-                SchedulerConfig(**cfg["scheduler"]), window=cfg["window"], context=cfg["context"],
-                residual_scale=cfg["residual_scale"], fp16=False,
+    save_editor(args.out, denoiser, coordinator, editor.stats, editor.scheduler_config, window=editor.window,
+                context=editor.context, residual_scale=meta["config"]["residual_scale"], fp16=False,
                 extra={"train_steps": meta.get("train_steps", 0), "widened_from": args.weights.name})
     params = sum(p.numel() for p in denoiser.parameters()) / 1e6
     print(f"wrote {args.out}: {params:.2f}M denoiser parameters, from {args.weights.name} at step "

@@ -22,9 +22,10 @@ import torch
 from ..core.model import BodyPartCoordinator, Dense, DenoiserConfig, MotionDenoiser
 
 
-def _dense(small: Dense, big: Dense, rows: np.ndarray, row_scale: np.ndarray, cols: np.ndarray) -> None:
-    """big.weight[i, o] = small.weight[rows[i], cols[o]] * row_scale[i] (0 where rows[i] < 0)."""
-    w = small.weight.detach()[np.maximum(rows, 0)][:, cols] * torch.from_numpy(row_scale).float()[:, None]
+def _dense(small: Dense, big: Dense, rows: np.ndarray, cols: np.ndarray, scale: float = 1.0) -> None:
+    """big.weight[i, o] = small.weight[rows[i], cols[o]] * scale (0 where rows[i] < 0); scale
+    0.5 for a layer that reads copied units."""
+    w = small.weight.detach()[np.maximum(rows, 0)][:, cols] * scale
     w[torch.from_numpy(rows < 0)] = 0.0
     big.weight.data.copy_(w)
     big.bias.data.copy_(small.bias.detach()[cols])
@@ -35,15 +36,16 @@ def _norm(small: torch.nn.LayerNorm, big: torch.nn.LayerNorm, copy: np.ndarray) 
     big.bias.data.copy_(small.bias.detach()[copy])
 
 
+HALF = 0.5   # a layer reading [x, x] takes half of each weight
+
+
 class _Maps:
     """Index maps from the wide model's units to the small one's (twice the width)."""
 
     def __init__(self, small: DenoiserConfig):
         d, f = small.d_model, small.ffn
         self.d = np.arange(2 * d) % d                   # residual stream: [x, x]
-        self.half_d = np.full(2 * d, 0.5)               # a layer reading [x, x] takes half of each weight
         self.ffn = np.arange(2 * f) % f
-        self.half_ffn = np.full(2 * f, 0.5)
         wide = np.arange(6 * d)                         # q, k, v of 2x the heads: each head twice
         self.qkv = (wide // (2 * d)) * d + (wide % (2 * d)) % d
         half = d // 2                                   # sinusoid: cos then sin of d/2 frequencies
@@ -54,19 +56,19 @@ class _Maps:
 
 
 def _widen_scalar_embedding(small, big, maps: _Maps) -> None:
-    _dense(small.mlp[0], big.mlp[0], maps.sinusoid, np.ones(len(maps.sinusoid)), maps.d)
-    _dense(small.mlp[2], big.mlp[2], maps.d, maps.half_d, maps.d)
+    _dense(small.mlp[0], big.mlp[0], maps.sinusoid, maps.d)
+    _dense(small.mlp[2], big.mlp[2], maps.d, maps.d, HALF)
 
 
 def _widen_backbone(small, big, maps: _Maps) -> None:
     big.pos.data.copy_(small.pos.detach()[..., maps.d])
     for s, b in zip(small.blocks, big.blocks):
         _norm(s.norm1, b.norm1, maps.d)
-        _dense(s.qkv, b.qkv, maps.d, maps.half_d, maps.qkv)
-        _dense(s.proj, b.proj, maps.d, maps.half_d, maps.d)
+        _dense(s.qkv, b.qkv, maps.d, maps.qkv, HALF)
+        _dense(s.proj, b.proj, maps.d, maps.d, HALF)
         _norm(s.norm2, b.norm2, maps.d)
-        _dense(s.ffn_in, b.ffn_in, maps.d, maps.half_d, maps.ffn)
-        _dense(s.ffn_out, b.ffn_out, maps.ffn, maps.half_ffn, maps.d)
+        _dense(s.ffn_in, b.ffn_in, maps.d, maps.ffn, HALF)
+        _dense(s.ffn_out, b.ffn_out, maps.ffn, maps.d, HALF)
     _norm(small.norm, big.norm, maps.d)
 
 
@@ -74,28 +76,28 @@ def wider_config(config: DenoiserConfig) -> DenoiserConfig:
     return replace(config, d_model=2 * config.d_model, n_heads=2 * config.n_heads, ffn=2 * config.ffn)
 
 
-def _noised(module: torch.nn.Module, noise: float, generator: torch.Generator) -> None:
-    with torch.no_grad():
-        for p in module.parameters():
-            if p.numel() > 1 and noise > 0:
-                p.add_(torch.randn(p.shape, generator=generator) * noise * float(p.std()))
+def _noised(module: torch.nn.Module, noise: float, seed: int) -> None:
+    generator = torch.Generator().manual_seed(seed)
+    for p in module.parameters():
+        if noise > 0 and p.numel() > 1:
+            p.add_(torch.randn(p.shape, generator=generator) * noise * float(p.std()))
 
 
 @torch.no_grad()
 def widen_denoiser(small: MotionDenoiser, noise: float = 0.0, seed: int = 0) -> MotionDenoiser:
     maps = _Maps(small.config)
     big = MotionDenoiser(wider_config(small.config))
-    f, t = np.arange(small.config.n_features), np.arange(small.config.text_dim)
-    for name in ("motion_in", "source_in"):
-        _dense(getattr(small, name), getattr(big, name), f, np.ones(len(f)), maps.d)
-    _dense(small.text_in, big.text_in, t, np.ones(len(t)), maps.d)
+    f = np.arange(small.config.n_features)
+    _dense(small.motion_in, big.motion_in, f, maps.d)
+    _dense(small.source_in, big.source_in, f, maps.d)
+    _dense(small.text_in, big.text_in, np.arange(small.config.text_dim), maps.d)
     big.text_mean.copy_(small.text_mean)
     big.text_std.copy_(small.text_std)
     _widen_scalar_embedding(small.progress_emb, big.progress_emb, maps)
     _widen_scalar_embedding(small.step_emb, big.step_emb, maps)
     _widen_backbone(small.backbone, big.backbone, maps)
-    _dense(small.out, big.out, maps.d, maps.half_d, f)
-    _noised(big, noise, torch.Generator().manual_seed(seed))
+    _dense(small.out, big.out, maps.d, f, HALF)
+    _noised(big, noise, seed)
     return big
 
 
@@ -104,10 +106,10 @@ def widen_coordinator(small: BodyPartCoordinator, noise: float = 0.0, seed: int 
     maps = _Maps(small.config)
     big = BodyPartCoordinator(wider_config(small.config))
     f = np.arange(small.config.n_features)
-    _dense(small.motion_in, big.motion_in, f, np.ones(len(f)), maps.d)
+    _dense(small.motion_in, big.motion_in, f, maps.d)
     _widen_scalar_embedding(small.step_emb, big.step_emb, maps)
     _widen_backbone(small.backbone, big.backbone, maps)
-    _dense(small.head[0], big.head[0], maps.d, maps.half_d, maps.d)
-    _dense(small.head[2], big.head[2], maps.d, maps.half_d, np.arange(1))
-    _noised(big, noise, torch.Generator().manual_seed(seed))
+    _dense(small.head[0], big.head[0], maps.d, maps.d, HALF)
+    _dense(small.head[2], big.head[2], maps.d, np.arange(1), HALF)
+    _noised(big, noise, seed)
     return big
