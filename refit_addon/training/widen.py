@@ -83,20 +83,25 @@ def _noised(module: torch.nn.Module, noise: float, seed: int) -> None:
             p.add_(torch.randn(p.shape, generator=generator) * noise * float(p.std()))
 
 
+def _widen_shared(small, big, maps: _Maps) -> None:
+    """What the denoiser and the coordinator both have: motion input, step embedding, backbone."""
+    _dense(small.motion_in, big.motion_in, np.arange(small.config.n_features), maps.d)
+    _widen_scalar_embedding(small.step_emb, big.step_emb, maps)
+    _widen_backbone(small.backbone, big.backbone, maps)
+
+
 @torch.no_grad()
 def widen_denoiser(small: MotionDenoiser, noise: float = 0.0, seed: int = 0) -> MotionDenoiser:
     maps = _Maps(small.config)
     big = MotionDenoiser(wider_config(small.config))
-    f = np.arange(small.config.n_features)
-    _dense(small.motion_in, big.motion_in, f, maps.d)
-    _dense(small.source_in, big.source_in, f, maps.d)
+    _widen_shared(small, big, maps)
+    features = np.arange(small.config.n_features)
+    _dense(small.source_in, big.source_in, features, maps.d)
     _dense(small.text_in, big.text_in, np.arange(small.config.text_dim), maps.d)
     big.text_mean.copy_(small.text_mean)
     big.text_std.copy_(small.text_std)
     _widen_scalar_embedding(small.progress_emb, big.progress_emb, maps)
-    _widen_scalar_embedding(small.step_emb, big.step_emb, maps)
-    _widen_backbone(small.backbone, big.backbone, maps)
-    _dense(small.out, big.out, maps.d, f, HALF)
+    _dense(small.out, big.out, maps.d, features, HALF)
     _noised(big, noise, seed)
     return big
 
@@ -105,10 +110,7 @@ def widen_denoiser(small: MotionDenoiser, noise: float = 0.0, seed: int = 0) -> 
 def widen_coordinator(small: BodyPartCoordinator, noise: float = 0.0, seed: int = 1) -> BodyPartCoordinator:
     maps = _Maps(small.config)
     big = BodyPartCoordinator(wider_config(small.config))
-    f = np.arange(small.config.n_features)
-    _dense(small.motion_in, big.motion_in, f, maps.d)
-    _widen_scalar_embedding(small.step_emb, big.step_emb, maps)
-    _widen_backbone(small.backbone, big.backbone, maps)
+    _widen_shared(small, big, maps)
     _dense(small.head[0], big.head[0], maps.d, maps.d, HALF)
     _dense(small.head[2], big.head[2], maps.d, np.arange(1), HALF)
     _noised(big, noise, seed)
