@@ -166,6 +166,27 @@ def test_guidance_weights_select_and_extrapolate_branches():
     assert (w3 - (uncond + 3 * (cond - uncond))).abs().max() > 1e-4     # ...unlike plain CFG
 
 
+def test_guidance_per_keypoint_extrapolates_each_keypoint_by_its_own_w():
+    """A style's upper body at w = 3, its legs at 1: each keypoint's pose as at its own w, and
+    the common travel at the smallest w (no more than 1), one for the whole frame."""
+    model = tiny_denoiser()
+    x_t, source, t, progress, text = make_inputs()
+    null = torch.zeros(384)
+    w = torch.ones(28)
+    w[:14] = 3.0
+    with torch.no_grad():
+        cond = model(x_t, source, t, progress, text)
+        uncond = model(x_t, source, t, progress, null.expand(3, -1))
+        mixed = GuidedDenoiser(model, source, progress, text, null, w)(x_t, t)
+    change = cond - uncond
+    per_channel = w.repeat_interleave(3)
+    torch.testing.assert_close(mixed, uncond + per_channel * (change - travel_part(change)) + travel_part(change),
+                               atol=1e-5, rtol=1e-5)
+    by_joint = (mixed - cond).unflatten(-1, (-1, 3))
+    torch.testing.assert_close(by_joint[..., 14:, :], torch.zeros_like(by_joint[..., 14:, :]), atol=1e-5, rtol=0)
+    assert by_joint[..., :14, :].abs().max() > 1e-4      # w = 1 there is the conditional itself; w = 3 is not
+
+
 def test_guidance_runs_one_forward_of_twice_the_batch_per_step():
     model = tiny_denoiser()
     batches, conditioned = [], []

@@ -147,9 +147,11 @@ def test_the_known_threshold_separates_held_out_phrasings_from_unknown_text(edit
     assert not any(r.known for r in editor.understand(unknown))
 
 
-def test_an_instruction_that_restyles_gets_a_third_of_the_guidance(editor, walk, monkeypatch):
-    """Guidance scales a change linearly, which suits a raised arm but not a style or a speed:
-    those (as the part predictor reads them) are sampled at w / 3, the rest at w."""
+def test_an_instruction_that_restyles_gets_a_third_of_the_guidance_on_the_legs(editor, walk, monkeypatch):
+    """Guidance scales a change linearly, which suits a raised arm but glides the feet of a
+    style or a speed (as the part predictor reads them): a style is sampled at w / 3 on the
+    pelvis and legs and at w on the upper body, a speed at w / 3 everywhere (w on its arms
+    hurries them and misreads its rate), the rest at w everywhere."""
     import refit_addon.core.engine as engine
 
     used = []
@@ -157,14 +159,19 @@ def test_an_instruction_that_restyles_gets_a_third_of_the_guidance(editor, walk,
     class Recording(engine.GuidedDenoiser):
         def __init__(self, *args):
             super().__init__(*args)
-            used.append(self.guidance)
+            used.append((self.guidance.expand(84).reshape(-1, 3).numpy(), float(self.travel_guidance)))
 
     monkeypatch.setattr(engine, "GuidedDenoiser", Recording)
-    for text, w, expected in (("do it slower", 3.0, 1.0), ("walk like an old man", 6.0, 2.0),
-                              ("raise the right arm", 3.0, 3.0)):
+    upper = kp.part_mask("upper_body") > 0
+    for text, w, arms, legs in (("do it slower", 3.0, 1.0, 1.0), ("walk like an old man", 6.0, 6.0, 2.0),
+                                ("raise the right arm", 3.0, 3.0, 3.0)):
         used.clear()
         editor.edit(walk, 30.0, [(0, 89, text)], sampler="ddim", guidance=w)
-        assert used and np.allclose(used, expected), (text, used)
+        assert used, text
+        for guidance, travel in used:
+            np.testing.assert_allclose(guidance[upper], arms, rtol=1e-4, err_msg=text)
+            np.testing.assert_allclose(guidance[~upper], legs, rtol=1e-4, err_msg=text)
+            assert np.ptp(guidance, axis=1).max() == 0 and travel == pytest.approx(min(legs, 1.0), rel=1e-4)
 
 
 @pytest.mark.parametrize("sampler", ["ddim", "ddpm"])
@@ -255,6 +262,7 @@ def test_foot_lock_holds_the_planted_feet_of_an_edit(walk, text):
     source = rigspace.foot_sliding(walk[:, balls], 30.0, ground)
     assert rigspace.foot_sliding(free[:, balls], 30.0, ground) > source + 0.1
     assert rigspace.foot_sliding(held[:, balls], 30.0, ground) <= source + 0.02
+    assert held[:, balls, 2].min() >= ground - 1e-6        # and no foot goes through the floor
 
 
 def test_boundaries_fade_without_a_pop(editor, walk):
@@ -517,6 +525,24 @@ def test_a_planted_foot_is_held_and_nothing_else_moves():
     np.testing.assert_array_equal(lock_feet(joints, ground, 30.0, np.zeros(len(joints))), joints)
 
 
+def test_a_foot_the_edit_puts_under_the_floor_is_raised_onto_it():
+    """A ball below the source's floor is raised onto it with its ankle (a foot through the
+    floor in the render; floor-relative, the whole body looked lifted); only where the edit
+    reaches, and nothing above the floor moves up or down."""
+    joints, ground, ball, ankle = _sliding_foot()
+    sunk = joints.copy()
+    sunk[12:20, [ball, ankle], 2] -= 0.03                     # 3 cm into the floor while planted
+    weight = np.ones(len(joints))
+    weight[18:] = 0.0                                         # the edit's reach ends at frame 18
+    out = lock_feet(sunk, ground, 30.0, weight)
+    np.testing.assert_allclose(out[12:18, ball, 2], ground, atol=1e-12)
+    np.testing.assert_allclose(out[:, ankle, 2] - sunk[:, ankle, 2], out[:, ball, 2] - sunk[:, ball, 2], atol=1e-12)
+    np.testing.assert_array_equal(out[18:], sunk[18:])        # outside the edit: as it was
+    np.testing.assert_array_equal(out[:12, :, 2], sunk[:12, :, 2])
+    others = [i for i in range(28) if i not in (ball, ankle)]
+    np.testing.assert_allclose(out[:, others], sunk[:, others], atol=1e-12)
+
+
 def test_a_contact_that_runs_on_into_the_source_is_held_where_the_source_has_it():
     """Where the lock may not move a foot (weight 0: the unedited source after a range), a
     contact the edit puts down that runs on into those frames is held where they have it, so
@@ -549,7 +575,11 @@ def test_foot_lock_only_moves_the_feet_inside_the_edit(editor, walk):
     np.testing.assert_array_equal(held[:, others], free[:, others])
     np.testing.assert_array_equal(held[:20], walk[:20])
     np.testing.assert_array_equal(held[71:], walk[71:])
-    np.testing.assert_array_equal(held[..., 2], free[..., 2])
+    # heights: a foot is only raised, the ankle with its ball, and never left under the floor
+    lift = held[:, feet, 2] - free[:, feet, 2]
+    assert lift.min() >= -1e-6
+    np.testing.assert_allclose(lift[:, 0::2], lift[:, 1::2], atol=1e-6)
+    assert held[:, feet[0::2], 2].min() >= ground_height(walk) - 1e-6
 
 
 def test_a_foot_travelling_along_the_ground_is_a_shuffle_and_is_not_held():

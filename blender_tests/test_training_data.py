@@ -658,23 +658,39 @@ def test_the_style_measure_names_every_held_out_real_take(real_cache):
         assert not wrong, wrong
 
 
-def test_the_demos_style_instruction_moves_its_walk_toward_that_style(real_cache):
+@pytest.mark.parametrize("text, style", [("walk in a masculine way", "masculine"), ("walk like a woman", "feminine")])
+def test_the_demos_style_instruction_moves_its_walk_toward_that_style(real_cache, text, style):
     """scripts/demo_style.py's figure: on the demo walk's last range, "walk in a masculine way"
-    (the demo's default) turns a walk the measure reads as another style into one it reads as
-    masculine, by at least 1 log-probability over the next style, with the shipped model and
-    the demo's seed."""
+    (the demo's default) and its opposite turn a walk the measure reads as another style into
+    one it reads as the style asked for, by at least 1 log-probability over the next style,
+    with the shipped model and the demo's seed."""
     from refit_addon.core import engine
     from refit_addon.core.procedural import walk_keypoints
     from refit_addon.training.style_measure import STYLES, StyleMeasure
 
     measure = StyleMeasure.train(real_cache)
     walk = walk_keypoints(150, fps=30.0).astype(np.float32)
-    edits = [(19, 69, "raise the right hand higher"), (70, 149, "walk in a masculine way")]
+    edits = [(19, 69, "raise the right hand higher"), (70, 149, text)]
     edited = engine.default_editor().edit(walk, 30.0, edits, sampler="ddim", seed=0, continue_path=True)
-    masculine = STYLES.index("masculine")
+    asked = STYLES.index(style)
     before, after = (measure.log_probabilities(m[70:], fps=30.0) for m in (walk, edited))
-    assert before.argmax() != masculine
-    assert after.argmax() == masculine and after[masculine] >= np.sort(after)[-2] + 1
+    assert before.argmax() != asked
+    assert after.argmax() == asked and after[asked] >= np.sort(after)[-2] + 1
+
+
+def test_style_edits_of_held_out_walks_read_as_their_style(real_cache):
+    """evaluate_phrasings.py's figure in small: six held-out normal walks, edited whole, read as
+    feminine and as masculine when asked (the engine of 2026-12-17, whose styles got a third of
+    w everywhere, reached these two styles in 24% and 36% of the table's edits)."""
+    from refit_addon.core import engine
+    from refit_addon.training.style_measure import StyleMeasure, walk_takes
+
+    measure = StyleMeasure.train(real_cache)
+    walks = [m.astype(np.float32) for c, m in walk_takes(real_cache, "test") if c.style == "normal"][:6]
+    editor = engine.default_editor()
+    for text, style in (("walk like a woman", "feminine"), ("walk in a masculine way", "masculine")):
+        read = [measure.style(editor.edit(m, 10.0, [(0, len(m) - 1, text)], sampler="ddim")) for m in walks]
+        assert read.count(style) >= 5, (text, read)
 
 
 def test_style_fit_sees_what_the_instruction_tells_the_shipped_network(real_cache):

@@ -4,8 +4,8 @@
 
 The clip: a 300-frame procedural walk at 30 fps (``procedural.walk_keypoints``) with one edit
 over all of it, i.e. 100 edited frames at the model's 10 fps. Two instructions: a style,
-which the engine guides at 1 (a third of w = 3) and so samples with the conditional branch
-alone, and a pose edit, guided at 3 (both branches, twice the network's work). Every
+which the engine guides at 3 on the upper body and 1 on the legs (both branches, as a pose
+edit), and a pose edit, guided at 3. Every
 measurement runs in a fresh subprocess, for each instruction and sampler (ddpm: 100 steps per
 window, the engine's default; ddim: 10, the add-on's) at 1 and 2 torch threads:
 

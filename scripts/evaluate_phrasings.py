@@ -7,8 +7,10 @@ edited over its whole length into each of the six other dataset-2 styles, once p
 style (``training/heldout_phrasings.py``, never trained on). The style measure
 (``training/style_measure.py``, trained on the train split's real takes only; its accuracy on
 the split's real takes is printed first) judges each result: an edit succeeds when it reads
-as the style asked for. ``--split train --walks N`` edits walks training saw instead: whether
-the network fits its own training walks, not whether it generalizes.
+as the style asked for, on the engine's keypoints and on the bones (the edit fitted onto the
+ReFit body from the walk's own bones, as the add-on does). ``--split train --walks N`` edits
+walks training saw instead: whether the network fits its own training walks, not whether it
+generalizes.
 
 Adjustments: for each kind and direction with held-out phrasings, ``--clips`` held-out clips
 (locomotion for arm swing and speed; ones where the amount fits, ``adjustments.feasible``)
@@ -37,6 +39,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from refit_addon.core.engine import EDITOR_PATH, Editor  # noqa: E402
+from refit_addon.core.feet import ground_height  # noqa: E402
+from refit_addon.core.posefit import fit_edit, fit_pose, load_initializer  # noqa: E402
+from refit_addon.core.rigmaps import refit_keypoint_rig  # noqa: E402
 from refit_addon.training import adjustments, body  # noqa: E402
 from refit_addon.training.evaluation import AdjustmentSpec  # noqa: E402
 from refit_addon.training.heldout_phrasings import ADJUSTMENT  # noqa: E402
@@ -119,38 +124,49 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
         if clip.style != "normal":
             per_take[(clip.content, clip.style)].append(measure.evidence(motion, clip.style))
     real = {key: {k: np.mean([e[k] for e in found]) for k in FEATURE_GROUPS} for key, found in per_take.items()}
-    results = []           # (style, group, text, walk, read as)
+    results = []           # (style, group, text, walk, read as, read as in the bones)
     evidence = defaultdict(list)   # style -> (edit's, the real take's) evidence gained over the source
+    rig, initializer = refit_keypoint_rig(), load_initializer()
     start = time.perf_counter()
     for clip, motion in walks:
+        source = fit_pose(rig, motion, initializer=initializer)    # the walk on the ReFit body's bones
         for style in STYLES[1:]:
             takes_of = real.get((clip.content, style))     # their mean evidence
             base = measure.evidence(motion, style)
             for group, texts in phrasings(style, clip.content, args.train_phrasings, rng).items():
                 for text in texts:
-                    edited = editor.edit(motion.astype(np.float32), 10.0, [(0, len(motion) - 1, text)],
-                                         sampler=args.sampler, seed=args.seed)
-                    results.append((style, group, text, clip.name, measure.style(edited)))
+                    m = editor.edit_motion(motion.astype(np.float32), 10.0, [(0, len(motion) - 1, text)],
+                                           sampler=args.sampler, seed=args.seed)
+                    edited = m.joints
+                    deltas, root, _ = fit_edit(rig, source.deltas, source.root, m.unfaded, m.moves, m.weight,
+                                               floor=ground_height(motion))
+                    bones = rig.keypoints_from_deltas(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
+                    results.append((style, group, text, clip.name, measure.style(edited), measure.style(bones)))
                     if takes_of:
                         gain = measure.evidence(edited, style)
                         evidence[style].append(({k: gain[k] - base[k] for k in base},
                                                 {k: takes_of[k] - base[k] for k in base}))
     seconds = time.perf_counter() - start
 
-    def share(rows):
-        return 100.0 * np.mean([asked == got for asked, _, _, _, got in rows]) if rows else float("nan")
+    def share(rows, read=4):
+        return 100.0 * np.mean([r[0] == r[read] for r in rows]) if rows else float("nan")
 
     by = defaultdict(list)
     for r in results:
         by[(r[0], r[1])].append(r)
-    table = ["| style | training phrasings | held-out phrasings | difference |", "|---|---|---|---|"]
+    table = ["| style | training phrasings | held-out phrasings | difference | in the bones: training / held-out |",
+             "|---|---|---|---|---|"]
     for style in STYLES[1:]:
         t, h = share(by[(style, "training")]), share(by[(style, "held-out")])
+        tb, hb = share(by[(style, "training")], 5), share(by[(style, "held-out")], 5)
         table.append(f"| {style} | {t:.0f}% ({len(by[(style, 'training')])}) | {h:.0f}% "
-                     f"({len(by[(style, 'held-out')])}) | {h - t:+.0f} |")
-    t_all = share([r for r in results if r[1] == "training"])
-    h_all = share([r for r in results if r[1] == "held-out"])
-    table.append(f"| all | {t_all:.1f}% | {h_all:.1f}% | {h_all - t_all:+.1f} |")
+                     f"({len(by[(style, 'held-out')])}) | {h - t:+.0f} | {tb:.0f}% / {hb:.0f}% |")
+    training, heldout = ([r for r in results if r[1] == g] for g in ("training", "held-out"))
+    t_all, h_all = share(training), share(heldout)
+    table.append(f"| all | {t_all:.1f}% | {h_all:.1f}% | {h_all - t_all:+.1f} | "
+                 f"{share(training, 5):.1f}% / {share(heldout, 5):.1f}% |")
+    table += ["", "In the bones: each edit fitted onto the ReFit body from the walk's own bones, as the add-on "
+              "does (`posefit.fit_edit`), and the measure reads the fitted body's keypoints."]
     per_text = defaultdict(list)
     for r in results:
         per_text[(r[0], r[1], r[2])].append(r[4])
@@ -170,7 +186,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
             tail.append(f"| {style} | " + " | ".join(
                 f"{np.mean([e[k] for e, _ in pairs]):+.1f} / {np.mean([r[k] for _, r in pairs]):+.1f}"
                 for k in FEATURE_GROUPS) + " |")
-    edits = [dict(zip(("style", "group", "text", "walk", "read_as"), r)) for r in results]
+    edits = [dict(zip(("style", "group", "text", "walk", "read_as", "read_as_in_the_bones"), r)) for r in results]
     return lines + table + tail, {"measure_accuracy": {s: float(a) for s, a in accuracy.items()}, "edits": edits}
 
 

@@ -17,11 +17,11 @@ How an edit runs (appendix B.1-B.6, E.1):
    measured in training (so the edit is at the noise's scale), and "no change" is exactly 0.
 3. Sampling: DDPM over the 100 training steps ("ddpm") or DDIM with few steps ("ddim"),
    classifier-free guidance (w = 3 on the pose, at most 1 on where the body travels:
-   ``model.GuidedDenoiser``; a third of w, 1 at the default, for an instruction that
-   restyles the whole motion, a style or a speed, as the part predictor reads it:
-   ``RESTYLE_SHARE``), noise without a travel part (``model.pose_noise``), and in the final
-   20 steps the body-part coordinator's gradient pushes the sample away from "spatially
-   composed" (lambda = 1).
+   ``model.GuidedDenoiser``; for an instruction that restyles the whole motion, as the part
+   predictor reads it, a third of w, 1 at the default, on a style's pelvis and legs and on
+   all of a speed: ``RESTYLE_SHARE``), noise without a travel part (``model.pose_noise``),
+   and in the final 20 steps the body-part coordinator's gradient pushes the sample away
+   from "spatially composed" (lambda = 1).
 4. The change (edited - source, 10 fps) is smoothed in time (Savitzky-Golay, 7 frames,
    quadratic; a joint's sharp motion, such as a kick's peak, is kept: ``smooth_change``),
    then back to the input's frame rate; frames outside every range are the source, exactly;
@@ -81,9 +81,12 @@ PATH_GAP_M = 0.1                         # a range ending further off the source
 IN_PLACE_M, IN_PLACE_SECONDS = 0.25, 1.0
 IN_PLACE_STEP_M = 0.2   # ... and whose feet step: a ball swinging this far under the pelvis
 SHORT_RANGE_SHARE = 0.9                  # a range whose fades leave it less of its change is reported
-#: A style or a speed gets this share of the guidance (1 at w = 3): three times the difference
-#: of two styles is no style (model card, "Design choices, measured").
+#: A speed gets this share of the guidance (1 at w = 3), and a style gets it on the pelvis and
+#: legs: three times the difference of two styles glides the feet. A style's upper body gets
+#: the whole guidance, which the style needs to show; a speed's would only hurry the arms and
+#: misread its rate (model card, "Design choices, measured").
 RESTYLE_SHARE = 1.0 / 3.0
+STYLE_SHARES = np.where(kp.part_mask("upper_body") > 0, 1.0, RESTYLE_SHARE)   # (28,) per keypoint
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 #: Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps: they take off the
 #: sampling noise and the step where windows meet (model card, "Design choices, measured").
@@ -338,18 +341,21 @@ class Editor:
         source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
         plan = plan_windows(edits, fps, len(source10), self.window, self.context)
         texts = sorted({w.text for w in plan})
-        reading = self._read(texts, options)
-        out10, moves10 = self._sample(plan, source10, reading, options, progress)
         speeds = {r.text for r in self._understood(texts) if r.adjustment == "speed" and r.known}
+        reading = self._read(texts, options, speeds)
+        out10, moves10 = self._sample(plan, source10, reading, options, progress)
         return self._finish(joints, fps, edits, source10, out10, moves10, options, speeds)
 
-    def _read(self, texts: list[str], options: EditOptions) -> dict[str, tuple[torch.Tensor, np.ndarray, float]]:
-        """text -> (its embedding, what it moves (28,), its guidance scale)."""
+    def _read(self, texts: list[str], options: EditOptions,
+              speeds=frozenset()) -> dict[str, tuple[torch.Tensor, np.ndarray, np.ndarray]]:
+        """text -> (its embedding, what it moves (28,), its guidance scale per keypoint (28,));
+        ``speeds``: the texts read as a speed."""
         embeddings = torch.from_numpy(self.text.encode(texts)).float()
         moves, restyles = read_instructions(self.parts, self.text, texts)
         if not options.keep_other_parts:
             moves = np.ones_like(moves)
-        return {t: (e, m, options.guidance * ((1.0 - r) + r * RESTYLE_SHARE))
+        shares = {t: RESTYLE_SHARE if t in speeds else STYLE_SHARES for t in texts}
+        return {t: (e, m, options.guidance * ((1.0 - r) + r * shares[t]))
                 for t, e, m, r in zip(texts, embeddings, moves, restyles)}
 
     def _sample(self, plan: list[PlannedWindow], source10, reading, options: EditOptions, progress):

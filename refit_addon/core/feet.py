@@ -13,9 +13,10 @@ of sliding one from the edit's plant to the source's (model card, "Design choice
 measured"). A contact that would need a shift over ``MAX_SHIFT`` is left as it is: that foot
 travels along the ground (a shuffle), and pinning it would tear it off the leg. The shift
 fades in and out over ``FADE_SECONDS`` around each contact and is scaled by the edit's own
-weight, so frames the edit does not touch (weight 0) are never moved. Heights are left
-alone. ``put_down`` is also what the foot-sliding measure (core/rigspace.py) counts as a
-planted foot. Blender world (Z up, metres); no bpy.
+weight, so frames the edit does not touch (weight 0) are never moved. A foot the edit puts
+under the floor (its ball below the lowest the source's go) is raised onto it, the ankle with
+it: otherwise heights are left alone. ``put_down`` is also what the foot-sliding measure
+(core/rigspace.py) counts as a planted foot. Blender world (Z up, metres); no bpy.
 """
 
 from __future__ import annotations
@@ -62,6 +63,9 @@ def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray)
         shift = _holding_shift(out[:, ball, :2], down, w > 0, fade)
         out[:, ball, :2] += shift * w[:, None]
         out[:, ankle, :2] += shift * w[:, None]
+        sunk = (ground - out[:, ball, 2]).clip(min=0.0) * w   # under the floor: raised onto it
+        out[:, ball, 2] += sunk
+        out[:, ankle, 2] += sunk
     return out
 
 

@@ -303,21 +303,25 @@ class GuidedDenoiser:
     The two branches' conditions are computed here, once per window, not at every step
     (``MotionDenoiser.condition``), and so are the step tokens (``step_tokens``).
 
-    Where the body goes is not extrapolated: the travel part of (c - u) (``travel_part``) is
-    guided at min(w, 1). Extrapolating it 3x turned "walk like an old man" (40% shorter steps
-    in the training pairs) into walking backwards.
+    ``guidance`` is one w, or one per keypoint ((28,) array): a style is guided harder on the
+    upper body than on the legs (``engine.STYLE_SHARES``). Where the body goes is not
+    extrapolated: the travel part of (c - u) (``travel_part``) is guided at min(w, 1), the
+    smallest w of the keypoints. Extrapolating it 3x turned "walk like an old man" (40% shorter
+    steps in the training pairs) into walking backwards.
     """
 
     def __init__(self, model: MotionDenoiser, source: Tensor, progress: Tensor | float, text_emb: Tensor,
-                 null_emb: Tensor, guidance: float):
+                 null_emb: Tensor, guidance: float | Tensor):
         B = source.shape[0]
         progress = _per_sample(progress, B, source.dtype, source.device)  # (B,)
         null_emb = null_emb.to(text_emb).expand(B, -1) if null_emb.dim() == 1 else null_emb  # (B, 384)
         self.model = model
-        self.guidance = guidance
+        guidance = torch.as_tensor(guidance, dtype=source.dtype, device=source.device)
+        self.guidance = guidance.repeat_interleave(3) if guidance.dim() else guidance   # (84,) or ()
+        self.travel_guidance = self.guidance.min().clamp(max=1.0)
         # w = 1 is the conditional prediction itself (u + 1 (c - u), travel included): one
-        # branch, half the work. It is what a style or a speed gets at the default w = 3.
-        self.branches = 1 if guidance == 1.0 else 2
+        # branch, half the work. It is what a speed gets at the default w = 3.
+        self.branches = 1 if bool((self.guidance == 1.0).all()) else 2
         texts = text_emb if self.branches == 1 else torch.cat([text_emb, null_emb])
         self.condition = model.condition(torch.cat([source] * self.branches), torch.cat([progress] * self.branches),
                                          texts)
@@ -332,7 +336,7 @@ class GuidedDenoiser:
         cond, uncond = out.chunk(2)  # (B, W, 84) each
         change = cond - uncond
         travel = travel_part(change)
-        return uncond + self.guidance * (change - travel) + min(self.guidance, 1.0) * travel
+        return uncond + self.guidance * (change - travel) + self.travel_guidance * travel
 
     def step_tokens(self, t: Tensor) -> Tensor:
         """(B,) steps -> (B, d) ``step_emb(t)``, from a table of every step up to the noisiest

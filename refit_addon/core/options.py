@@ -26,7 +26,7 @@ class EditOptions:
     seed: int = 0                    # another seed, another take; the same seed, the same result
     sampler: str = "ddim"            # a key of SAMPLERS
     guidance: float = 3.0            # classifier-free guidance scale w (appendix C.1)
-    foot_lock: bool = True           # planted feet stay where they were put down (core/feet.py)
+    foot_lock: bool = True           # planted feet stay where they were put down, above the floor (core/feet.py)
     keep_other_parts: bool = True    # parts the instruction does not name keep the source's pose (core/parts.py)
     continue_path: bool = False      # frames after a range follow from where the edit left the body (engine.py)
     allow_travel: bool = False       # an edit may move an in-place motion (a walk cycle) off the spot (engine.py)

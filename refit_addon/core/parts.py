@@ -20,7 +20,8 @@ style ("walk like an old man") or its speed ("do it slower"), rather than scalin
 quantity ("raise the right hand higher"); ``read_instructions`` reads it too. Classifier-free
 guidance extrapolates the change linearly: that scales a raised arm, but three times the
 difference between two styles, or between two phases of a slowed walk, is neither (feet
-slide and sink), so the engine guides those at a third of w, 1 at the default (engine.py).
+slide and sink), so the engine guides a speed, and a style's pelvis and legs, at a third of
+w, 1 at the default (engine.py).
 """
 
 from __future__ import annotations

@@ -104,12 +104,14 @@ class RefitSceneSettings(PropertyGroup):
 
     guidance: FloatProperty(name="Guidance", default=DEFAULTS.guidance, min=0.0, max=MAX_GUIDANCE, soft_max=6.0,
                             description="How strongly the motion follows the instruction "
-                                        "(classifier-free guidance scale; a style or a speed, like "
-                                        "'walk like an old man' or 'do it slower', gets a third of it)")
+                                        "(classifier-free guidance scale; a speed, like 'do it slower', "
+                                        "gets a third of it, and a style, like 'walk like an old man', "
+                                        "a third on the hips and legs)")
     seed: IntProperty(name="Seed", default=DEFAULTS.seed, min=0, description="Random seed: another seed, another take")
     sampler: EnumProperty(name="Sampler", items=SAMPLERS, default=SAMPLERS[0][0])
     foot_lock: BoolProperty(name="Foot Lock", default=DEFAULTS.foot_lock,
-                            description="Keep planted feet where they are put down: no sliding from the edit")
+                            description="Keep planted feet where they are put down, and above the floor: no sliding "
+                                        "from the edit")
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts,
                                    description="Body parts an instruction does not name keep their original "
                                                "pose (\"raise the right hand\" leaves the legs as they were)")
