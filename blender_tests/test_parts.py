@@ -174,9 +174,9 @@ def test_the_covering_subset_leaves_no_vector_alone():
     assert (near @ near[kept].T).max(dim=1).values.min() >= 0.9
 
 
-def test_edited_upper_body_bones_get_the_sources_lengths_and_the_legs_are_left():
+def test_edited_upper_body_bones_get_the_sources_lengths_and_the_ankles_stay():
     """A stretched forearm and a shrunk neck come back to the source's lengths, pointing the
-    edit's way; the legs keep the edit's keypoints (the foot lock placed them); an unchanged
+    edit's way; the ankles keep the edit's keypoints (the foot lock places them); an unchanged
     edit is the source."""
     from refit_addon.core.parts import with_source_bone_lengths
     from refit_addon.core.procedural import walk_keypoints
@@ -194,3 +194,34 @@ def test_edited_upper_body_bones_get_the_sources_lengths_and_the_legs_are_left()
     np.testing.assert_allclose(direction(out), direction(edited), atol=1e-9)
     np.testing.assert_allclose(out[:, i["left_ankle"]], edited[:, i["left_ankle"]])
     np.testing.assert_allclose(with_source_bone_lengths(source, source), source, atol=1e-12)
+
+
+def test_a_leg_keeps_the_edits_hip_and_ankle_and_gets_the_source_thigh_and_shin_at_the_knee():
+    """A shin the edit shortened (the hip-to-ankle distance the source's leg can span) is made
+    the source's length by bending the knee the edit's way; hips, ankles and feet stay where
+    the edit put them, and a stretched leg is straightened towards its ankle."""
+    from refit_addon.core.parts import with_source_bone_lengths
+    from refit_addon.core.procedural import walk_keypoints
+
+    source = walk_keypoints(20, fps=30.0).astype(np.float64)
+    i = kp.KEYPOINT_INDEX
+    hip, knee, ankle = i["left_hip"], i["left_knee"], i["left_ankle"]
+    length = lambda x, a, b: np.linalg.norm(x[:, a] - x[:, b], axis=-1)  # noqa: E731
+    edited = source.copy()
+    below = [ankle, i["left_foot"]]
+    edited[:, below] += 0.1 * (edited[:, [knee]] - edited[:, [ankle]])          # the shin 10% shorter
+    out = with_source_bone_lengths(source, edited)
+    np.testing.assert_allclose(length(out, hip, knee), length(source, hip, knee), atol=1e-9)
+    np.testing.assert_allclose(length(out, knee, ankle), length(source, knee, ankle), atol=1e-9)
+    np.testing.assert_array_equal(out[:, [hip, ankle, i["left_foot"]]], edited[:, [hip, ankle, i["left_foot"]]])
+    ahead = lambda x: ((x[:, knee] - x[:, hip]) * (x[:, ankle] - x[:, hip])).sum(-1)  # noqa: E731
+    bent = np.cross(out[:, knee] - out[:, hip], out[:, ankle] - out[:, hip])
+    same_side = (bent * np.cross(source[:, knee] - source[:, hip], source[:, ankle] - source[:, hip])).sum(-1)
+    assert (same_side > 0).all() and (ahead(out) > 0).all()                     # bent the edit's way
+    assert (length(out, hip, ankle) < length(source, hip, knee) + length(source, knee, ankle)).all()
+    stretched = source.copy()
+    stretched[:, below] -= 0.5 * (source[:, [knee]] - source[:, [ankle]])       # past the leg's reach
+    out = with_source_bone_lengths(source, stretched)
+    np.testing.assert_allclose(length(out, hip, knee), length(source, hip, knee), atol=1e-6)
+    reach = (stretched[:, ankle] - stretched[:, hip]) / length(stretched, hip, ankle)[:, None]
+    np.testing.assert_allclose((out[:, knee] - out[:, hip]) / length(out, hip, knee)[:, None], reach, atol=1e-3)

@@ -175,9 +175,12 @@ def with_source_bone_lengths(source: np.ndarray, edited: np.ndarray) -> np.ndarr
 
     The network moves keypoints, not bones: on poses far from its training (a dance with an
     arm raised overhead) it stretched a forearm to 63 cm or shrank it to 5 (the rig's: 26), and
-    no rig can follow that: the fit missed the hand by up to 49 cm. The legs are left alone:
-    rebuilt the same way they moved the feet the foot lock had planted (model card, "Design
-    choices, measured")."""
+    no rig can follow that: the fit missed the hand by up to 49 cm. The legs are not rebuilt
+    that way: from the hip down it moved the feet the foot lock had planted. Their hips, ankles
+    and feet stay where the edit has them, and each knee is placed where the source's thigh
+    and shin reach both (``_knees_between``): with shins shorter than the rig's, the fit kept
+    the feet and lifted the pelvis, or sank the feet, and an old man's stoop was lost (model
+    card, "Design choices, measured")."""
     source, edited = np.asarray(source, np.float64), np.asarray(edited, np.float64)
     out = edited.copy()
     for j, parent in enumerate(kp.KEYPOINT_PARENTS[1:], start=1):
@@ -188,7 +191,38 @@ def with_source_bone_lengths(source: np.ndarray, edited: np.ndarray) -> np.ndarr
         norm = np.linalg.norm(vec, axis=-1, keepdims=True)
         held = source[:, j] - source[:, parent]
         out[:, j] = out[:, parent] + np.where(norm > 1e-9, vec * length / np.maximum(norm, 1e-12), held)
+    for side in ("left", "right"):
+        hip, knee, ankle = (kp.KEYPOINT_INDEX[f"{side}_{n}"] for n in ("hip", "knee", "ankle"))
+        out[:, knee] = _knees_between(source[:, [hip, knee, ankle]], edited[:, [hip, knee, ankle]])
     return out
+
+
+def _knees_between(source: np.ndarray, edited: np.ndarray) -> np.ndarray:
+    """(T, 3) knees for the edit's hips and ankles (T, 3 = hip, knee, ankle, 3) at the source's
+    thigh and shin lengths, bent the way the edit bends them (the source's way for a straight
+    edited leg). A hip-to-ankle distance the two cannot span straightens the leg towards the
+    ankle; a leg whose lengths are the source's already, or that neither pose bends, keeps its
+    knee exactly."""
+    thigh, shin = (np.linalg.norm(source[:, b] - source[:, a], axis=-1) for a, b in ((0, 1), (1, 2)))
+    hip, knee, ankle = edited[:, 0], edited[:, 1], edited[:, 2]
+
+    def off_the_line(h, k, a):   # the knee's offset from the hip-ankle line, its length, the line
+        line = (a - h) / np.maximum(np.linalg.norm(a - h, axis=-1, keepdims=True), 1e-12)
+        off = (k - h) - ((k - h) * line).sum(-1, keepdims=True) * line
+        return off, np.linalg.norm(off, axis=-1, keepdims=True), line
+
+    off, size, along_leg = off_the_line(hip, knee, ankle)
+    source_off, source_size, _ = off_the_line(source[:, 0], source[:, 1], source[:, 2])
+    direction = np.where(size > 1e-6, off / np.maximum(size, 1e-12), source_off / np.maximum(source_size, 1e-12))
+    distance = np.linalg.norm(ankle - hip, axis=-1)
+    span = np.clip(distance, np.abs(thigh - shin) + 1e-9, thigh + shin - 1e-9)
+    to_knee = (thigh ** 2 - shin ** 2 + span ** 2) / (2 * span)            # along the hip-ankle line
+    height = np.sqrt(np.maximum(thigh ** 2 - to_knee ** 2, 0.0))
+    placed = hip + to_knee[:, None] * along_leg + height[:, None] * direction
+    same = (np.abs(np.linalg.norm(knee - hip, axis=-1) - thigh) < 1e-6) & \
+        (np.abs(np.linalg.norm(ankle - knee, axis=-1) - shin) < 1e-6)
+    no_bend = (size[:, 0] <= 1e-6) & (source_size[:, 0] <= 1e-6)
+    return np.where((same | no_bend)[:, None], knee, placed)
 
 
 WHOLE_BODY = "the whole body"   # what describe_moves says when every group moves
