@@ -130,6 +130,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
     start = time.perf_counter()
     for clip, motion in walks:
         source = fit_pose(rig, motion, initializer=initializer)    # the walk on the ReFit body's bones
+        floor = ground_height(motion)
         for style in STYLES[1:]:
             takes_of = real.get((clip.content, style))     # their mean evidence
             base = measure.evidence(motion, style)
@@ -139,7 +140,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
                                            sampler=args.sampler, seed=args.seed)
                     edited = m.joints
                     deltas, root, _ = fit_edit(rig, source.deltas, source.root, m.unfaded, m.moves, m.weight,
-                                               floor=ground_height(motion))
+                                               floor=floor)
                     bones = rig.keypoints_from_deltas(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
                     results.append((style, group, text, clip.name, measure.style(edited), measure.style(bones)))
                     if takes_of:

@@ -206,15 +206,15 @@ def _knees_between(source: np.ndarray, edited: np.ndarray) -> np.ndarray:
     thigh, shin = (np.linalg.norm(source[:, b] - source[:, a], axis=-1) for a, b in ((0, 1), (1, 2)))
     hip, knee, ankle = edited[:, 0], edited[:, 1], edited[:, 2]
 
-    def off_the_line(h, k, a):   # the knee's offset from the hip-ankle line, its length, the line
-        line = (a - h) / np.maximum(np.linalg.norm(a - h, axis=-1, keepdims=True), 1e-12)
+    def off_the_line(h, k, a):   # the knee's offset from the hip-ankle line, its length, the line, its length
+        reach = np.linalg.norm(a - h, axis=-1, keepdims=True)
+        line = (a - h) / np.maximum(reach, 1e-12)
         off = (k - h) - ((k - h) * line).sum(-1, keepdims=True) * line
-        return off, np.linalg.norm(off, axis=-1, keepdims=True), line
+        return off, np.linalg.norm(off, axis=-1, keepdims=True), line, reach[:, 0]
 
-    off, size, along_leg = off_the_line(hip, knee, ankle)
-    source_off, source_size, _ = off_the_line(source[:, 0], source[:, 1], source[:, 2])
+    off, size, along_leg, distance = off_the_line(hip, knee, ankle)
+    source_off, source_size, _, _ = off_the_line(source[:, 0], source[:, 1], source[:, 2])
     direction = np.where(size > 1e-6, off / np.maximum(size, 1e-12), source_off / np.maximum(source_size, 1e-12))
-    distance = np.linalg.norm(ankle - hip, axis=-1)
     span = np.clip(distance, np.abs(thigh - shin) + 1e-9, thigh + shin - 1e-9)
     to_knee = (thigh ** 2 - shin ** 2 + span ** 2) / (2 * span)            # along the hip-ankle line
     height = np.sqrt(np.maximum(thigh ** 2 - to_knee ** 2, 0.0))
