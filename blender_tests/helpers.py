@@ -137,11 +137,11 @@ class StandInEngine:
                 for t in texts]
 
     def edit_keypoints(self, joints, fps, edits, *, seed=0, sampler="ddpm", guidance=3.0, foot_lock=True,
-                       keep_other_parts=True, continue_path=False, allow_travel=False):
+                       keep_other_parts=True, continue_path=False, allow_travel=False, style_pace=True):
         self.calls.append(dict(shape=joints.shape, dtype=joints.dtype, fps=fps, edits=list(edits),
                                seed=seed, sampler=sampler, guidance=guidance, foot_lock=foot_lock,
                                keep_other_parts=keep_other_parts, continue_path=continue_path,
-                               allow_travel=allow_travel))
+                               allow_travel=allow_travel, style_pace=style_pace))
         out = joints.copy()
         c, s = np.cos(self.angle), np.sin(self.angle)
         turn = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)  # the right arm (-X) goes up

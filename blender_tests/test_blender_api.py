@@ -512,6 +512,22 @@ def test_a_speed_that_fades_out_of_step_says_so(refit, walking_rig, stand_in_eng
         result.warnings
 
 
+def test_a_style_played_at_its_pace_says_so(refit, walking_rig, stand_in_engine, monkeypatch):
+    """A style the engine played at its real walks' pace: the note names the rate and the
+    option that does it, not a speed's wording."""
+    from importlib import import_module
+
+    reading = import_module(refit.package.__name__ + ".core.understanding").Reading
+    span = (9, 29, "walk like an old man")
+    monkeypatch.setattr(stand_in_engine, "understand", lambda texts: [
+        reading(t, "style", "the whole body", (("walk like an old man", 1.0),), True, pace=0.65) for t in texts])
+    stand_in_engine.answer_with(monkeypatch, lambda m, joints: dict(retimed=((span, 0.65),)))
+    result = refit.api.edit_action(walking_rig, [(10, 30, "walk like an old man")])
+    assert ("'walk like an old man' over frames 10-30 plays the original 0.65 times as fast, the pace of that "
+            "style's real walks, then restyles it (Style Sets the Pace)") in result.notes, result.notes
+    assert not any("its own poses and steps" in n for n in result.notes)
+
+
 def test_edit_action_uses_the_bone_map_it_is_given(refit, walking_rig):
     """A bone_map replaces the detected rig map: one that lacks a required bone is refused in
     words, and nothing is written."""

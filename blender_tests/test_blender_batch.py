@@ -104,6 +104,10 @@ def test_engine_switches_reach_the_job(monkeypatch):
     assert default.options.allow_travel is False
     (travel,) = batch.jobs_from(parser.parse_args(["scene.blend", "--allow-travel"]))
     assert travel.options.allow_travel is True
+    (timing,) = batch.jobs_from(parser.parse_args(["scene.blend", "--keep-timing"]))
+    assert default.options.style_pace is True and timing.options.style_pace is False
+    job, problems = batch.job_from_json({"blend": "a.blend", "style_pace": False}, Path("."))
+    assert not problems and job.options.style_pace is False
     assert default.options.sampler == "ddim"                       # the add-on's default
 
 

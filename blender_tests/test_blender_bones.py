@@ -60,7 +60,8 @@ def test_a_style_or_speed_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, ba
     """Foot sliding on the rig's foot and toe bones after the fit, for style and speed
     instructions: at most the source's plus 2 points (a foot swinging low, as an old man's does,
     is no slide; a foot down where the range fades out is held where the source has it; a
-    speed re-times the source's own steps)."""
+    speed re-times the source's own steps, and an old man's walk plays them at the elderly
+    pace first; "walk sadly" has no pace, too few sad walks to say)."""
     obj = import_bvh(bandai_walk_bvh)
     source = obj.animation_data.action
     edits = [(20, 120, text)]
@@ -69,11 +70,12 @@ def test_a_style_or_speed_edit_of_a_bandai_walk_keeps_its_feet_planted(refit, ba
     assert report.sliding_result <= report.sliding_source + 0.02, report.row()
     assert report.kept_max_deg < 0.5 and report.flips == 0, report.row()
     retimed = [n for n in result.notes if "plays the original" in n]
-    if not text.endswith("slower"):   # a style is the network's own edit
+    if text == "walk sadly":           # the network's own edit at the source's timing
         assert not retimed, result.notes
-    else:                          # a speed: the source re-timed, slower, at the rate the note says
-        assert len(retimed) == 1 and retimed[0].startswith(
-            "'walk slower' over frames 20-120 plays the original 0."), result.notes
+    else:                              # re-timed, slower, at the rate the note says
+        assert len(retimed) == 1 and retimed[0].startswith(f"'{text}' over frames 20-120 plays the original 0."), \
+            result.notes
+        assert ("the pace of that style's real walks" in retimed[0]) == text.endswith("old man"), retimed
         assert not [w for w in result.warnings if "in step" in w], result.warnings
 
 

@@ -368,7 +368,7 @@ class _ModalHarness:
         self.op.report = lambda kind, msg: self.op.reports.append((set(kind), msg))
         self.op.armature = ""
         for name in ("seed", "guidance", "sampler", "foot_lock", "keep_other_parts", "continue_path", "allow_travel",
-                     "replace_last", "refit_only"):
+                     "style_pace", "replace_last", "refit_only"):
             setattr(self.op, name, props[name].default)
         wm = bpy.context.window_manager
         self.removed = []

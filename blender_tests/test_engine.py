@@ -525,6 +525,30 @@ def test_a_planted_foot_is_held_and_nothing_else_moves():
     np.testing.assert_array_equal(lock_feet(joints, ground, 30.0, np.zeros(len(joints))), joints)
 
 
+def test_a_foot_planted_through_the_fade_stands_still_in_the_faded_motion():
+    """The edit plants a foot 7 cm beside the source's plant, inside the range, and the
+    contact lasts into the range's fade-out: held so that the faded foot stands still, nearly
+    where the source has it when the contact lasts to the fade's end, at the edit's place when
+    it ends as the fade begins; with no reference given the fade slides it."""
+    joints, ground, ball, ankle = _sliding_foot()        # planted on frames 10-29
+    source = joints.copy()
+    source[:, [ball, ankle], 1] += 0.07                    # the source's plant: 7 cm aside
+    for fade_start, near_source in ((20, True), (29, False)):
+        weight = np.ones(len(joints))
+        weight[fade_start:fade_start + 10] = np.linspace(1, 0, 12)[1:-1]
+        weight[fade_start + 10:] = 0.0
+        moves = (weight > 0).astype(float)
+        for reference in (source, None):
+            out = lock_feet(joints, ground, 30.0, moves, weight, reference)
+            faded = source + weight[:, None, None] * (out - source)
+            travel = np.linalg.norm(np.diff(faded[10:30, ball, :2], axis=0), axis=-1).sum()
+            assert (travel < 1e-9) == (reference is not None), travel
+        out = lock_feet(joints, ground, 30.0, moves, weight, source)
+        faded_y = (source + weight[:, None, None] * (out - source))[10:30, ball, 1]
+        offset = faded_y[0] - joints[10, ball, 1]            # from the edit's plant towards the source's
+        assert (offset > 0.05) == near_source and 0 <= offset <= 0.07 + 1e-9, offset
+
+
 def test_a_foot_the_edit_puts_under_the_floor_is_raised_onto_it():
     """A ball below the source's floor is raised onto it with its ankle (a foot through the
     floor in the render; floor-relative, the whole body looked lifted); only where the edit
@@ -648,13 +672,14 @@ def test_edit_options_are_checked_once_and_name_what_is_wrong():
     assert EditOptions().sampler == "ddim" and ENGINE_DEFAULTS.sampler == "ddpm"
     assert EditOptions(seed=np.int64(3), guidance=np.float32(2.5)).to_dict() == {
         "seed": 3, "sampler": "ddim", "guidance": 2.5, "foot_lock": True, "keep_other_parts": True,
-        "continue_path": False, "allow_travel": False}
+        "continue_path": False, "allow_travel": False, "style_pace": True}
     assert ADDON_DEFAULTS == EditOptions(continue_path=True)     # the panel's and the batch script's
     for bad, words in (({"seed": 2 ** 70}, "seed must be a whole number"), ({"seed": -1}, "seed"),
                        ({"seed": True}, "seed"), ({"guidance": "3"}, "guidance must be a number"),
                        ({"guidance": float("nan")}, "guidance"), ({"sampler": "euler"}, "sampler must be"),
                        ({"foot_lock": "no"}, "foot_lock must be true or false"),
-                       ({"continue_path": 1}, "continue_path must be true or false")):
+                       ({"continue_path": 1}, "continue_path must be true or false"),
+                       ({"style_pace": None}, "style_pace must be true or false")):
         with pytest.raises(ValueError, match=words):
             EditOptions(**bad)
 
@@ -1026,3 +1051,47 @@ def test_a_speed_edit_plays_the_source_at_the_networks_rate():
     assert rigspace.foot_sliding(locked.joints[20:121, feet], 30.0, ground) <= \
         rigspace.foot_sliding(walk[20:121, feet], 30.0, ground) + 0.02
     assert editor.edit_motion(walk, 30.0, [(20, 120, "walk sadly")], sampler="ddim").retimed == ()
+
+
+def test_a_style_reads_with_the_pace_of_its_real_walks(editor):
+    """A style instruction carries its style's pace (the known table's, from the training
+    walks: an old walk goes at about 0.65 of a normal one); a style with too few walks to say,
+    and other kinds, carry none."""
+    readings = {r.text: r for r in editor.understand(["walk like an old man", "walk sadly", "walk energetically",
+                                                      "walk like a woman", "raise the right hand higher",
+                                                      "walk faster"])}
+    assert readings["walk like an old man"].pace < 0.75
+    assert readings["walk sadly"].pace == 1.0          # dataset-1's sad walks are too few to give a pace
+    assert readings["walk energetically"].pace > 1.15
+    assert 0.9 < readings["walk like a woman"].pace < 1.1
+    assert readings["raise the right hand higher"].pace == readings["walk faster"].pace == 1.0
+    assert readings["walk like an old man"].to_dict()["pace"] == pytest.approx(readings["walk like an old man"].pace,
+                                                                              abs=1e-4)
+    with pytest.raises(ValueError, match="one positive pace per row"):
+        understanding.KnownInstructions(["a"], ["style"], np.ones((1, 384)), paces=np.zeros(1))
+
+
+def test_a_style_with_another_pace_plays_the_source_at_it_first(editor):
+    """"walk like an old man" re-times its range of a walk before restyling it (every
+    keypoint of the range moved, the rate reported); Style Sets the Pace off, or a style whose
+    pace is near 1, keeps the source's timing; frames outside the range are the source's."""
+    from refit_addon.core.engine import PACE_MIN, edit_weight
+    from refit_addon.core.retime import retimed
+
+    walk = walk_keypoints(240, fps=30.0).astype(np.float32)
+    old = [(60, 179, "walk like an old man")]
+    paced = editor.edit_motion(walk, 30.0, old, sampler="ddim")
+    ((span, rate),) = paced.retimed
+    assert span == old[0] and 0.5 <= rate < 0.8
+    assert (paced.moves[60:180][paced.weight[60:180] > 0] == 1.0).all()
+    np.testing.assert_array_equal(paced.joints[:50], walk[:50])
+    assert editor.edit_motion(walk, 30.0, old, sampler="ddim", style_pace=False).retimed == ()
+    assert editor.edit_motion(walk, 30.0, [(60, 179, "walk like a woman")], sampler="ddim").retimed == ()
+    assert abs(editor.understand(["walk like a woman"])[0].pace - 1.0) < PACE_MIN
+    # The source the network restyles: the range played at that rate (as a speed is).
+    base, ((_, played_rate, _),) = Editor._paced(walk.astype(np.float64), 30.0, old, {old[0][2]: 0.65})
+    assert played_rate == rate
+    np.testing.assert_array_equal(base[:60], walk[:60])
+    np.testing.assert_array_equal(base[180:], walk[180:])
+    ramp = edit_weight(len(walk), 30.0, old)[60:180]
+    np.testing.assert_allclose(base[60:180], retimed(walk, 60, rate, ramp), atol=1e-6)

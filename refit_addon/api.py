@@ -323,9 +323,12 @@ class EditJob:
             shift = np.asarray(edited.shift, np.float64) / self.unit_scale
             written |= np.abs(shift).max(axis=1) > 0   # continue_path: the frames after follow the edit
             self.notes = (_part_notes(self.readings) if self.options.keep_other_parts else ()) + path_notes
+            styles = {r.text for r in self.readings if r.kind == "style"}
             for (first, last, text), rate in edited.retimed:
                 said = f"'{text}' over frames {first + f0}-{last + f0}"
-                self.notes += (f"{said} plays the original {rate:.2f} times as fast: its own poses and steps, "
+                self.notes += (f"{said} plays the original {rate:.2f} times as fast, the pace of that style's real "
+                               "walks, then restyles it (Style Sets the Pace)" if text in styles else
+                               f"{said} plays the original {rate:.2f} times as fast: its own poses and steps, "
                                "re-timed",)
                 if (first, last, text) in edited.out_of_step:
                     self.warnings += (f"{said}: no rate within reach meets the original in step where the range "

@@ -18,29 +18,69 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from refit_addon.core.understanding import KINDS, KNOWN_PATH  # noqa: E402
+from refit_addon.training.motion_cache import FPS  # noqa: E402
 
 #: The sampler's task of a case -> the kind a user reads.
 KIND_OF_TASK = {"style": "style", "part": "body part", "fine": "adjustment", "keep": "keep"}
 
 
-def known_instructions(cache_dir: Path) -> dict[str, tuple[str, str]]:
+def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dict[str, float]]:
     """Every training instruction -> its kind and, for an adjustment, which one ("arm_raise"),
-    mirror images included."""
+    mirror images included; and each style instruction's pace (``style_paces`` of the styles it
+    asks for, their geometric mean)."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
     from refit_addon.training.motion_cache import MotionCache, instruction_cases
 
     cache = MotionCache.load(cache_dir)
+    walk_paces = style_paces(cache)
     kinds: dict[str, tuple[str, str]] = {}
+    asked: dict[str, set[str]] = {}          # style instruction -> the target styles it is used for
     for case in sorted(instruction_cases(cache.clips, cache.pairs, cache.segments), key=repr):
         for text in instructions.instructions_for(case):
             for t in (text, mirror_text(text)):
                 kinds.setdefault(t, (KIND_OF_TASK[case[0]], case[1] if case[0] == "fine" else ""))
-    return dict(sorted(kinds.items()))
+                if case[0] == "style" and kinds[t][0] == "style":
+                    asked.setdefault(t, set()).add(case[2])
+    paces = {t: float(np.exp(np.mean([np.log(walk_paces[s]) for s in styles if s in walk_paces])))
+             for t, styles in asked.items() if any(s in walk_paces for s in styles)}
+    return dict(sorted(kinds.items())), paces
+
+
+def style_paces(cache, split: str = "train", min_takes: int = 10) -> dict[str, float]:
+    """Style -> how fast its real walks travel against normal walks of the same content (body
+    sizes per second, the median take over the median normal take, pooled over the walk
+    contents both have): an old walk goes at about 0.65 of a normal one. The network edits
+    frame by frame on time-aligned targets (training/alignment.py), so a style's pace is what it
+    cannot learn; the engine plays the source at it (core/engine.py, ``PACE_MIN``). Only styles
+    with ``min_takes`` walks or more: dataset-1's have one or two each, too few to say."""
+    import torch
+
+    from refit_addon.core import keypoints as kp
+    from refit_addon.core.rigmaps import body_size
+    from refit_addon.training import body
+
+    speeds: dict[tuple[str, str], list[float]] = {}
+    for i, clip in enumerate(cache.clips):
+        if clip.split != split or not clip.style or not clip.content.startswith("walk"):
+            continue
+        deltas, root = cache.clip_motion(i)
+        joints = body.keypoints(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
+        size = body_size(dict(zip(kp.KEYPOINT_NAMES, joints[len(joints) // 2])))
+        travel = np.linalg.norm(np.diff(joints[:, 0, :2], axis=0), axis=-1).mean() * FPS / size
+        speeds.setdefault((clip.content, clip.style), []).append(float(travel))
+    ratios: dict[str, list[float]] = {}
+    for (content, style), found in speeds.items():
+        normal = speeds.get((content, "normal"))
+        if normal and style != "normal":
+            ratios.setdefault(style, []).extend(np.asarray(found) / np.median(normal))
+    return {style: float(np.median(r)) for style, r in sorted(ratios.items()) if len(r) >= min_takes}
 
 
 def trained_amounts() -> dict[str, dict]:
@@ -57,12 +97,13 @@ def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
 
     from refit_addon.core.text import TextEncoder
 
-    kinds = known_instructions(cache_dir)
+    kinds, paces = known_instructions(cache_dir)
     assert set(KINDS) >= {kind for kind, _ in kinds.values()}
     texts = list(kinds)
     vectors = torch.from_numpy(TextEncoder(cache_path=cache_dir / "text_embeddings.npz").encode(texts))  # the trainer's
+    pace = torch.tensor([paces.get(t, 1.0) for t in texts], dtype=torch.float32)
     tmp = out.with_suffix(".tmp")
-    save_file({"vectors": vectors.half().contiguous()}, str(tmp),
+    save_file({"vectors": vectors.half().contiguous(), "paces": pace}, str(tmp),
               metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t][0] for t in texts]),
                         "adjustments": json.dumps([kinds[t][1] for t in texts]),
                         "amounts": json.dumps(trained_amounts()), "text_encoder": TextEncoder.ENCODER_ID})

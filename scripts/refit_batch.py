@@ -124,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "rest of the clip continues from where the edit left the character)")
     p.add_argument("--allow-travel", action="store_true", default=None,
                    help="let an edit move a motion that stays on the spot (a walk cycle) across the floor")
+    p.add_argument("--keep-timing", dest="style_pace", action="store_false", default=None,
+                   help="a style keeps the source's timing (by default one whose real walks go at another "
+                        "pace, such as 'walk like an old man', plays the source at that pace first)")
     p.add_argument("--preview", metavar="SHEET.png",
                    help="also write a contact sheet: the character before and after, at four frames of each edit")
     p.add_argument("--overwrite-inputs", action="store_true",
@@ -177,7 +180,8 @@ def jobs_from(args) -> list[Job]:
 
 
 #: The keys of a job (and the options of the command line) that make its EditOptions.
-OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts", "continue_path", "allow_travel")
+OPTION_KEYS = ("seed", "sampler", "guidance", "foot_lock", "keep_other_parts", "continue_path", "allow_travel",
+               "style_pace")
 
 
 def job_from_json(item, base: Path) -> tuple[Job | None, list[str]]:

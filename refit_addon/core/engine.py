@@ -31,10 +31,14 @@ How an edit runs (appendix B.1-B.6, E.1):
    (``keep_other_parts``, core/parts.py: a small network reads which keypoints the
    instruction moves), before the change is taken.
 6. An instruction that reads as a speed plays the source at the rate the network chose
-   (core/retime.py): the source's own poses, re-timed, so its feet step as they did.
+   (core/retime.py): the source's own poses, re-timed, so its feet step as they did. A
+   style whose real walks go at another pace (an old walk at about 0.65 of a normal one,
+   ``Reading.pace``) has the source played at that pace first, then restyled
+   (``style_pace``): the network edits frame by frame and cannot change the pace itself.
 7. Planted feet are held where they were put down (``foot_lock``, core/feet.py), after the
    path is carried (``continue_path``); a foot still down where a range fades into the
-   source is held where the source has it, so the fade does not slide it.
+   source is held where the source has it, and one the edit plants while it fades, where
+   the source has that foot down too, so that the faded foot stands still.
 
 The engine works relative to the clip's own floor: it lifts the clip so its feet stand
 where the training clips' do (``feet.standing_lift``) and lowers the result again, so the
@@ -64,7 +68,7 @@ from .options import ENGINE_DEFAULTS, EditOptions, check_edits
 from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
 from .parts import PARTS_PATH, hold_parts, load_part_predictor, read_instructions, with_source_bone_lengths
-from .retime import speed_edit
+from .retime import played_at, speed_edit
 from .rigmaps import PLAUSIBLE_SIZE, body_size
 from .skeleton import refit_rest_keypoints
 from .text import TextEncoder
@@ -87,6 +91,9 @@ SHORT_RANGE_SHARE = 0.9                  # a range whose fades leave it less of 
 #: misread its rate (model card, "Design choices, measured").
 RESTYLE_SHARE = 1.0 / 3.0
 STYLE_SHARES = np.where(kp.part_mask("upper_body") > 0, 1.0, RESTYLE_SHARE)   # (28,) per keypoint
+#: A style's pace nearer 1 than this share is left alone: re-timing moves every bone, so a
+#: pace the style measure cannot tell from the source's is not worth it.
+PACE_MIN = 0.1
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 #: Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps: they take off the
 #: sampling noise and the step where windows meet (model card, "Design choices, measured").
@@ -111,7 +118,7 @@ class EditedMotion:
     unfaded: np.ndarray     # (T, 28, 3) the whole edit on every frame of a range (weight > 0)
     shift: np.ndarray       # (T, 3) how far the source is carried on each frame (continue_path; else 0)
     kept_in_place: bool = False   # the source stays on the spot, and so was the edit (allow_travel off)
-    retimed: tuple = ()           # ((first, last, text), rate) of each speed edit: the source played at that rate
+    retimed: tuple = ()           # ((first, last, text), rate) of each speed or paced style: the source played at that rate
     out_of_step: tuple = ()       # (first, last, text) of each whose fade-out no rate in reach brings in step
 
 
@@ -314,7 +321,8 @@ class Editor:
             shift_edit, shift = path_shifts(joints, unfaded, fps, edits)
         unfaded = np.where((weight > 0)[:, None, None], unfaded + shift_edit[:, None], joints + shift[:, None])
         if options.foot_lock:   # a held foot is the source's own: only feet that moved are locked
-            unfaded = lock_feet(unfaded, ground_height(joints), fps, moves[:, [ball for ball, _ in FEET]])
+            unfaded = lock_feet(unfaded, ground_height(joints), fps, moves[:, [ball for ball, _ in FEET]], weight,
+                                joints + shift[:, None])
         faded = joints + shift[:, None] + weight[:, None, None] * (unfaded - joints - shift[:, None])
         return EditedMotion(faded.astype(np.float32), moves, weight, unfaded.astype(np.float32), shift, stay,
                             tuple((span, rate) for span, rate, _ in rates),
@@ -341,10 +349,41 @@ class Editor:
         source10 = resample(blender_to_model(joints), fps, MODEL_FPS)     # (T10, 28, 3)
         plan = plan_windows(edits, fps, len(source10), self.window, self.context)
         texts = sorted({w.text for w in plan})
-        speeds = {r.text for r in self._understood(texts) if r.adjustment == "speed" and r.known}
+        readings = self._understood(texts)
+        speeds = {r.text for r in readings if r.adjustment == "speed" and r.known}
+        paces = {r.text: r.pace for r in readings if options.style_pace and r.kind == "style" and r.known
+                 and abs(r.pace - 1.0) >= PACE_MIN}
+        joints, paced = self._paced(joints, fps, edits, paces)
+        if paced:
+            source10 = resample(blender_to_model(joints), fps, MODEL_FPS)
         reading = self._read(texts, options, speeds)
         out10, moves10 = self._sample(plan, source10, reading, options, progress)
-        return self._finish(joints, fps, edits, source10, out10, moves10, options, speeds)
+        out, moves, weight, rates = self._finish(joints, fps, edits, source10, out10, moves10, options, speeds)
+        for (first, last, _), _, _ in paced:   # every keypoint of a re-timed range moved
+            moves[first:last + 1] = np.where(weight[first:last + 1, None] > 0, 1.0, moves[first:last + 1])
+        return out, moves, weight, tuple(sorted([*paced, *rates]))
+
+    @staticmethod
+    def _paced(joints, fps, edits, paces: dict[str, float]):
+        """The source with each range whose instruction has a pace (``paces``: text -> pace)
+        played at it (core/retime.py, as a speed is), and (range, rate, in step) of each."""
+        if not paces:
+            return joints, []
+        weight = edit_weight(len(joints), fps, edits)
+        joints, paced = np.array(joints, np.float64), []
+        for first, last, text in edits:
+            if text not in paces:
+                continue
+            span, frames = slice(first, last + 1), np.arange(first, last + 1)
+            ramp = edit_weight(len(joints), fps, [(first, last, text)])[span]
+            played = played_at(joints, fps, first, paces[text], ramp,
+                               frames[(weight[span] < 1) & (frames > (first + last) / 2)])
+            if played is None:
+                continue
+            handover = (ramp / weight[span])[:, None, None]   # 1 except where the range hands over to the next
+            joints[span] += handover * (played[0] - joints[span])
+            paced.append(((first, last, text), played[1], played[2]))
+        return joints, paced
 
     def _read(self, texts: list[str], options: EditOptions,
               speeds=frozenset()) -> dict[str, tuple[torch.Tensor, np.ndarray, np.ndarray]]:

@@ -10,8 +10,9 @@ follows in pose fitting. A foot the edit puts down that stays down into frames t
 not move (the unedited source after a range; before it, one the edit lifts) is held where
 those frames have it: the fade at the range's end then blends two feet in one place instead
 of sliding one from the edit's plant to the source's (model card, "Design choices,
-measured"). A contact that would need a shift over ``MAX_SHIFT`` is left as it is: that foot
-travels along the ground (a shuffle), and pinning it would tear it off the leg. The shift
+measured"); one inside the range that is down while the edit fades, where the motion faded
+into has that foot down too, is held so that the faded foot stands still. A contact that
+would need a shift over ``MAX_SHIFT`` is left as it is: that foot travels along the ground (a shuffle), and pinning it would tear it off the leg. The shift
 fades in and out over ``FADE_SECONDS`` around each contact and is scaled by the edit's own
 weight, so frames the edit does not touch (weight 0) are never moved. A foot the edit puts
 under the floor (its ball below the lowest the source's go) is raised onto it, the ankle with
@@ -51,16 +52,25 @@ def standing_lift(joints: np.ndarray) -> float:
     return REST_FEET_HEIGHT - float(np.percentile(np.asarray(joints)[:, STANDING, 2].min(1), 10))
 
 
-def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray) -> np.ndarray:
+def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray,
+              fade: np.ndarray | None = None, reference: np.ndarray | None = None) -> np.ndarray:
     """(T, 28, 3) with planted feet held still, where ``weight`` in [0, 1] allows it: (T,)
-    for both feet, or (T, 2) for the left and the right foot."""
+    for both feet, or (T, 2) for the left and the right foot. ``fade`` (T,) is the edit's fade
+    and ``reference`` (T, 28, 3) what it fades into: a contact inside the range that lasts into
+    the fade, where the reference has that foot down too, is held so that the fade does not
+    slide the foot from one plant to the other (``_holding_shift``)."""
     out = np.array(joints, dtype=np.float64)
     weight = np.asarray(weight, np.float64)
     weight = np.broadcast_to(weight[:, None] if weight.ndim == 1 else weight, (len(out), len(FEET)))
-    fade = max(int(round(FADE_SECONDS * fps)), 1)
+    ramp = max(int(round(FADE_SECONDS * fps)), 1)
+    fading = np.zeros(len(out), bool) if fade is None else (np.asarray(fade) > 0) & (np.asarray(fade) < 1)
     for (ball, ankle), w in zip(FEET, weight.T):
-        down = put_down(out[:, ball, 2] - ground, horizontal_speed(out[:, ball], fps), fps, CONTACT_MARGIN)
-        shift = _holding_shift(out[:, ball, :2], down, w > 0, fade)
+        contact = put_down(out[:, ball, 2] - ground, horizontal_speed(out[:, ball], fps), fps, CONTACT_MARGIN)
+        anchor, anchored = None, np.zeros(len(out), bool)
+        if reference is not None and fading.any():
+            anchor = np.asarray(reference, np.float64)[:, ball]
+            anchored = fading & put_down(anchor[:, 2] - ground, horizontal_speed(anchor, fps), fps, CONTACT_MARGIN)
+        shift = _holding_shift(out[:, ball, :2], contact, w > 0, ramp, anchor, anchored, fade)
         out[:, ball, :2] += shift * w[:, None]
         out[:, ankle, :2] += shift * w[:, None]
         sunk = (ground - out[:, ball, 2]).clip(min=0.0) * w   # under the floor: raised onto it
@@ -91,7 +101,9 @@ def put_down(height: np.ndarray, speed: np.ndarray, fps: float, margin: float) -
     return (height < margin) & ~swing
 
 
-def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fade: int) -> np.ndarray:
+def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fade: int,
+                   anchor: np.ndarray | None = None, anchored: np.ndarray | None = None,
+                   weight: np.ndarray | None = None) -> np.ndarray:
     """(T, 2) the shift that holds ``xy`` still over each contact of 2+ frames that has
     ``movable`` frames, faded out over ``fade`` frames either side; where fades meet, the
     stronger one wins.
@@ -100,23 +112,36 @@ def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fad
     (or lifts) and that runs on into frames that may not move: that one is held where those
     frames have it, so the step lands where the source's foot stands. A foot the edit never
     lifts (a wider stance, held from before the range to after it or to the clip's end) keeps
-    the edit's place."""
+    the edit's place. One that is down while the edit fades (``weight`` in (0, 1)) where the
+    motion faded into, ``anchor``, has the foot down too (``anchored``) is held so that the
+    faded foot stands still: where the fade has it at the contact's frame deepest in the fade,
+    which is the edit's place for a contact that ends as the fade begins and nearly the
+    anchor's for one that lasts to its end."""
     shift = np.zeros_like(xy)
     strength = np.zeros(len(xy))
     for first, last in _runs(contact):
-        fixed = ~movable[first:last + 1]
+        span = slice(first, last + 1)
+        fixed = ~movable[span]
         if fixed.all():
             continue
         put_down_in_edit = fixed[-1] and not fixed[0] and first > 0
         lifted_in_edit = fixed[0] and not fixed[-1] and last < len(xy) - 1
-        held = xy[first:last + 1][fixed if put_down_in_edit or lifted_in_edit else ~fixed].mean(axis=0)
-        if last == first or np.linalg.norm(held - xy[first:last + 1], axis=-1).max() > MAX_SHIFT:
+        held = np.repeat(xy[span][fixed if put_down_in_edit or lifted_in_edit else ~fixed].mean(axis=0)[None],
+                         last - first + 1, axis=0)
+        at_anchor = anchored[span] & ~fixed if anchored is not None else np.zeros(len(fixed), bool)
+        if at_anchor.any() and not fixed.any():
+            deepest = np.flatnonzero(at_anchor)[np.argmin(weight[span][at_anchor])]
+            w, a = weight[span][:, None], anchor[span, :2]
+            still = a[deepest] + w[deepest] * (held[0] - a[deepest])     # the faded foot's place
+            held = np.where(at_anchor[:, None], a + (still - a) / w.clip(min=1e-6), still)
+        if last == first or np.linalg.norm(held - xy[span], axis=-1).max() > MAX_SHIFT:
             continue   # one low frame is not a contact; a long slide is a shuffle
         idx = np.arange(max(first - fade, 0), min(last + fade, len(xy) - 1) + 1)
         ramp = 1.0 - np.maximum(first - idx, idx - last).clip(min=0) / (fade + 1)
         stronger = ramp > strength[idx]
         idx, ramp = idx[stronger], ramp[stronger]
-        shift[idx] = ramp[:, None] * (held - xy[np.clip(idx, first, last)])
+        inside = np.clip(idx, first, last)
+        shift[idx] = ramp[:, None] * (held[inside - first] - xy[inside])
         strength[idx] = ramp
     return shift
 

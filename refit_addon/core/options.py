@@ -30,6 +30,7 @@ class EditOptions:
     keep_other_parts: bool = True    # parts the instruction does not name keep the source's pose (core/parts.py)
     continue_path: bool = False      # frames after a range follow from where the edit left the body (engine.py)
     allow_travel: bool = False       # an edit may move an in-place motion (a walk cycle) off the spot (engine.py)
+    style_pace: bool = True          # a style plays the source at its real walks' pace first (engine.py)
 
     def __post_init__(self):
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or not 0 <= self.seed <= MAX_SEED:
@@ -41,7 +42,7 @@ class EditOptions:
                 or not math.isfinite(self.guidance) or not 0 <= self.guidance <= MAX_GUIDANCE:
             raise ValueError(f"guidance must be a number from 0 to {MAX_GUIDANCE:g} (3 is the default), "
                              f"got {self.guidance!r}")
-        for name in ("foot_lock", "keep_other_parts", "continue_path", "allow_travel"):
+        for name in ("foot_lock", "keep_other_parts", "continue_path", "allow_travel", "style_pace"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         object.__setattr__(self, "seed", int(self.seed))

@@ -43,7 +43,14 @@ def speed_edit(source: np.ndarray, edited: np.ndarray, fps: float, first: int, p
     it fades out if a rate in reach is; None where the clip has too few frames after the range
     to play it at least half as much faster."""
     span = slice(first, first + len(profile))
-    asked = speed_factor(source[span], edited[span], fps, profile)
+    return played_at(source, fps, first, speed_factor(source[span], edited[span], fps, profile), profile, fading)
+
+
+def played_at(source: np.ndarray, fps: float, first: int, asked: float, profile: np.ndarray,
+              fading: np.ndarray) -> tuple[np.ndarray, float, bool] | None:
+    """``speed_edit`` at the rate ``asked``: the source's range played at it (in step where
+    it fades out if a rate in reach is), its rate and whether in step; None where the clip has
+    too few frames after the range to play it at least half as much faster."""
     if asked > 1:   # playing faster may need frames past the clip's end
         source = continued(source, fps, int(np.ceil((SPEED_RANGE[1] - 1) * len(profile))))
     fastest = largest_rate(len(source), first, profile)

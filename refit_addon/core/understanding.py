@@ -13,6 +13,8 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   (``SPEED_SIMILARITY``, ``SPEED_MARGIN``): its templates are few among the styles, and the
   engine re-times the source for it (core/retime.py);
 - the parts it will move (the part predictor's reading, ``parts.describe_moves``);
+- for a style, its pace: how fast that style's real walks go against normal ones, the
+  voters' paces weighed as their kind votes (the engine plays the source at it);
 - whether ReFit knows it: the nearest similarity at least ``KNOWN_SIMILARITY``, a threshold
   calibrated on held-out phrasings against nonsense and other languages
   (``scripts/calibrate_understanding.py``; the figures are in the model card);
@@ -86,6 +88,7 @@ class Reading:
     known: bool
     beyond_training: str | None = None          # an amount past the trained ones, said in words
     adjustment: str = ""                        # for an adjustment, which (training/adjustments.py KINDS)
+    pace: float = 1.0                           # for a style, how fast its real walks go against normal ones
 
     @property
     def similarity(self) -> float:
@@ -108,19 +111,24 @@ class Reading:
     def to_dict(self) -> dict:
         return {"text": self.text, "kind": self.kind, "parts": self.parts, "known": self.known,
                 "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest],
-                "beyond_training": self.beyond_training, "adjustment": self.adjustment}
+                "beyond_training": self.beyond_training, "adjustment": self.adjustment,
+                "pace": round(self.pace, 4)}
 
 
 class KnownInstructions:
-    """The table of known instructions: texts, kinds, unit vectors (N, 384)."""
+    """The table of known instructions: texts, kinds, unit vectors (N, 384), and each style
+    instruction's pace (``scripts/export_instructions.py``, ``style_paces``; 1 for the rest)."""
 
     def __init__(self, texts: list[str], kinds: list[str], vectors: np.ndarray, adjustments: list[str] | None = None,
-                 amounts: dict | None = None):
+                 amounts: dict | None = None, paces: np.ndarray | None = None):
         if not (len(texts) == len(kinds) == len(vectors)) or not set(kinds) <= set(KINDS):
             raise ValueError("a known-instruction table needs one text, kind and vector per row")
         self.texts, self.kinds, self.vectors = list(texts), list(kinds), np.asarray(vectors, np.float32)
         self.adjustments = list(adjustments) if adjustments is not None else [""] * len(texts)
         self.amounts = dict(amounts or {})     # adjustment -> {"unit": "deg" | "m", "largest": trained}
+        self.paces = np.ones(len(texts)) if paces is None else np.asarray(paces, np.float64)
+        if self.paces.shape != (len(texts),) or not (self.paces > 0).all():
+            raise ValueError("a known-instruction table needs one positive pace per row")
 
     @classmethod
     def load(cls, path: str | Path = KNOWN_PATH) -> "KnownInstructions":
@@ -133,8 +141,9 @@ class KnownInstructions:
         with safe_open(str(path), framework="np") as f:
             meta = f.metadata()
             vectors = f.get_tensor("vectors").astype(np.float32)
+            paces = f.get_tensor("paces") if "paces" in f.keys() else None
         return cls(json.loads(meta["texts"]), json.loads(meta["kinds"]), vectors,
-                   json.loads(meta.get("adjustments", "null")), json.loads(meta.get("amounts", "{}")))
+                   json.loads(meta.get("adjustments", "null")), json.loads(meta.get("amounts", "{}")), paces)
 
     def beyond_training(self, text: str, nearest: int) -> str | None:
         """Words for an amount in ``text`` past the largest training asked of the adjustment
@@ -182,16 +191,20 @@ def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -
     moves, _ = read_instructions(predictor, encoder, texts)
     readings = []
     for text, idx, sim, move, speed in zip(texts, order, sims, moves, speeds):
-        votes = {}
+        votes, paces = {}, []
         for i, s in zip(idx[:VOTERS], sim[:VOTERS]):
-            votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + float(np.exp((s - sim[0]) / VOTE_WIDTH))
+            vote = float(np.exp((s - sim[0]) / VOTE_WIDTH))
+            votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + vote
+            if known.kinds[i] == "style":
+                paces.append((vote, np.log(known.paces[i])))
         kind = max(votes, key=votes.get)
         adjustment = next(known.adjustments[i] for i in idx[:VOTERS] if known.kinds[i] == kind) \
             if kind == "adjustment" else ""
         if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
             kind, adjustment = "adjustment", "speed"
+        pace = float(np.exp(sum(v * p for v, p in paces) / sum(v for v, _ in paces))) if kind == "style" else 1.0
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
                                 bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0])),
-                                adjustment))
+                                adjustment, pace))
     return readings

@@ -109,6 +109,7 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
     keep_other_parts: BoolProperty(name="Keep Other Parts", default=DEFAULTS.keep_other_parts)
     continue_path: BoolProperty(name="Continue Path", default=DEFAULTS.continue_path)
     allow_travel: BoolProperty(name="Allow Travel", default=DEFAULTS.allow_travel)
+    style_pace: BoolProperty(name="Style Sets the Pace", default=DEFAULTS.style_pace)
     replace_last: BoolProperty(name="Replace Last Result", default=False,
                                description="The new result takes the place (and the name) of the last result made "
                                            "from the same source, instead of adding another action")
@@ -134,7 +135,8 @@ class REFIT_OT_edit_motion(_ArmatureOperator, Operator):
                              "Re-fit Only to re-fit the source unchanged")
         options = api.EditOptions(seed=self.seed, sampler=self.sampler, guidance=self.guidance,
                                   foot_lock=self.foot_lock, keep_other_parts=self.keep_other_parts,
-                                  continue_path=self.continue_path, allow_travel=self.allow_travel)
+                                  continue_path=self.continue_path, allow_travel=self.allow_travel,
+                                  style_pace=self.style_pace)
         return api.prepare_edit(obj, edits, options,
                                 bone_map=bone_map_of(settings),
                                 action=settings.source_action or _current_action(obj))

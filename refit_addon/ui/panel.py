@@ -111,6 +111,7 @@ class REFIT_PT_main(Panel):
         col.prop(scene_settings, "keep_other_parts")
         col.prop(scene_settings, "continue_path")
         col.prop(scene_settings, "allow_travel")
+        col.prop(scene_settings, "style_pace")
         layout.row().prop(scene_settings, "sampler", expand=True)
         layout.prop(scene_settings, "replace_last")
 
@@ -125,6 +126,7 @@ class REFIT_PT_main(Panel):
             op.seed, op.guidance, op.sampler = scene_settings.seed, scene_settings.guidance, scene_settings.sampler
             op.foot_lock, op.keep_other_parts = scene_settings.foot_lock, scene_settings.keep_other_parts
             op.continue_path, op.allow_travel = scene_settings.continue_path, scene_settings.allow_travel
+            op.style_pace = scene_settings.style_pace
             op.replace_last = scene_settings.replace_last and not refit_only
             op.refit_only = refit_only
 

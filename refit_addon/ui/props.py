@@ -119,6 +119,11 @@ class RefitSceneSettings(PropertyGroup):
                                description="Let an edit move a motion that stays on the spot (a walk cycle) "
                                            "across the floor. Off: \"walk faster\" on a cycle walks faster "
                                            "on the spot")
+    style_pace: BoolProperty(name="Style Sets the Pace", default=DEFAULTS.style_pace,
+                             description="A style whose real walks go at another pace plays the original at "
+                                         "that pace before restyling it (\"walk like an old man\": about 0.65 "
+                                         "times as fast, every bone re-timed). Off: the style keeps the "
+                                         "original's timing")
     replace_last: BoolProperty(name="Replace Last Result", default=False,
                                description="Each Edit Motion replaces the last result of the same source "
                                            "(its action and name) instead of adding another")
