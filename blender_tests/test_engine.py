@@ -1063,7 +1063,9 @@ def test_a_style_reads_with_the_pace_of_its_real_walks(editor):
     assert readings["walk like an old man"].pace < 0.75
     assert readings["walk sadly"].pace == 1.0          # dataset-1's sad walks are too few to give a pace
     assert readings["walk energetically"].pace > 1.15
-    assert 0.9 < readings["walk like a woman"].pace < 1.1
+    assert readings["walk like a woman"].pace == 1.0        # feminine walks go at 1.06: within PACE_MIN
+    assert "its real walks go 0.6" in readings["walk like an old man"].summary()
+    assert "real walks" not in readings["walk like a woman"].summary()
     assert readings["raise the right hand higher"].pace == readings["walk faster"].pace == 1.0
     assert readings["walk like an old man"].to_dict()["pace"] == pytest.approx(readings["walk like an old man"].pace,
                                                                               abs=1e-4)
@@ -1075,7 +1077,7 @@ def test_a_style_with_another_pace_plays_the_source_at_it_first(editor):
     """"walk like an old man" re-times its range of a walk before restyling it (every
     keypoint of the range moved, the rate reported); Style Sets the Pace off, or a style whose
     pace is near 1, keeps the source's timing; frames outside the range are the source's."""
-    from refit_addon.core.engine import PACE_MIN, edit_weight
+    from refit_addon.core.engine import edit_weight
     from refit_addon.core.retime import retimed
 
     walk = walk_keypoints(240, fps=30.0).astype(np.float32)
@@ -1087,7 +1089,6 @@ def test_a_style_with_another_pace_plays_the_source_at_it_first(editor):
     np.testing.assert_array_equal(paced.joints[:50], walk[:50])
     assert editor.edit_motion(walk, 30.0, old, sampler="ddim", style_pace=False).retimed == ()
     assert editor.edit_motion(walk, 30.0, [(60, 179, "walk like a woman")], sampler="ddim").retimed == ()
-    assert abs(editor.understand(["walk like a woman"])[0].pace - 1.0) < PACE_MIN
     # The source the network restyles: the range played at that rate (as a speed is).
     base, ((_, played_rate, _),) = Editor._paced(walk.astype(np.float64), 30.0, old, {old[0][2]: 0.65})
     assert played_rate == rate

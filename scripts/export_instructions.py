@@ -4,7 +4,8 @@
 
 Every instruction the training sampler can draw from a prepared cache
 (``scripts/prepare_data.py``), labelled with its kind (a style, a body-part swap, an
-adjustment, keep; which adjustment) and written with its sentence vector (fp16) to
+adjustment, keep; which adjustment) and, for a style, its pace (``style_paces``), and written
+with its sentence vector (fp16) to
 ``refit_addon/weights/known_instructions.safetensors``, texts and kinds in the metadata, with
 the largest amount training asked of each adjustment. All
 of them, not a covering subset: the nearest one a user is shown should be the instruction
@@ -58,8 +59,8 @@ def style_paces(cache, split: str = "train", min_takes: int = 10) -> dict[str, f
     sizes per second, the median take over the median normal take, pooled over the walk
     contents both have): an old walk goes at about 0.65 of a normal one. The network edits
     frame by frame on time-aligned targets (training/alignment.py), so a style's pace is what it
-    cannot learn; the engine plays the source at it (core/engine.py, ``PACE_MIN``). Only styles
-    with ``min_takes`` walks or more: dataset-1's have one or two each, too few to say."""
+    cannot learn; the engine plays the source at it (core/engine.py, ``understanding.PACE_MIN``).
+    Only styles with ``min_takes`` walks or more: dataset-1's have one or two each, too few."""
     import torch
 
     from refit_addon.core import keypoints as kp

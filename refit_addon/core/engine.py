@@ -91,9 +91,6 @@ SHORT_RANGE_SHARE = 0.9                  # a range whose fades leave it less of 
 #: misread its rate (model card, "Design choices, measured").
 RESTYLE_SHARE = 1.0 / 3.0
 STYLE_SHARES = np.where(kp.part_mask("upper_body") > 0, 1.0, RESTYLE_SHARE)   # (28,) per keypoint
-#: A style's pace nearer 1 than this share is left alone: re-timing moves every bone, so a
-#: pace the style measure cannot tell from the source's is not worth it.
-PACE_MIN = 0.1
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 #: Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps: they take off the
 #: sampling noise and the step where windows meet (model card, "Design choices, measured").
@@ -351,8 +348,7 @@ class Editor:
         texts = sorted({w.text for w in plan})
         readings = self._understood(texts)
         speeds = {r.text for r in readings if r.adjustment == "speed" and r.known}
-        paces = {r.text: r.pace for r in readings if options.style_pace and r.kind == "style" and r.known
-                 and abs(r.pace - 1.0) >= PACE_MIN}
+        paces = {r.text: r.pace for r in readings if options.style_pace and r.known and r.pace != 1.0}
         joints, paced = self._paced(joints, fps, edits, paces)
         if paced:
             source10 = resample(blender_to_model(joints), fps, MODEL_FPS)

@@ -14,7 +14,8 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   engine re-times the source for it (core/retime.py);
 - the parts it will move (the part predictor's reading, ``parts.describe_moves``);
 - for a style, its pace: how fast that style's real walks go against normal ones, the
-  voters' paces weighed as their kind votes (the engine plays the source at it);
+  voters' paces weighed as their kind votes, 1 within ``PACE_MIN`` of it (the engine plays
+  the source at it);
 - whether ReFit knows it: the nearest similarity at least ``KNOWN_SIMILARITY``, a threshold
   calibrated on held-out phrasings against nonsense and other languages
   (``scripts/calibrate_understanding.py``; the figures are in the model card);
@@ -53,6 +54,10 @@ VOTE_WIDTH = 0.02
 #: 0.05 further from a speed; no held-out phrasing of another kind reads as one (model card,
 #: "Instructions ReFit knows").
 SPEED_SIMILARITY, SPEED_MARGIN = 0.55, 0.06
+#: A style's pace nearer 1 than this share reads as none: re-timing moves every bone, so a
+#: pace the style measure cannot tell from the source's is not worth it (model card, "Design
+#: choices, measured": a style at its own pace).
+PACE_MIN = 0.1
 _UNITS = ("zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
           "sixteen seventeen eighteen nineteen").split()
 _TENS = {w: 10 * i for i, w in enumerate("_ _ twenty thirty forty fifty sixty seventy eighty ninety".split()) if i > 1}
@@ -88,7 +93,7 @@ class Reading:
     known: bool
     beyond_training: str | None = None          # an amount past the trained ones, said in words
     adjustment: str = ""                        # for an adjustment, which (training/adjustments.py KINDS)
-    pace: float = 1.0                           # for a style, how fast its real walks go against normal ones
+    pace: float = 1.0                           # for a style, how fast its real walks go against normal ones (1: no pace)
 
     @property
     def similarity(self) -> float:
@@ -97,7 +102,8 @@ class Reading:
     def summary(self) -> str:
         """One line for a report: "'raise ...': adjustment of the right arm, like 'raise the right hand higher' (0.93)"."""
         closest, similarity = self.nearest[0]
-        return f"'{self.text}': {self.kind} edit of {self.parts}, like '{closest}' ({similarity:.2f})"
+        pace = f" (its real walks go {self.pace:.2f}x as fast)" if self.pace != 1.0 else ""
+        return f"'{self.text}': {self.kind} edit of {self.parts}{pace}, like '{closest}' ({similarity:.2f})"
 
     def warning(self) -> str | None:
         """What the panel shows under the row, the API returns and the batch prints; None if known
@@ -203,6 +209,7 @@ def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -
         if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
             kind, adjustment = "adjustment", "speed"
         pace = float(np.exp(sum(v * p for v, p in paces) / sum(v for v, _ in paces))) if kind == "style" else 1.0
+        pace = pace if abs(pace - 1.0) >= PACE_MIN else 1.0
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
                                 bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0])),
