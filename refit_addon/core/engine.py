@@ -115,7 +115,7 @@ class EditedMotion:
     unfaded: np.ndarray     # (T, 28, 3) the whole edit on every frame of a range (weight > 0)
     shift: np.ndarray       # (T, 3) how far the source is carried on each frame (continue_path; else 0)
     kept_in_place: bool = False   # the source stays on the spot, and so was the edit (allow_travel off)
-    retimed: tuple = ()           # ((first, last, text), rate) of each speed or paced style: the source played at that rate
+    retimed: tuple = ()           # ((first, last, text), rate) of each range played at a rate (a speed, a paced style)
     out_of_step: tuple = ()       # (first, last, text) of each whose fade-out no rate in reach brings in step
 
 

@@ -12,11 +12,12 @@ those frames have it: the fade at the range's end then blends two feet in one pl
 of sliding one from the edit's plant to the source's (model card, "Design choices,
 measured"); one inside the range that is down while the edit fades, where the motion faded
 into has that foot down too, is held so that the faded foot stands still. A contact that
-would need a shift over ``MAX_SHIFT`` is left as it is: that foot travels along the ground (a shuffle), and pinning it would tear it off the leg. The shift
-fades in and out over ``FADE_SECONDS`` around each contact and is scaled by the edit's own
-weight, so frames the edit does not touch (weight 0) are never moved. A foot the edit puts
-under the floor (its ball below the lowest the source's go) is raised onto it, the ankle with
-it: otherwise heights are left alone. ``put_down`` is also what the foot-sliding measure
+would need a shift over ``MAX_SHIFT`` is left as it is: that foot travels along the ground
+(a shuffle), and pinning it would tear it off the leg. The shift fades in and out over
+``FADE_SECONDS`` around each contact and is scaled by the edit's own weight, so frames the
+edit does not touch (weight 0) are never moved. A foot the edit puts under the floor (its
+ball below the lowest the source's go) is raised onto it, the ankle with it: otherwise
+heights are left alone. ``put_down`` is also what the foot-sliding measure
 (core/rigspace.py) counts as a planted foot. Blender world (Z up, metres); no bpy.
 """
 
@@ -103,7 +104,7 @@ def put_down(height: np.ndarray, speed: np.ndarray, fps: float, margin: float) -
 
 def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fade: int,
                    anchor: np.ndarray | None = None, anchored: np.ndarray | None = None,
-                   weight: np.ndarray | None = None) -> np.ndarray:
+                   fade_weight: np.ndarray | None = None) -> np.ndarray:
     """(T, 2) the shift that holds ``xy`` still over each contact of 2+ frames that has
     ``movable`` frames, faded out over ``fade`` frames either side; where fades meet, the
     stronger one wins.
@@ -112,7 +113,7 @@ def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fad
     (or lifts) and that runs on into frames that may not move: that one is held where those
     frames have it, so the step lands where the source's foot stands. A foot the edit never
     lifts (a wider stance, held from before the range to after it or to the clip's end) keeps
-    the edit's place. One that is down while the edit fades (``weight`` in (0, 1)) where the
+    the edit's place. One that is down while the edit fades (``fade_weight`` in (0, 1)) where the
     motion faded into, ``anchor``, has the foot down too (``anchored``) is held so that the
     faded foot stands still: where the fade has it at the contact's frame deepest in the fade,
     which is the edit's place for a contact that ends as the fade begins and nearly the
@@ -130,8 +131,8 @@ def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fad
                          last - first + 1, axis=0)
         at_anchor = anchored[span] & ~fixed if anchored is not None else np.zeros(len(fixed), bool)
         if at_anchor.any() and not fixed.any():
-            deepest = np.flatnonzero(at_anchor)[np.argmin(weight[span][at_anchor])]
-            w, a = weight[span][:, None], anchor[span, :2]
+            deepest = np.flatnonzero(at_anchor)[np.argmin(fade_weight[span][at_anchor])]
+            w, a = fade_weight[span][:, None], anchor[span, :2]
             still = a[deepest] + w[deepest] * (held[0] - a[deepest])     # the faded foot's place
             held = np.where(at_anchor[:, None], a + (still - a) / w.clip(min=1e-6), still)
         if last == first or np.linalg.norm(held - xy[span], axis=-1).max() > MAX_SHIFT:
