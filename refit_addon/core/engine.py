@@ -365,21 +365,10 @@ class Editor:
         played at it (core/retime.py, as a speed is), and (range, rate, in step) of each."""
         if not paces:
             return joints, []
-        weight = edit_weight(len(joints), fps, edits)
-        joints, paced = np.array(joints, np.float64), []
-        for first, last, text in edits:
-            if text not in paces:
-                continue
-            span, frames = slice(first, last + 1), np.arange(first, last + 1)
-            ramp = edit_weight(len(joints), fps, [(first, last, text)])[span]
-            played = played_at(joints, fps, first, paces[text], ramp,
-                               frames[(weight[span] < 1) & (frames > (first + last) / 2)])
-            if played is None:
-                continue
-            handover = (ramp / weight[span])[:, None, None]   # 1 except where the range hands over to the next
-            joints[span] += handover * (played[0] - joints[span])
-            paced.append(((first, last, text), played[1], played[2]))
-        return joints, paced
+        joints = np.array(joints, np.float64)
+        played = played_ranges(joints, fps, edits, edit_weight(len(joints), fps, edits), paces,
+                               lambda text, first, ramp, fading: played_at(joints, fps, first, paces[text], ramp, fading))
+        return joints, [(span, rate, in_step) for span, rate, in_step, _ in played]
 
     def _read(self, texts: list[str], options: EditOptions,
               speeds=frozenset()) -> dict[str, tuple[torch.Tensor, np.ndarray, np.ndarray]]:
@@ -428,18 +417,11 @@ class Editor:
         moves = self._upsampled(_moved_keypoints(moves10, len(CHANGE_SMOOTHING) // 2), len(joints), fps)
         moves = moves * (weight > 0)[:, None]
         rates = []
-        for first, last, text in edits:
-            if text not in speeds:
-                continue
-            span, frames = slice(first, last + 1), np.arange(first, last + 1)
-            ramp = edit_weight(len(joints), fps, [(first, last, text)])[span]
-            played = speed_edit(joints, out, fps, first, ramp, frames[(weight[span] < 1) & (frames > (first + last) / 2)])
-            if played is None:
-                continue
-            handover = (ramp / weight[span])[:, None]   # 1 except where the range hands over to the next
-            out[span] += handover[..., None] * (played[0] - out[span])
-            moves[span] = np.maximum(moves[span], handover)
-            rates.append(((first, last, text), played[1], played[2]))
+        for (first, last, text), rate, in_step, handover in played_ranges(
+                out, fps, edits, weight, speeds,
+                lambda text, first, ramp, fading: speed_edit(joints, out, fps, first, ramp, fading)):
+            moves[first:last + 1] = np.maximum(moves[first:last + 1], handover[:, None])
+            rates.append(((first, last, text), rate, in_step))
         return out, moves, weight, tuple(rates)
 
     def _window_inputs(self, out10, source10, a):
@@ -514,6 +496,28 @@ def _check_fits(module: torch.nn.Module, state: dict, what: str) -> None:
         raise ValueError(f"{what} holds weights of another network than this version of ReFit runs "
                          f"(tensors {'; '.join(problems)}); use the weights that came with it, or train "
                          "with this version's scripts/train.py")
+
+
+def played_ranges(motion: np.ndarray, fps: float, edits: list[Edit], weight: np.ndarray, texts,
+                  play: Callable) -> list[tuple[Edit, float, bool, np.ndarray]]:
+    """Put each range whose text is in ``texts`` played at a rate into ``motion`` (T, 28, 3),
+    in place: ``play(text, first, ramp, fading frames)`` gives (the range played, its rate,
+    whether in step; core/retime.py) or None to leave it. Where a range hands over to the next
+    (``weight``, the edits' fade, under its own ramp) the next takes over as the fade does.
+    -> (range, rate, in step, handover (n,)) of each range played."""
+    played_ranges = []
+    for first, last, text in edits:
+        if text not in texts:
+            continue
+        span, frames = slice(first, last + 1), np.arange(first, last + 1)
+        ramp = edit_weight(len(motion), fps, [(first, last, text)])[span]
+        played = play(text, first, ramp, frames[(weight[span] < 1) & (frames > (first + last) / 2)])
+        if played is None:
+            continue
+        handover = ramp / weight[span]   # 1 except where the range hands over to the next
+        motion[span] += handover[:, None, None] * (played[0] - motion[span])
+        played_ranges.append(((first, last, text), played[1], played[2], handover))
+    return played_ranges
 
 
 def edit_weight(n_frames: int, fps: float, edits: list[Edit]) -> np.ndarray:
