@@ -137,7 +137,8 @@ def test_the_panel_says_how_it_read_each_instruction(refit, walking_rig):
     assert edit.known and edit.understood.startswith("'raise the right hand higher': ")
     log = _draw(bpy.types.REFIT_PT_main, walking_rig)
     assert not any("does not know" in entry[1] for entry in log if entry[0] == "label")
-    assert ("label", edit.understood) in log
+    shown = " ".join(entry[1] for entry in log if entry[0] == "label" and entry[1] in edit.understood)
+    assert shown == edit.understood and ", read as the arm higher, " in shown    # wrapped to the panel
     edit.text = "raise the right arm by 90 degrees"         # past the trained 45: said under the list
     assert edit.known and "learned this edit up to 45 degrees" in edit.caution
     log = _draw(bpy.types.REFIT_PT_main, walking_rig)

@@ -6,6 +6,7 @@ shipped checkpoint format, so they check the machinery, not the trained model's 
 """
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -1071,6 +1072,44 @@ def test_a_style_reads_with_the_pace_of_its_real_walks(editor):
                                                                               abs=1e-4)
     with pytest.raises(ValueError, match="one positive pace per row"):
         understanding.KnownInstructions(["a"], ["style"], np.ones((1, 384)), paces=np.zeros(1))
+
+
+def test_a_reading_says_what_the_instruction_asks_for(editor):
+    """The reading names the edit it took the text to ask for, voted among the nearest known
+    instructions of its kind: a style, a direction of an adjustment (a mirror image asks for
+    the mirrored turn), a donor's action; a speed reads as a change of speed, whichever way
+    (the network sets the rate). An instruction used for every style but one asks to leave
+    that one, and carries no pace."""
+    texts = ["walk like an old man", "swing the arms a bit less", "swing the arms a bit more",
+             "turn the head to the left", "turn the head to the right", "walk slower", "faster",
+             "wave with the left hand", "keep it as is", "stop looking sad", "raise the right arm by 30 degrees"]
+    readings = {r.text: r for r in editor.understand(texts)}
+    assert {t: readings[t].asks for t in texts} == {
+        "walk like an old man": "the old style", "swing the arms a bit less": "less arm swing",
+        "swing the arms a bit more": "more arm swing", "turn the head to the left": "the head turned left",
+        "turn the head to the right": "the head turned right", "walk slower": understanding.SPEED_ASKS,
+        "faster": understanding.SPEED_ASKS, "wave with the left hand": "a wave", "keep it as is": "no change",
+        "stop looking sad": "less of the sad style", "raise the right arm by 30 degrees": "the arm higher"}
+    assert readings["stop looking sad"].pace == 1.0
+    assert ", read as less arm swing, like " in readings["swing the arms a bit less"].summary()
+    assert readings["walk like an old man"].to_dict()["asks"] == "the old style"
+    known = understanding.KnownInstructions.load()
+    assert "" not in known.asks and len(set(known.asks)) > 30
+    with pytest.raises(ValueError, match="'asks' entry per row"):
+        understanding.KnownInstructions(["a"], ["style"], np.ones((1, 384)), asks=[])
+
+
+def test_held_out_phrasings_mostly_read_as_the_edit_they_ask_for(editor):
+    """Worded as training never words them, most instructions still read as asking for their
+    edit (measured 78% of 124: ``scripts/calibrate_understanding.py``, model card)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from calibrate_understanding import heldout_asks
+
+    asks = heldout_asks()
+    readings = editor.understand(list(asks))
+    assert np.mean([r.asks == asks[r.text] for r in readings]) >= 0.7
 
 
 def test_a_style_with_another_pace_plays_the_source_at_it_first(editor):

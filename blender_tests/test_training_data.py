@@ -363,6 +363,23 @@ def test_instructions_speak_an_animators_words_in_many_forms():
     assert not held & everything, sorted(held & everything)
 
 
+def test_every_case_says_what_it_asks_for_in_words():
+    """``asked_edit`` names each adjustment's two directions apart, each donor action and each
+    style; a mirrored head turn asks for the other side, as mirror_text swaps it."""
+    from refit_addon.core.text import mirror_text
+    from refit_addon.training.instructions import _PART_TEMPLATES, STYLE_WORDS, asked_edit, fine_cases
+
+    words = {(kind, amount > (1.0 if adjustments.KINDS[kind].relative else 0.0)): asked_edit(("fine", kind, amount, side))
+             for _, kind, amount, side in fine_cases()}
+    assert len(set(words.values())) == len(words) == 2 * len(adjustments.KINDS) - 1    # a kick only goes higher
+    assert len({asked_edit(("part", action, "right")) for action in _PART_TEMPLATES}) == len(_PART_TEMPLATES)
+    assert len({asked_edit(("style", "normal", style, "walk")) for style in STYLE_WORDS}) == len(STYLE_WORDS)
+    assert asked_edit(("style", "normal", "elderly", "walk")) == asked_edit(("style", "sad", "old", "run"))
+    assert mirror_text(asked_edit(("fine", "head_turn", 40.0, ""))) == asked_edit(("fine", "head_turn", -40.0, ""))
+    with pytest.raises(ValueError, match="unknown instruction case"):
+        asked_edit(("dance",))
+
+
 def test_an_adjustment_instruction_asks_for_one_amount():
     # "make the arm swing smaller" once served 0.5 and 0.25: no edit could meet both
     amounts: dict[tuple[str, str], set[float]] = {}
@@ -728,7 +745,7 @@ def test_real_cache_style_paces_are_the_shipped_table_s(real_cache):
     paces = style_paces(real_cache)
     assert paces["elderly"] < 0.75 and paces["active"] > 1.15 and paces["youthful"] > 1.05
     assert not {"sad", "proud", "old", "angry"} & set(paces)
-    _, per_text = known_instructions(REAL_CACHE)
+    _, per_text, _ = known_instructions(REAL_CACHE)
     table = KnownInstructions.load()
     shipped = dict(zip(table.texts, table.paces))
     assert all(shipped[t] == pytest.approx(p, rel=1e-6) for t, p in list(per_text.items())[::97])

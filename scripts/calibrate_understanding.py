@@ -7,7 +7,8 @@ of the training instructions, and the unknown text (nonsense, requests that are 
 edit, other languages) through ``core/understanding.py``. Prints, per group, the nearest
 known instruction's similarity (min / median / max), the share read as known at
 ``KNOWN_SIMILARITY`` and at other thresholds, the share whose kind matches the phrasing's,
-and the threshold that best separates held-out phrasings from unknown text (balanced
+the share read as asking for what the phrasing asks for (``Reading.asks``; a speed reads as
+a change of speed, whichever way), and the threshold that best separates held-out phrasings from unknown text (balanced
 accuracy). Changes nothing: the threshold in ``core/understanding.py`` is set by hand from it.
 """
 
@@ -41,14 +42,15 @@ def main(argv: list[str] | None = None) -> int:
     known = understanding.KnownInstructions.load()
     random.seed(0)
     groups = {f"held-out {g}": (texts, hp.expected_kind(g)) for g, texts in hp.heldout().items()}
+    asks = {**heldout_asks(), **dict(zip(known.texts, known.asks))}
     sample = random.sample(range(len(known.texts)), args.training_sample)
     groups["training (sample)"] = ([known.texts[i] for i in sample], None)
     for name, texts in hp.UNKNOWN.items():
         groups[name] = (list(texts), None)
     best = {}
     print(f"| group | n | nearest similarity min / median / max | known at {understanding.KNOWN_SIMILARITY} | "
-          "kind right | " + " | ".join(f"known at {t}" for t in THRESHOLDS) + " |")
-    print("|---|---:|---|---:|---:|" + "---:|" * len(THRESHOLDS))
+          "kind right | edit right | " + " | ".join(f"known at {t}" for t in THRESHOLDS) + " |")
+    print("|---|---:|---|---:|---:|---:|" + "---:|" * len(THRESHOLDS))
     sims = {}
     for name, (texts, kind) in groups.items():
         readings = understanding.understand(editor.parts, editor.text, known, texts)
@@ -57,8 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         right = f"{100 * np.mean([r.kind == kind for r in readings]):.0f}%" if kind else ""
         if name == "training (sample)":
             right = f"{100 * np.mean([r.kind == known.kinds[i] for r, i in zip(readings, sample)]):.0f}%"
+        asked = f"{100 * np.mean([r.asks == asks[r.text] for r in readings]):.0f}%" if right else ""
         print(f"| {name} | {len(texts)} | {s.min():.2f} / {np.median(s):.2f} / {s.max():.2f} | "
-              f"{100 * (s >= understanding.KNOWN_SIMILARITY).mean():.0f}% | {right} | "
+              f"{100 * (s >= understanding.KNOWN_SIMILARITY).mean():.0f}% | {right} | {asked} | "
               + " | ".join(f"{100 * (s >= t).mean():.0f}%" for t in THRESHOLDS) + " |")
     held = np.concatenate([v for k, v in sims.items() if k.startswith("held-out")])
     unknown = np.concatenate([sims[k] for k in hp.UNKNOWN])
@@ -75,7 +78,25 @@ def main(argv: list[str] | None = None) -> int:
     missed = [t for g, texts in hp.heldout().items()
               for t, s in zip(texts, sims[f"held-out {g}"]) if s < understanding.KNOWN_SIMILARITY]
     print(f"held-out phrasings not known at {understanding.KNOWN_SIMILARITY}: {missed}")
+    held = [t for texts in hp.heldout().values() for t in texts]
+    misread = [(r.text, r.asks) for r in understanding.understand(editor.parts, editor.text, known, held)
+               if r.asks != asks[r.text]]
+    print(f"held-out phrasings read as asking for another edit (text, read as): {misread}")
     return 0
+
+
+def heldout_asks() -> dict[str, str]:
+    """Each held-out phrasing -> what it asks for, in a reading's words (``Reading.asks``)."""
+    from refit_addon.core.understanding import SPEED_ASKS
+    from refit_addon.training import heldout_phrasings as hp
+    from refit_addon.training.instructions import asked_edit, default_amount
+
+    out = {t: asked_edit(("style", "normal", "normal" if style == "neutral" else style, "walk"))
+           for style, ts in hp.STYLE.items() for t in ts}
+    out.update({t: SPEED_ASKS if kind == "speed" else asked_edit(("fine", kind, default_amount(kind, d), ""))
+                for (kind, d), ts in hp.ADJUSTMENT.items() for t in ts})
+    out.update({t: asked_edit(("part", action, side)) for (action, side), ts in hp.PART.items() for t in ts})
+    return out
 
 
 if __name__ == "__main__":

@@ -20,6 +20,9 @@ and with every held-out phrasing, which names none either. Success is the benchm
 (``metrics.fine_success``): the quantity moved the asked way by at least half the default
 amount. Kick height is left out (its phrasings name no leg).
 
+Under each table: how often held-out edits reached their target where ReFit's reading named
+the edit asked for (``Reading.asks``) and where it named another.
+
     python scripts/evaluate_phrasings.py --cache ../cache/refit_data [--only styles|adjustments] [--out eval/]
 """
 
@@ -46,8 +49,9 @@ from refit_addon.training import adjustments, body  # noqa: E402
 from refit_addon.training.evaluation import AdjustmentSpec  # noqa: E402
 from refit_addon.training.heldout_phrasings import ADJUSTMENT  # noqa: E402
 from refit_addon.training.heldout_phrasings import STYLE as HELDOUT_STYLE  # noqa: E402
-from refit_addon.training.instructions import (adjustment_instructions, default_amount, style_instructions,  # noqa: E402
-                                               style_key)
+from refit_addon.core.understanding import SPEED_ASKS  # noqa: E402
+from refit_addon.training.instructions import (adjustment_instructions, asked_edit, default_amount,  # noqa: E402
+                                               style_instructions, style_key)
 from refit_addon.training.metrics import fine_success  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import LOCOMOTION, WindowSampler  # noqa: E402
@@ -142,7 +146,8 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
                     deltas, root, _ = fit_edit(rig, source.deltas, source.root, m.unfaded, m.moves, m.weight,
                                                floor=floor)
                     bones = rig.keypoints_from_deltas(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
-                    results.append((style, group, text, clip.name, measure.style(edited), measure.style(bones)))
+                    results.append((style, group, text, clip.name, measure.style(edited), measure.style(bones),
+                                    read_right(editor, text, ("style", "normal", style, clip.content))))
                     if takes_of:
                         gain = measure.evidence(edited, style)
                         evidence[style].append(({k: gain[k] - base[k] for k in base},
@@ -167,7 +172,8 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
     table.append(f"| all | {t_all:.1f}% | {h_all:.1f}% | {h_all - t_all:+.1f} | "
                  f"{share(training, 5):.1f}% / {share(heldout, 5):.1f}% |")
     table += ["", "In the bones: each edit fitted onto the ReFit body from the walk's own bones, as the add-on "
-              "does (`posefit.fit_edit`), and the measure reads the fitted body's keypoints."]
+              "does (`posefit.fit_edit`), and the measure reads the fitted body's keypoints.", "",
+              by_reading([(r[6], r[0] == r[4]) for r in heldout])]
     per_text = defaultdict(list)
     for r in results:
         per_text[(r[0], r[1], r[2])].append(r[4])
@@ -187,7 +193,8 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
             tail.append(f"| {style} | " + " | ".join(
                 f"{np.mean([e[k] for e, _ in pairs]):+.1f} / {np.mean([r[k] for _, r in pairs]):+.1f}"
                 for k in FEATURE_GROUPS) + " |")
-    edits = [dict(zip(("style", "group", "text", "walk", "read_as", "read_as_in_the_bones"), r)) for r in results]
+    edits = [dict(zip(("style", "group", "text", "walk", "read_as", "read_as_in_the_bones", "reading_right"), r))
+             for r in results]
     return lines + table + tail, {"measure_accuracy": {s: float(a) for s, a in accuracy.items()}, "edits": edits}
 
 
@@ -218,7 +225,8 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
                         ok = fine_success(ask, joints, edited)
                         shares[group].append(ok)
                         results.append(dict(kind=kind, direction=direction, side=side, group=group, text=text,
-                                            success=bool(ok)))
+                                            success=bool(ok), reading_right=read_right(
+                                                editor, text, ("fine", kind, amount, side))))
         t, h = (100.0 * np.mean(shares[g]) if shares[g] else float("nan") for g in ("training", "held-out"))
         rows.append(f"| {kind} {'+' if direction > 0 else '-'} ({amount:g}) | {t:.0f}% ({len(shares['training'])}) | "
                     f"{h:.0f}% ({len(shares['held-out'])}) | {h - t:+.0f} |")
@@ -228,8 +236,26 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
     tg = [r["success"] for r in results if r["group"] == "training"]
     hg = [r["success"] for r in results if r["group"] == "held-out"]
     table.append(f"| all | {100 * np.mean(tg):.1f}% | {100 * np.mean(hg):.1f}% | {100 * (np.mean(hg) - np.mean(tg)):+.1f} |")
-    table += ["", f"{len(results)} edits in {time.perf_counter() - start:.0f} s."]
+    table += ["", by_reading([(r["reading_right"], r["success"]) for r in results if r["group"] == "held-out"]),
+              "", f"{len(results)} edits in {time.perf_counter() - start:.0f} s."]
     return table, results
+
+
+def read_right(editor: Editor, text: str, case: tuple) -> bool:
+    """Whether ReFit reads ``text`` as asking for what ``case`` asks (``Reading.asks``; any speed
+    reads as a change of speed)."""
+    asked = SPEED_ASKS if case[0] == "fine" and case[1] == "speed" else asked_edit(case)
+    return editor.understand([text])[0].asks == asked
+
+
+def by_reading(rows: list[tuple[bool, bool]]) -> str:
+    """A line: how often held-out edits reached their target, (reading right, success) each,
+    where the reading named the edit asked for and where it named another."""
+    def share(right):
+        hits = [ok for r, ok in rows if r == right]
+        return f"{100 * np.mean(hits):.0f}% of {len(hits)}" if hits else "none"
+    return (f"Held-out phrasings whose reading named the edit asked for (`Reading.asks`) reached it in "
+            f"{share(True)} edits; those read as another edit, in {share(False)}.")
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,8 @@
 
 Every instruction the training sampler can draw from a prepared cache
 (``scripts/prepare_data.py``), labelled with its kind (a style, a body-part swap, an
-adjustment, keep; which adjustment) and, for a style, its pace (``style_paces``), and written
+adjustment, keep; which adjustment), what it asks for in words ("less arm swing",
+``instructions.asked_edit``) and, for a style, its pace (``style_paces``), and written
 with its sentence vector (fp16) to
 ``refit_addon/weights/known_instructions.safetensors``, texts and kinds in the metadata, with
 the largest amount training asked of each adjustment. All
@@ -31,10 +32,10 @@ from refit_addon.training.motion_cache import FPS  # noqa: E402
 KIND_OF_TASK = {"style": "style", "part": "body part", "fine": "adjustment", "keep": "keep"}
 
 
-def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dict[str, float]]:
+def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dict[str, float], dict[str, str]]:
     """Every training instruction -> its kind and, for an adjustment, which one ("arm_raise"),
-    mirror images included; and each style instruction's pace (``style_paces`` of the styles it
-    asks for, their geometric mean)."""
+    mirror images included; the pace of each style instruction that asks for one style
+    (``style_paces``); and what each asks for, in words (``asked_edit``)."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
     from refit_addon.training.motion_cache import MotionCache, instruction_cases
@@ -43,15 +44,35 @@ def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dic
     walk_paces = style_paces(cache)
     kinds: dict[str, tuple[str, str]] = {}
     asked: dict[str, set[str]] = {}          # style instruction -> the target styles it is used for
+    cases: dict[str, list[tuple]] = {}       # instruction -> the cases that draw it
     for case in sorted(instruction_cases(cache.clips, cache.pairs, cache.segments), key=repr):
         for text in instructions.instructions_for(case):
+            cases.setdefault(text, []).append(case)
             for t in (text, mirror_text(text)):
                 kinds.setdefault(t, (KIND_OF_TASK[case[0]], case[1] if case[0] == "fine" else ""))
                 if case[0] == "style" and kinds[t][0] == "style":
                     asked.setdefault(t, set()).add(case[2])
-    paces = {t: float(np.exp(np.mean([np.log(walk_paces[s]) for s in styles if s in walk_paces])))
-             for t, styles in asked.items() if any(s in walk_paces for s in styles)}
-    return dict(sorted(kinds.items())), paces
+    paces = {t: next(walk_paces[s] for s in sorted(styles) if s in walk_paces) for t, styles in asked.items()
+             if len({instructions.style_key(s) for s in styles}) == 1 and styles & set(walk_paces)}
+    # (one style, "elderly" and "old" alike: "stop looking sad" asks for no one pace)
+    asks = {t: asks_of([c for c in found if (KIND_OF_TASK[c[0]], c[1] if c[0] == "fine" else "") == kinds[t]])
+            for t, found in cases.items()}     # the cases of the kind it is labelled with
+    for t, words in list(asks.items()):        # a mirror image asks for the mirrored edit
+        asks.setdefault(mirror_text(t), mirror_text(words))
+    return dict(sorted(kinds.items())), paces, asks
+
+
+def asks_of(cases: list[tuple]) -> str:
+    """What an instruction drawn for ``cases`` asks for, in words: one case's ``asked_edit``;
+    "less of the sad style" for one drawn for every target from one source ("stop looking
+    sad"); else each, joined by "or"."""
+    from refit_addon.training.instructions import asked_edit, style_name
+
+    words = sorted({asked_edit(c) for c in cases})
+    sources = {c[1] for c in cases if c[0] == "style"}
+    if len(words) > 1 and all(c[0] == "style" for c in cases) and len(sources) == 1:
+        return f"less of the {style_name(sources.pop())} style"
+    return " or ".join(words)
 
 
 def style_paces(cache, split: str = "train", min_takes: int = 10) -> dict[str, float]:
@@ -98,7 +119,7 @@ def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
 
     from refit_addon.core.text import TextEncoder
 
-    kinds, paces = known_instructions(cache_dir)
+    kinds, paces, asks = known_instructions(cache_dir)
     assert set(KINDS) >= {kind for kind, _ in kinds.values()}
     texts = list(kinds)
     vectors = torch.from_numpy(TextEncoder(cache_path=cache_dir / "text_embeddings.npz").encode(texts))  # the trainer's
@@ -107,6 +128,7 @@ def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
     save_file({"vectors": vectors.half().contiguous(), "paces": pace}, str(tmp),
               metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t][0] for t in texts]),
                         "adjustments": json.dumps([kinds[t][1] for t in texts]),
+                        "asks": json.dumps([asks[t] for t in texts]),
                         "amounts": json.dumps(trained_amounts()), "text_encoder": TextEncoder.ENCODER_ID})
     tmp.chmod(0o644)
     tmp.replace(out)

@@ -9,7 +9,10 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   cosine similarity;
 - the kind of edit: a vote of the nearest ``VOTERS`` known ones, each weighing
   exp((its cosine - the nearest's) / ``VOTE_WIDTH``): the nearest decides unless others are as near;
-  for an adjustment, which one (the nearest of that kind's). A speed is read apart
+  for an adjustment, which one (the nearest of that kind's); and what it asks for, in words
+  ("the old style", "less arm swing"), voted the same way among those voters. The encoder
+  puts "less arm swing" 0.93 from "more arm swing", so saying which it read lets the user
+  see a misreading before the edit runs (model card, "Instructions ReFit knows"). A speed is read apart
   (``SPEED_SIMILARITY``, ``SPEED_MARGIN``): its templates are few among the styles, and the
   engine re-times the source for it (core/retime.py);
 - the parts it will move (the part predictor's reading, ``parts.describe_moves``);
@@ -58,6 +61,10 @@ SPEED_SIMILARITY, SPEED_MARGIN = 0.55, 0.06
 #: pace the style measure cannot tell from the source's is not worth it (model card, "Design
 #: choices, measured": a style at its own pace).
 PACE_MIN = 0.1
+#: What a speed reads as asking for: which way is the network's to say ("walk slower" is 0.71 from
+#: "move faster", 0.67 from "move slightly slower", yet plays at about 0.6), and the edit's note
+#: gives the rate it played at.
+SPEED_ASKS = "a change of speed"
 _UNITS = ("zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
           "sixteen seventeen eighteen nineteen").split()
 _TENS = {w: 10 * i for i, w in enumerate("_ _ twenty thirty forty fifty sixty seventy eighty ninety".split()) if i > 1}
@@ -94,16 +101,19 @@ class Reading:
     beyond_training: str | None = None          # an amount past the trained ones, said in words
     adjustment: str = ""                        # for an adjustment, which (training/adjustments.py KINDS)
     pace: float = 1.0                           # for a style, how fast its real walks go against normal ones (1: no pace)
+    asks: str = ""                              # what it reads as asking for, in words ("less arm swing")
 
     @property
     def similarity(self) -> float:
         return self.nearest[0][1]
 
     def summary(self) -> str:
-        """One line for a report: "'raise ...': adjustment of the right arm, like 'raise the right hand higher' (0.93)"."""
+        """One line for a report: "'raise ...': adjustment edit of the right arm, read as the arm
+        higher, like 'raise the right hand higher' (0.93)"."""
         closest, similarity = self.nearest[0]
+        asks = f", read as {self.asks}" if self.asks else ""
         pace = f" (its real walks go {self.pace:.2f}x as fast)" if self.pace != 1.0 else ""
-        return f"'{self.text}': {self.kind} edit of {self.parts}{pace}, like '{closest}' ({similarity:.2f})"
+        return f"'{self.text}': {self.kind} edit of {self.parts}{asks}{pace}, like '{closest}' ({similarity:.2f})"
 
     def warning(self) -> str | None:
         """What the panel shows under the row, the API returns and the batch prints; None if known
@@ -118,19 +128,23 @@ class Reading:
         return {"text": self.text, "kind": self.kind, "parts": self.parts, "known": self.known,
                 "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest],
                 "beyond_training": self.beyond_training, "adjustment": self.adjustment,
-                "pace": round(self.pace, 4)}
+                "asks": self.asks, "pace": round(self.pace, 4)}
 
 
 class KnownInstructions:
-    """The table of known instructions: texts, kinds, unit vectors (N, 384), and each style
-    instruction's pace (``scripts/export_instructions.py``, ``style_paces``; 1 for the rest)."""
+    """The table of known instructions: texts, kinds, unit vectors (N, 384), what each asks for
+    in words, and each style instruction's pace (``scripts/export_instructions.py``,
+    ``style_paces``; 1 for the rest)."""
 
     def __init__(self, texts: list[str], kinds: list[str], vectors: np.ndarray, adjustments: list[str] | None = None,
-                 amounts: dict | None = None, paces: np.ndarray | None = None):
+                 amounts: dict | None = None, paces: np.ndarray | None = None, asks: list[str] | None = None):
         if not (len(texts) == len(kinds) == len(vectors)) or not set(kinds) <= set(KINDS):
             raise ValueError("a known-instruction table needs one text, kind and vector per row")
         self.texts, self.kinds, self.vectors = list(texts), list(kinds), np.asarray(vectors, np.float32)
         self.adjustments = list(adjustments) if adjustments is not None else [""] * len(texts)
+        self.asks = list(asks) if asks is not None else [""] * len(texts)
+        if len(self.adjustments) != len(texts) or len(self.asks) != len(texts):
+            raise ValueError("a known-instruction table needs one adjustment and one 'asks' entry per row")
         self.amounts = dict(amounts or {})     # adjustment -> {"unit": "deg" | "m", "largest": trained}
         self.paces = np.ones(len(texts)) if paces is None else np.asarray(paces, np.float64)
         if self.paces.shape != (len(texts),) or not (self.paces > 0).all():
@@ -149,7 +163,8 @@ class KnownInstructions:
             vectors = f.get_tensor("vectors").astype(np.float32)
             paces = f.get_tensor("paces") if "paces" in f.keys() else None
         return cls(json.loads(meta["texts"]), json.loads(meta["kinds"]), vectors,
-                   json.loads(meta.get("adjustments", "null")), json.loads(meta.get("amounts", "{}")), paces)
+                   json.loads(meta.get("adjustments", "null")), json.loads(meta.get("amounts", "{}")), paces,
+                   json.loads(meta.get("asks", "null")))
 
     def beyond_training(self, text: str, nearest: int) -> str | None:
         """Words for an amount in ``text`` past the largest training asked of the adjustment
@@ -206,6 +221,8 @@ def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -
         kind = max(votes, key=votes.get)
         adjustment = next(known.adjustments[i] for i in idx[:VOTERS] if known.kinds[i] == kind) \
             if kind == "adjustment" else ""
+        voters = [(i, s) for i, s in zip(idx[:VOTERS], sim[:VOTERS])
+                  if known.kinds[i] == kind and known.adjustments[i] == adjustment]
         if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
             kind, adjustment = "adjustment", "speed"
         pace = float(np.exp(sum(v * p for v, p in paces) / sum(v for v, _ in paces))) if kind == "style" else 1.0
@@ -213,5 +230,13 @@ def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
                                 bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0])),
-                                adjustment, pace))
+                                adjustment, pace, SPEED_ASKS if adjustment == "speed" else _asked(known, voters)))
     return readings
+
+
+def _asked(known: KnownInstructions, voters: list[tuple[int, float]]) -> str:
+    """What the voters of the kind read (row, cosine) ask for, voted as the kind is."""
+    votes: dict[str, float] = {}
+    for i, s in voters:
+        votes[known.asks[i]] = votes.get(known.asks[i], 0.0) + float(np.exp((s - voters[0][1]) / VOTE_WIDTH))
+    return max(votes, key=votes.get)

@@ -418,6 +418,48 @@ def instructions_for(case: tuple) -> list[str]:
     raise ValueError(f"unknown instruction case {case!r}")
 
 
+#: What each kind of case asks for, in the words a reading shows the user (``asked_edit``).
+_STYLE_NAMES = {"not-confident": "unconfident", "chimpira": "thuggish (chimpira)", "normal": "plain (normal)"}
+_FINE_WORDS = {("arm_raise", 1): "the arm higher", ("arm_raise", -1): "the arm lower",
+               ("crouch", 1): "standing taller", ("crouch", -1): "a lower crouch",
+               ("lean", 1): "leaning forward more", ("lean", -1): "leaning back more",
+               ("head_turn", 1): "the head turned left", ("head_turn", -1): "the head turned right",
+               ("head_pitch", 1): "looking up more", ("head_pitch", -1): "looking down more",
+               ("stance", 1): "a wider stance", ("stance", -1): "a narrower stance",
+               ("arm_swing", 1): "more arm swing", ("arm_swing", -1): "less arm swing",
+               ("kick_height", 1): "a higher kick", ("speed", 1): "faster", ("speed", -1): "slower"}
+_PART_WORDS = {"wave": "a wave", "raise": "a raised hand", "bye": "waving goodbye", "byebye": "waving bye-bye",
+               "call": "beckoning someone over", "guide": "showing the way", "respond": "a reply gesture",
+               "punch": "a punch", "slash": "a slash", "bow": "a bow", "kick": "a kick", "walk": "walking",
+               "run": "running", "walk-back": "walking backwards", "walk-left": "walking to the left",
+               "walk-right": "walking to the right", "walk-turn-left": "a walk turning left",
+               "walk-turn-right": "a walk turning right"}
+
+
+def style_name(label: str) -> str:
+    """How a reading names a style: "old", "unconfident", "thuggish (chimpira)"."""
+    key = style_key(label)
+    return _STYLE_NAMES.get(key, key)
+
+
+def asked_edit(case: tuple) -> str:
+    """What an instruction of ``case`` (as ``instructions_for``) asks for, in words: "the old
+    style", "less arm swing", "a wave", "no change". The side is left out (a reading names the
+    parts it moves), except where it is the direction: a head turned left."""
+    task, *args = case
+    if task == "style":
+        return f"the {style_name(args[1])} style"
+    if task == "fine":
+        kind, amount = args[0], args[1]
+        shift = 1.0 if KINDS[kind].relative else 0.0
+        return _FINE_WORDS[(kind, 1 if amount - shift > 0 else -1)]
+    if task == "part":
+        return _PART_WORDS[args[0]]
+    if task == "keep":
+        return "no change"
+    raise ValueError(f"unknown instruction case {case!r}")
+
+
 def fine_cases() -> list[tuple]:
     """Every ("fine", kind, amount, side) case."""
     return [("fine", kind, amount, side) for kind, spec in KINDS.items() for amount in spec.amounts

@@ -40,10 +40,11 @@ def draw_readings(layout, edits, active: int) -> None:
             box.label(text=f"Closest: {edit.closest}. Rephrase it; Edit Motion still runs it")
         elif edit.enabled and edit.caution:
             box = layout.box()
-            for line in _wrap(edit.caution, 70):
-                box.label(text=line, icon='INFO' if line is edit.caution else 'NONE')
+            for i, line in enumerate(_wrap(edit.caution, 70)):
+                box.label(text=line, icon='INFO' if i == 0 else 'BLANK1')
     if 0 <= active < len(edits) and edits[active].understood and edits[active].known:
-        layout.label(text=edits[active].understood, icon='INFO')
+        for i, line in enumerate(_wrap(edits[active].understood, 70)):   # "read as ..." makes it long
+            layout.label(text=line, icon='INFO' if i == 0 else 'BLANK1')
 
 
 class REFIT_UL_edits(UIList):
