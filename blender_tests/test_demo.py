@@ -139,6 +139,8 @@ def test_demo_runs_end_to_end(refit, tmp_path):
         assert "edit       19-40 'walk in a masculine way'" in run.stdout
         assert "parts      'raise the right hand higher' moved the right arm; the rest kept its pose" in run.stdout
         assert "'walk in a masculine way' moved" not in run.stdout      # the whole body: nothing to say
+        assert "read       'walk in a masculine way': style edit of the whole body, read as the masculine style" \
+            in run.stdout
     else:
         assert ("the editing model is not trained yet (refit_addon/weights/refit_editor.safetensors missing): "
                 "re-fitting the walk without edits") in run.stdout

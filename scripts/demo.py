@@ -289,6 +289,8 @@ def main(argv=None) -> int:
               f"pelvis {dp:+.3f} m")
     if not result.edits:
         print("  edits      none applied (re-fit)")
+    for reading in result.readings:
+        print(f"  read       {reading.summary()}")
     for note in result.notes:
         print(f"  parts      {note}")
     for warning in result.warnings:
