@@ -1102,12 +1102,9 @@ def test_a_reading_says_what_the_instruction_asks_for(editor):
 def test_held_out_phrasings_mostly_read_as_the_edit_they_ask_for(editor):
     """Worded as training never words them, most instructions still read as asking for their
     edit (measured 78% of 124: ``scripts/calibrate_understanding.py``, model card)."""
-    import sys
+    from refit_addon.training import heldout_phrasings
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-    from calibrate_understanding import heldout_asks
-
-    asks = heldout_asks()
+    asks = heldout_phrasings.asks()
     readings = editor.understand(list(asks))
     assert np.mean([r.asks == asks[r.text] for r in readings]) >= 0.7
 

@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     known = understanding.KnownInstructions.load()
     random.seed(0)
     groups = {f"held-out {g}": (texts, hp.expected_kind(g)) for g, texts in hp.heldout().items()}
-    asks = {**heldout_asks(), **dict(zip(known.texts, known.asks))}
+    asks = {**hp.asks(), **dict(zip(known.texts, known.asks))}
     sample = random.sample(range(len(known.texts)), args.training_sample)
     groups["training (sample)"] = ([known.texts[i] for i in sample], None)
     for name, texts in hp.UNKNOWN.items():
@@ -51,9 +51,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| group | n | nearest similarity min / median / max | known at {understanding.KNOWN_SIMILARITY} | "
           "kind right | edit right | " + " | ".join(f"known at {t}" for t in THRESHOLDS) + " |")
     print("|---|---:|---|---:|---:|---:|" + "---:|" * len(THRESHOLDS))
-    sims = {}
+    sims, misread = {}, []
     for name, (texts, kind) in groups.items():
         readings = understanding.understand(editor.parts, editor.text, known, texts)
+        if name.startswith("held-out"):
+            misread += [(r.text, r.asks) for r in readings if r.asks != asks[r.text]]
         s = np.array([r.similarity for r in readings])
         sims[name] = s
         right = f"{100 * np.mean([r.kind == kind for r in readings]):.0f}%" if kind else ""
@@ -78,25 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     missed = [t for g, texts in hp.heldout().items()
               for t, s in zip(texts, sims[f"held-out {g}"]) if s < understanding.KNOWN_SIMILARITY]
     print(f"held-out phrasings not known at {understanding.KNOWN_SIMILARITY}: {missed}")
-    held = [t for texts in hp.heldout().values() for t in texts]
-    misread = [(r.text, r.asks) for r in understanding.understand(editor.parts, editor.text, known, held)
-               if r.asks != asks[r.text]]
     print(f"held-out phrasings read as asking for another edit (text, read as): {misread}")
     return 0
-
-
-def heldout_asks() -> dict[str, str]:
-    """Each held-out phrasing -> what it asks for, in a reading's words (``Reading.asks``)."""
-    from refit_addon.core.understanding import SPEED_ASKS
-    from refit_addon.training import heldout_phrasings as hp
-    from refit_addon.training.instructions import asked_edit, default_amount
-
-    out = {t: asked_edit(("style", "normal", "normal" if style == "neutral" else style, "walk"))
-           for style, ts in hp.STYLE.items() for t in ts}
-    out.update({t: SPEED_ASKS if kind == "speed" else asked_edit(("fine", kind, default_amount(kind, d), ""))
-                for (kind, d), ts in hp.ADJUSTMENT.items() for t in ts})
-    out.update({t: asked_edit(("part", action, side)) for (action, side), ts in hp.PART.items() for t in ts})
-    return out
 
 
 if __name__ == "__main__":

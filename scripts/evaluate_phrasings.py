@@ -49,9 +49,9 @@ from refit_addon.training import adjustments, body  # noqa: E402
 from refit_addon.training.evaluation import AdjustmentSpec  # noqa: E402
 from refit_addon.training.heldout_phrasings import ADJUSTMENT  # noqa: E402
 from refit_addon.training.heldout_phrasings import STYLE as HELDOUT_STYLE  # noqa: E402
-from refit_addon.core.understanding import SPEED_ASKS  # noqa: E402
-from refit_addon.training.instructions import (adjustment_instructions, asked_edit, default_amount,  # noqa: E402
-                                               style_instructions, style_key)
+from refit_addon.training.heldout_phrasings import asks as heldout_asks  # noqa: E402
+from refit_addon.training.instructions import (adjustment_instructions, default_amount, style_instructions,  # noqa: E402
+                                               style_key)
 from refit_addon.training.metrics import fine_success  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
 from refit_addon.training.sampler import LOCOMOTION, WindowSampler  # noqa: E402
@@ -147,7 +147,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
                                                floor=floor)
                     bones = rig.keypoints_from_deltas(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
                     results.append((style, group, text, clip.name, measure.style(edited), measure.style(bones),
-                                    read_right(editor, text, ("style", "normal", style, clip.content))))
+                                    group == "held-out" and read_right(editor, text)))
                     if takes_of:
                         gain = measure.evidence(edited, style)
                         evidence[style].append(({k: gain[k] - base[k] for k in base},
@@ -225,8 +225,8 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
                         ok = fine_success(ask, joints, edited)
                         shares[group].append(ok)
                         results.append(dict(kind=kind, direction=direction, side=side, group=group, text=text,
-                                            success=bool(ok), reading_right=read_right(
-                                                editor, text, ("fine", kind, amount, side))))
+                                            success=bool(ok),
+                                            reading_right=group == "held-out" and read_right(editor, text)))
         t, h = (100.0 * np.mean(shares[g]) if shares[g] else float("nan") for g in ("training", "held-out"))
         rows.append(f"| {kind} {'+' if direction > 0 else '-'} ({amount:g}) | {t:.0f}% ({len(shares['training'])}) | "
                     f"{h:.0f}% ({len(shares['held-out'])}) | {h - t:+.0f} |")
@@ -241,11 +241,9 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
     return table, results
 
 
-def read_right(editor: Editor, text: str, case: tuple) -> bool:
-    """Whether ReFit reads ``text`` as asking for what ``case`` asks (``Reading.asks``; any speed
-    reads as a change of speed)."""
-    asked = SPEED_ASKS if case[0] == "fine" and case[1] == "speed" else asked_edit(case)
-    return editor.understand([text])[0].asks == asked
+def read_right(editor: Editor, text: str) -> bool:
+    """Whether ReFit reads the held-out phrasing ``text`` as asking for its edit (``Reading.asks``)."""
+    return editor.understand([text])[0].asks == heldout_asks()[text]
 
 
 def by_reading(rows: list[tuple[bool, bool]]) -> str:

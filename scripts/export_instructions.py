@@ -49,17 +49,22 @@ def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dic
         for text in instructions.instructions_for(case):
             cases.setdefault(text, []).append(case)
             for t in (text, mirror_text(text)):
-                kinds.setdefault(t, (KIND_OF_TASK[case[0]], case[1] if case[0] == "fine" else ""))
+                kinds.setdefault(t, label_of(case))
                 if case[0] == "style" and kinds[t][0] == "style":
                     asked.setdefault(t, set()).add(case[2])
     paces = {t: next(walk_paces[s] for s in sorted(styles) if s in walk_paces) for t, styles in asked.items()
              if len({instructions.style_key(s) for s in styles}) == 1 and styles & set(walk_paces)}
     # (one style, "elderly" and "old" alike: "stop looking sad" asks for no one pace)
-    asks = {t: asks_of([c for c in found if (KIND_OF_TASK[c[0]], c[1] if c[0] == "fine" else "") == kinds[t]])
+    asks = {t: asks_of([c for c in found if label_of(c) == kinds[t]])
             for t, found in cases.items()}     # the cases of the kind it is labelled with
     for t, words in list(asks.items()):        # a mirror image asks for the mirrored edit
         asks.setdefault(mirror_text(t), mirror_text(words))
     return dict(sorted(kinds.items())), paces, asks
+
+
+def label_of(case: tuple) -> tuple[str, str]:
+    """A case's (kind, which adjustment or "")."""
+    return KIND_OF_TASK[case[0]], case[1] if case[0] == "fine" else ""
 
 
 def asks_of(cases: list[tuple]) -> str:

@@ -10,6 +10,8 @@ encoder, all-MiniLM-L6-v2, is trained on English).
 
 from __future__ import annotations
 
+import functools
+
 #: style -> phrasings of "walk in this style" (the content the held-out walks have).
 STYLE = {
     "old": ("shuffle along like a grandpa", "walk as if you were ninety years old", "move like a senior citizen",
@@ -97,3 +99,18 @@ def heldout() -> dict[str, list[str]]:
     return {"style": [p for ps in STYLE.values() for p in ps],
             "adjustment": [p for ps in ADJUSTMENT.values() for p in ps],
             "part": [p for ps in PART.values() for p in ps]}
+
+
+@functools.cache
+def asks() -> dict[str, str]:
+    """Each held-out phrasing -> what it asks for, in a reading's words (``Reading.asks``; any
+    speed reads as a change of speed, and "neutral" is the plain, normal style)."""
+    from ..core.understanding import SPEED_ASKS
+    from .instructions import asked_edit, default_amount
+
+    out = {t: asked_edit(("style", "normal", "normal" if style == "neutral" else style, "walk"))
+           for style, ts in STYLE.items() for t in ts}
+    out.update({t: SPEED_ASKS if kind == "speed" else asked_edit(("fine", kind, default_amount(kind, d), ""))
+                for (kind, d), ts in ADJUSTMENT.items() for t in ts})
+    out.update({t: asked_edit(("part", action, side)) for (action, side), ts in PART.items() for t in ts})
+    return out

@@ -40,11 +40,9 @@ def draw_readings(layout, edits, active: int) -> None:
             box.label(text=f"Closest: {edit.closest}. Rephrase it; Edit Motion still runs it")
         elif edit.enabled and edit.caution:
             box = layout.box()
-            for i, line in enumerate(_wrap(edit.caution, 70)):
-                box.label(text=line, icon='INFO' if i == 0 else 'BLANK1')
+            _info_lines(box, edit.caution)
     if 0 <= active < len(edits) and edits[active].understood and edits[active].known:
-        for i, line in enumerate(_wrap(edits[active].understood, 70)):   # "read as ..." makes it long
-            layout.label(text=line, icon='INFO' if i == 0 else 'BLANK1')
+        _info_lines(layout, edits[active].understood)     # "read as ..." makes it long
 
 
 class REFIT_UL_edits(UIList):
@@ -195,6 +193,12 @@ class REFIT_PT_rig_map(Panel):
         row = layout.row(align=True)
         row.operator("refit.use_custom_rig_map", icon='CHECKMARK')
         row.operator("refit.clear_rig_map", icon='FILE_REFRESH')
+
+
+def _info_lines(layout, text: str, width: int = 70) -> None:
+    """``text`` wrapped to the panel, the info icon on its first line."""
+    for i, line in enumerate(_wrap(text, width)):
+        layout.label(text=line, icon='INFO' if i == 0 else 'BLANK1')
 
 
 def _wrap(text: str, width: int) -> list[str]:
