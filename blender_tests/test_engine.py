@@ -1075,11 +1075,11 @@ def test_a_style_reads_with_the_pace_of_its_real_walks(editor):
 
 
 def test_a_reading_says_what_the_instruction_asks_for(editor):
-    """The reading names the edit it took the text to ask for, voted among the nearest known
-    instructions of its kind: a style, a direction of an adjustment (a mirror image asks for
-    the mirrored turn), a donor's action; a speed reads as a change of speed, whichever way
-    (the network sets the rate). An instruction used for every style but one asks to leave
-    that one, and carries no pace."""
+    """The reading names the edit it took the text to ask for: a known instruction its own, other
+    text what the nearest known instructions vote or the instruction reader reads: a style, a
+    direction of an adjustment (a mirror image asks for the mirrored turn), a speed's direction,
+    a donor's action. An instruction used for every style but one asks to leave that one, and
+    carries no pace."""
     texts = ["walk like an old man", "swing the arms a bit less", "swing the arms a bit more",
              "turn the head to the left", "turn the head to the right", "walk slower", "faster",
              "wave with the left hand", "keep it as is", "stop looking sad", "raise the right arm by 30 degrees"]
@@ -1087,8 +1087,8 @@ def test_a_reading_says_what_the_instruction_asks_for(editor):
     assert {t: readings[t].asks for t in texts} == {
         "walk like an old man": "the old style", "swing the arms a bit less": "less arm swing",
         "swing the arms a bit more": "more arm swing", "turn the head to the left": "the head turned left",
-        "turn the head to the right": "the head turned right", "walk slower": understanding.SPEED_ASKS,
-        "faster": understanding.SPEED_ASKS, "wave with the left hand": "a wave", "keep it as is": "no change",
+        "turn the head to the right": "the head turned right", "walk slower": "slower",
+        "faster": "faster", "wave with the left hand": "a wave", "keep it as is": "no change",
         "stop looking sad": "less of the sad style", "raise the right arm by 30 degrees": "the arm higher"}
     assert readings["stop looking sad"].pace == 1.0
     assert ", read as less arm swing, like " in readings["swing the arms a bit less"].summary()

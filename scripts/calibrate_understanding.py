@@ -7,8 +7,8 @@ of the training instructions, and the unknown text (nonsense, requests that are 
 edit, other languages) through ``core/understanding.py``. Prints, per group, the nearest
 known instruction's similarity (min / median / max), the share read as known at
 ``KNOWN_SIMILARITY`` and at other thresholds, the share whose kind matches the phrasing's,
-the share read as asking for what the phrasing asks for (``Reading.asks``; a speed reads as
-a change of speed, whichever way), and the threshold that best separates held-out phrasings from unknown text (balanced
+the share read as asking for what the phrasing asks for (``Reading.asks``; a speed read
+only as "a change of speed" is not right), and the threshold that best separates held-out phrasings from unknown text (balanced
 accuracy). Changes nothing: the threshold in ``core/understanding.py`` is set by hand from it.
 """
 
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     from refit_addon.training import heldout_phrasings as hp
 
     editor = default_editor()
-    known = understanding.KnownInstructions.load()
+    known = understanding.KnownInstructions.load()   # the editor's table
     random.seed(0)
     groups = {f"held-out {g}": (texts, hp.expected_kind(g)) for g, texts in hp.heldout().items()}
     asks = {**hp.asks(), **dict(zip(known.texts, known.asks))}
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---:|---|---:|---:|---:|" + "---:|" * len(THRESHOLDS))
     sims, misread = {}, []
     for name, (texts, kind) in groups.items():
-        readings = understanding.understand(editor.parts, editor.text, known, texts)
+        readings = editor.understand(texts)
         if name.startswith("held-out"):
             misread += [(r.text, r.asks) for r in readings if r.asks != asks[r.text]]
         s = np.array([r.similarity for r in readings])

@@ -68,6 +68,7 @@ from .options import ENGINE_DEFAULTS, EditOptions, check_edits
 from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
                     save_checkpoint)
 from .parts import PARTS_PATH, hold_parts, load_part_predictor, read_instructions, with_source_bone_lengths
+from .reader import load_reader
 from .retime import played_at, speed_edit
 from .rigmaps import PLAUSIBLE_SIZE, body_size
 from .skeleton import refit_rest_keypoints
@@ -267,7 +268,8 @@ class Editor:
                 raise ValueError(f"{file} was trained with text encoder {info.get('text_encoder')!r}")
         self.text = TextEncoder()
         self.metadata = meta
-        self._known: KnownInstructions | None = None   # loaded on the first ``understand``
+        self._known: KnownInstructions | None = None   # loaded on the first ``understand``, with the reader
+        self._reader = None
         self._readings: dict[str, Reading] = {}
         self._lock = threading.Lock()
 
@@ -283,9 +285,9 @@ class Editor:
         """``understand`` without the lock, each text read once per editor (the API reads an
         edit's instructions before it, the engine again inside it)."""
         if self._known is None:
-            self._known = KnownInstructions.load()
+            self._known, self._reader = KnownInstructions.load(), load_reader(self.text.load())
         new = [t for t in dict.fromkeys(texts) if t not in self._readings]
-        self._readings.update(zip(new, understand(self.parts, self.text, self._known, new)))
+        self._readings.update(zip(new, understand(self.parts, self.text, self._known, self._reader, new)))
         return [self._readings[t] for t in texts]
 
     def edit(self, joints, fps: float, edits: Sequence, options: EditOptions | None = None, **overrides) -> np.ndarray:
@@ -352,7 +354,7 @@ class Editor:
         joints, paced = self._paced(joints, fps, edits, paces)
         if paced:
             source10 = resample(blender_to_model(joints), fps, MODEL_FPS)
-        reading = self._read(texts, options, speeds)
+        reading = self._read(texts, options, speeds, {r.text: r.follows[0] for r in readings if r.follows})
         out10, moves10 = self._sample(plan, source10, reading, options, progress)
         out, moves, weight, rates = self._finish(joints, fps, edits, source10, out10, moves10, options, speeds)
         for (first, last, _), _, _ in paced:   # every keypoint of a re-timed range moved
@@ -370,12 +372,14 @@ class Editor:
                                lambda text, first, ramp, fading: played_at(joints, fps, first, paces[text], ramp, fading))
         return joints, [(span, rate, in_step) for span, rate, in_step, _ in played]
 
-    def _read(self, texts: list[str], options: EditOptions,
-              speeds=frozenset()) -> dict[str, tuple[torch.Tensor, np.ndarray, np.ndarray]]:
+    def _read(self, texts: list[str], options: EditOptions, speeds=frozenset(),
+              follows: dict[str, str] | None = None) -> dict[str, tuple[torch.Tensor, np.ndarray, np.ndarray]]:
         """text -> (its embedding, what it moves (28,), its guidance scale per keypoint (28,));
-        ``speeds``: the texts read as a speed."""
-        embeddings = torch.from_numpy(self.text.encode(texts)).float()
-        moves, restyles = read_instructions(self.parts, self.text, texts)
+        ``speeds``: the texts read as a speed; ``follows``: text -> the known instruction its
+        edit follows in its place (``Reading.follows``)."""
+        followed = [(follows or {}).get(t, t) for t in texts]
+        embeddings = torch.from_numpy(self.text.encode(followed)).float()
+        moves, restyles = read_instructions(self.parts, self.text, followed)
         if not options.keep_other_parts:
             moves = np.ones_like(moves)
         shares = {t: RESTYLE_SHARE if t in speeds else STYLE_SHARES for t in texts}

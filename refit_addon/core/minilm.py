@@ -70,6 +70,21 @@ class BertLayer(nn.Module):
         return self.output_norm(x + self.output(F.gelu(self.intermediate(x))))
 
 
+def run_layers(layers, x: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
+    """Token vectors x (B, L, D) through ``layers``; real (B, L) 1 on real tokens."""
+    attend = real.bool()[:, None, None, :]
+    for layer in layers:
+        x = layer(x, attend)
+    return x
+
+
+def pooled(x: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
+    """(B, D) unit sentence vectors: the mean of the real tokens' vectors, L2-normalised."""
+    weight = real[..., None].to(x.dtype)
+    mean = (x * weight).sum(1) / weight.sum(1).clamp(min=1e-9)
+    return F.normalize(mean, p=2, dim=1)
+
+
 #: Our parameter names -> the checkpoint's (Hugging Face BertModel) names; {i} is the layer.
 _LAYER_KEYS = {
     "query": "attention.self.query", "key": "attention.self.key", "value": "attention.self.value",
@@ -94,14 +109,14 @@ class MiniLM(nn.Module):
 
     def forward(self, ids: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
         """ids, real (B, L): token ids and 1 on real tokens, 0 on padding -> (B, D)."""
+        return pooled(self.token_states(ids, real, len(self.layers)), real)
+
+    def token_states(self, ids: torch.Tensor, real: torch.Tensor, layers: int) -> torch.Tensor:
+        """(B, L, D) the token vectors after the first ``layers`` layers (the instruction reader
+        runs its own layers on from there, core/reader.py)."""
         positions = torch.arange(ids.shape[1])
         x = self.norm(self.word(ids) + self.position(positions) + self.token_type(torch.zeros_like(ids)))
-        attend = real.bool()[:, None, None, :]
-        for layer in self.layers:
-            x = layer(x, attend)
-        weight = real[..., None].to(x.dtype)
-        mean = (x * weight).sum(1) / weight.sum(1).clamp(min=1e-9)
-        return F.normalize(mean, p=2, dim=1)
+        return run_layers(self.layers[:layers], x, real)
 
     @classmethod
     def from_folder(cls, folder: str | Path) -> "MiniLM":
@@ -137,6 +152,11 @@ class SentenceEncoder:
         self.tokenizer.enable_padding(pad_id=0, pad_token="[PAD]")   # to the string's length, not tokenizer.json's 128
         self.dim = self.model.word.embedding_dim
 
+    def tokens(self, text: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """(1, L) token ids and real-token mask of one string."""
+        tokens = self.tokenizer.encode(text)
+        return torch.tensor([tokens.ids]), torch.tensor([tokens.attention_mask])
+
     def encode(self, texts: list[str]) -> np.ndarray:
         """One string at a time on one thread: a vector then depends on its string alone (batch
         padding and torch's thread count change its last bits), so an edit repeats exactly."""
@@ -145,6 +165,5 @@ class SentenceEncoder:
         out = np.zeros((len(texts), self.dim), np.float32)
         with torch.no_grad(), single_threaded_torch():
             for i, text in enumerate(texts):
-                tokens = self.tokenizer.encode(text)
-                out[i] = self.model(torch.tensor([tokens.ids]), torch.tensor([tokens.attention_mask]))[0].numpy()
+                out[i] = self.model(*self.tokens(text))[0].numpy()
         return out

@@ -15,7 +15,12 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   see a misreading before the edit runs (model card, "Instructions ReFit knows"). A speed is read apart
   (``SPEED_SIMILARITY``, ``SPEED_MARGIN``): its templates are few among the styles, and the
   engine re-times the source for it (core/retime.py);
-- the parts it will move (the part predictor's reading, ``parts.describe_moves``);
+- what the instruction reader (``core/reader.py``: the encoder's last layers fine-tuned to tell
+  the known instructions' edits apart) reads it as asking for. Where that is another edit than
+  the vote's, the reading is the reader's, and the edit follows the nearest known instruction of
+  that edit in the text's place (``KnownInstructions.follow``), so the edit does what the
+  reading says: the network was trained on that instruction, not on the user's words;
+- the parts it will move (the part predictor's reading of what the edit follows, ``parts.describe_moves``);
 - for a style, its pace: how fast that style's real walks go against normal ones, the
   voters' paces weighed as their kind votes, 1 within ``PACE_MIN`` of it (the engine plays
   the source at it);
@@ -74,6 +79,11 @@ _AMOUNT = re.compile(rf"(\d+(?:\.\d+)?|(?:\b(?:{_WORD})\b[\s-]*)+)\s*"
                      r"(degrees?|deg\b|°|centimet(?:re|er)s?|cm\b|met(?:re|er)s?\b|m\b)")
 
 
+def _sides(text: str) -> frozenset[str]:
+    """The sides a text names: "left", "right", both or none."""
+    return frozenset(re.findall(r"\b(left|right)\b", text.lower()))
+
+
 def _number(said: str) -> float | None:
     """"90", "ninety", "forty-five", "a hundred and twenty" -> the value; None for bare "a"."""
     if said[0].isdigit():
@@ -102,6 +112,7 @@ class Reading:
     adjustment: str = ""                        # for an adjustment, which (training/adjustments.py KINDS)
     pace: float = 1.0                           # for a style, how fast its real walks go against normal ones (1: no pace)
     asks: str = ""                              # what it reads as asking for, in words ("less arm swing")
+    follows: tuple[str, float] | None = None    # the known instruction the edit follows in its place, and its cosine
 
     @property
     def similarity(self) -> float:
@@ -109,11 +120,13 @@ class Reading:
 
     def summary(self) -> str:
         """One line for a report: "'raise ...': adjustment edit of the right arm, read as the arm
-        higher, like 'raise the right hand higher' (0.93)"."""
-        closest, similarity = self.nearest[0]
+        higher, like 'raise the right hand higher' (0.93)"; "edited as '...'" where the edit follows
+        a known instruction in the text's place."""
+        closest, similarity = self.follows or self.nearest[0]
         asks = f", read as {self.asks}" if self.asks else ""
         pace = f" (its real walks go {self.pace:.2f}x as fast)" if self.pace != 1.0 else ""
-        return f"'{self.text}': {self.kind} edit of {self.parts}{asks}{pace}, like '{closest}' ({similarity:.2f})"
+        like = "edited as" if self.follows else "like"
+        return f"'{self.text}': {self.kind} edit of {self.parts}{asks}{pace}, {like} '{closest}' ({similarity:.2f})"
 
     def warning(self) -> str | None:
         """What the panel shows under the row, the API returns and the batch prints; None if known
@@ -128,7 +141,9 @@ class Reading:
         return {"text": self.text, "kind": self.kind, "parts": self.parts, "known": self.known,
                 "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest],
                 "beyond_training": self.beyond_training, "adjustment": self.adjustment,
-                "asks": self.asks, "pace": round(self.pace, 4)}
+                "asks": self.asks, "pace": round(self.pace, 4),
+                "follows": None if self.follows is None else {"text": self.follows[0],
+                                                              "similarity": round(self.follows[1], 4)}}
 
 
 class KnownInstructions:
@@ -145,6 +160,7 @@ class KnownInstructions:
         self.asks = list(asks) if asks is not None else [""] * len(texts)
         if len(self.adjustments) != len(texts) or len(self.asks) != len(texts):
             raise ValueError("a known-instruction table needs one adjustment and one 'asks' entry per row")
+        self.row = {t: i for i, t in enumerate(self.texts)}
         self.amounts = dict(amounts or {})     # adjustment -> {"unit": "deg" | "m", "largest": trained}
         self.paces = np.ones(len(texts)) if paces is None else np.asarray(paces, np.float64)
         if self.paces.shape != (len(texts),) or not (self.paces > 0).all():
@@ -187,6 +203,27 @@ class KnownInstructions:
         return (f"'{text}' asks for {shown(asked)}; ReFit learned this edit up to {shown(largest)}, and the "
                 f"result stays near that: edit again from the result for more")
 
+    def follow(self, text: str, vector: np.ndarray, voted: tuple[str, str], read: tuple[str, str]) -> int | None:
+        """The row an edit of ``text`` follows in its place: where the reader reads another edit
+        (kind, what it asks for) than the nearest instructions voted, the nearest known
+        instruction of the read edit that names the same sides, if it is as near as
+        KNOWN_SIMILARITY; else None (the edit follows the text)."""
+        if read == voted:
+            return None
+        rows = [i for i, e in enumerate(zip(self.kinds, self.asks)) if e == read]
+        sides = _sides(text)
+        rows = [i for i in rows if _sides(self.texts[i]) == sides] or rows
+        if not rows:
+            return None
+        cosines = self.vectors[rows] @ np.asarray(vector, np.float32)
+        best = int(np.argmax(cosines))
+        return rows[best] if cosines[best] >= KNOWN_SIMILARITY else None
+
+    def reading_of(self, row: int) -> tuple[str, str, str, float]:
+        """A row's kind, adjustment, what it asks for, and pace (1 within PACE_MIN of it)."""
+        pace = self.paces[row] if abs(self.paces[row] - 1.0) >= PACE_MIN else 1.0
+        return self.kinds[row], self.adjustments[row], self.asks[row], float(pace)
+
     def nearest_of(self, vectors: np.ndarray, adjustment: str) -> np.ndarray:
         """(N,) cosine of each vector's nearest known instruction of ``adjustment`` (-1 if none)."""
         rows = [i for i, a in enumerate(self.adjustments) if a == adjustment]
@@ -201,37 +238,57 @@ class KnownInstructions:
         return order, np.take_along_axis(sims, order, axis=1)
 
 
-def understand(predictor, encoder, known: KnownInstructions, texts: list[str]) -> list[Reading]:
-    """A Reading of each instruction (the part predictor, the text encoder, the known table)."""
+def understand(predictor, encoder, known: KnownInstructions, reader, texts: list[str]) -> list[Reading]:
+    """A Reading of each instruction (the part predictor, the text encoder, the known table, the
+    instruction reader, ``core/reader.py``)."""
     texts = list(texts)
     if not texts:
         return []
     vectors = encoder.encode(texts)
     order, sims = known.nearest(vectors, max(VOTERS, REPORTED))
     speeds = known.nearest_of(vectors, "speed")
-    moves, _ = read_instructions(predictor, encoder, texts)
+    read = reader.read(encoder.load(), texts)
+    voted = [_vote(known, idx, sim, speed) for idx, sim, speed in zip(order, sims, speeds)]
+    follows = [known.follow(text, vector, (kind, asks), edit) if text.lower() not in known.row else None
+               for text, vector, (kind, _, asks, _), edit in zip(texts, vectors, voted, read)]
+    moves, _ = read_instructions(predictor, encoder, [known.texts[f] if f is not None else t
+                                                      for t, f in zip(texts, follows)])
     readings = []
-    for text, idx, sim, move, speed in zip(texts, order, sims, moves, speeds):
-        votes, paces = {}, []
-        for i, s in zip(idx[:VOTERS], sim[:VOTERS]):
-            vote = float(np.exp((s - sim[0]) / VOTE_WIDTH))
-            votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + vote
-            if known.kinds[i] == "style":
-                paces.append((vote, np.log(known.paces[i])))
-        kind = max(votes, key=votes.get)
-        adjustment = next(known.adjustments[i] for i in idx[:VOTERS] if known.kinds[i] == kind) \
-            if kind == "adjustment" else ""
-        voters = [(i, s) for i, s in zip(idx[:VOTERS], sim[:VOTERS])
-                  if known.kinds[i] == kind and known.adjustments[i] == adjustment]
-        if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
-            kind, adjustment = "adjustment", "speed"
-        pace = float(np.exp(sum(v * p for v, p in paces) / sum(v for v, _ in paces))) if kind == "style" else 1.0
-        pace = pace if abs(pace - 1.0) >= PACE_MIN else 1.0
+    for text, vector, idx, sim, move, vote, row in zip(texts, vectors, order, sims, moves, voted, follows):
+        exact = known.row.get(text.lower(), row)   # a known instruction reads as itself, a followed text as what it follows
+        kind, adjustment, asks, pace = vote if exact is None else known.reading_of(exact)
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
-                                bool(sim[0] >= KNOWN_SIMILARITY), known.beyond_training(text, int(idx[0])),
-                                adjustment, pace, SPEED_ASKS if adjustment == "speed" else _asked(known, voters)))
+                                bool(sim[0] >= KNOWN_SIMILARITY),
+                                known.beyond_training(text, int(idx[0]) if row is None else row),
+                                adjustment, pace, asks,
+                                None if row is None else (known.texts[row], float(known.vectors[row] @ vector))))
     return readings
+
+
+def _vote(known: KnownInstructions, idx: np.ndarray, sim: np.ndarray, speed: float) -> tuple[str, str, str, float]:
+    """The nearest known instructions' reading (their row indices and cosines, the nearest speed
+    instruction's cosine): kind, which adjustment, what it asks for, and a style's pace."""
+    votes, paces = {}, []
+    for i, s in zip(idx[:VOTERS], sim[:VOTERS]):
+        vote = float(np.exp((s - sim[0]) / VOTE_WIDTH))
+        votes[known.kinds[i]] = votes.get(known.kinds[i], 0.0) + vote
+        if known.kinds[i] == "style":
+            paces.append((vote, np.log(known.paces[i])))
+    kind = max(votes, key=votes.get)
+    adjustment = next(known.adjustments[i] for i in idx[:VOTERS] if known.kinds[i] == kind) \
+        if kind == "adjustment" else ""
+    voters = [(i, s) for i, s in zip(idx[:VOTERS], sim[:VOTERS])
+              if known.kinds[i] == kind and known.adjustments[i] == adjustment]
+    if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
+        return "adjustment", "speed", SPEED_ASKS, 1.0
+    return kind, adjustment, _asked(known, voters), _pace(paces) if kind == "style" else 1.0
+
+
+def _pace(paces: list[tuple[float, float]]) -> float:
+    """The pace of (weight, log pace) votes; 1 within PACE_MIN of it."""
+    pace = float(np.exp(sum(v * p for v, p in paces) / sum(v for v, _ in paces)))
+    return pace if abs(pace - 1.0) >= PACE_MIN else 1.0
 
 
 def _asked(known: KnownInstructions, voters: list[tuple[int, float]]) -> str:

@@ -3,9 +3,11 @@
 ``instructions.py`` writes the training instructions; these are a separate list, written
 apart from them, for measuring what the text encoder and the model make of wording they
 never saw (``scripts/calibrate_understanding.py``, the model card). A test checks that no
-string here is a training instruction. ``UNKNOWN`` holds text no edit should claim to know:
-requests outside motion editing, keyboard noise, and instructions in other languages (the
-encoder, all-MiniLM-L6-v2, is trained on English).
+string here is a training instruction. ``DEV_*`` is a third list, for choosing how the
+instruction reader is trained (``scripts/train_reader.py``), so the held-out lists stay a
+test. ``UNKNOWN`` holds text no edit should claim to know: requests outside motion editing,
+keyboard noise, and instructions in other languages (the encoder, all-MiniLM-L6-v2, is
+trained on English).
 """
 
 from __future__ import annotations
@@ -101,16 +103,77 @@ def heldout() -> dict[str, list[str]]:
             "part": [p for ps in PART.values() for p in ps]}
 
 
-@functools.cache
-def asks() -> dict[str, str]:
-    """Each held-out phrasing -> what it asks for, in a reading's words (``Reading.asks``; any
-    speed reads as a change of speed, and "neutral" is the plain, normal style)."""
-    from ..core.understanding import SPEED_ASKS
+#: Development phrasings, written apart from both lists above: what the instruction reader's
+#: training recipe is chosen on (``scripts/train_reader.py``), so the held-out phrasings above
+#: stay a test. Never in training either (a test checks).
+DEV_STYLE = {
+    "old": ("hobble along like an old-timer", "walk the way my grandfather does"),
+    "tired": ("walk as if you pulled an all-nighter", "plod along, totally beat"),
+    "masculine": ("walk like a big tough guy", "walk with a rugged, manly stride"),
+    "feminine": ("walk with an elegant, ladylike sway", "walk like a graceful woman"),
+    "youthful": ("walk like a kid in high school", "walk with the energy of a young adult"),
+    "active": ("walk with a lot of zip", "march along full of vigour"),
+    "proud": ("walk with your nose in the air", "parade around like a champion"),
+    "sad": ("shuffle along feeling down", "walk like someone who is grieving"),
+    "angry": ("walk in a furious huff", "march off fuming"),
+    "happy": ("bounce along cheerfully", "walk like it is the best day ever"),
+    "not-confident": ("walk timidly, trying not to be seen", "walk like a nervous new kid"),
+    "neutral": ("just walk normally, nothing special", "a plain ordinary walk"),
+}
+DEV_ADJUSTMENT = {
+    ("arm_raise", 1): ("lift the right arm up more", "right arm higher up", "the right hand should go up further"),
+    ("arm_raise", -1): ("let the left arm drop down", "the left hand should sit lower"),
+    ("speed", 1): ("speed the whole thing up", "quicker please", "play it faster", "make it brisker"),
+    ("speed", -1): ("slow it right down", "more slowly please", "go at a slower tempo", "make it less rushed"),
+    ("crouch", -1): ("bend the knees deeper", "squat down more", "get the hips down low"),
+    ("crouch", 1): ("straighten the legs up", "stand more upright"),
+    ("lean", 1): ("fold the torso forward more", "tilt the whole body forward", "more forward tilt in the torso"),
+    ("lean", -1): ("lean the upper body backwards", "tilt the chest back", "sway the torso backwards"),
+    ("head_turn", 1): ("rotate the head over to the left", "look toward the left"),
+    ("head_turn", -1): ("rotate the head over to the right", "look toward the right"),
+    ("head_pitch", 1): ("tilt the head upward", "raise the eyes to the ceiling"),
+    ("head_pitch", -1): ("tilt the head downward", "look down at the ground"),
+    ("stance", 1): ("widen the feet", "a broader stance", "more space between the feet"),
+    ("stance", -1): ("bring the feet closer together", "narrow the stance"),
+    ("arm_swing", 1): ("more swing in the arms", "pump the arms harder"),
+    ("arm_swing", -1): ("swing the arms less", "calmer arms, less swinging", "hardly swing the arms"),
+}
+DEV_PART = {
+    ("wave", "right"): ("right hand waves hi",),
+    ("raise", "left"): ("left hand raised up high",),
+    ("punch", "right"): ("punch forward with the right hand",),
+    ("kick", "left"): ("kick forward with the left foot",),
+    ("bow", ""): ("make a polite bow",),
+    ("call", "right"): ("motion someone to come over with the right hand",),
+}
+
+
+def _asked(style: dict, adjustment: dict, part: dict) -> dict[str, str]:
+    """Phrasing -> what it asks for, in a reading's words ("neutral" is the plain, normal style)."""
     from .instructions import asked_edit, default_amount
 
-    out = {t: asked_edit(("style", "normal", "normal" if style == "neutral" else style, "walk"))
-           for style, ts in STYLE.items() for t in ts}
-    out.update({t: SPEED_ASKS if kind == "speed" else asked_edit(("fine", kind, default_amount(kind, d), ""))
-                for (kind, d), ts in ADJUSTMENT.items() for t in ts})
-    out.update({t: asked_edit(("part", action, side)) for (action, side), ts in PART.items() for t in ts})
+    out = {t: asked_edit(("style", "normal", "normal" if name == "neutral" else name, "walk"))
+           for name, ts in style.items() for t in ts}
+    out.update({t: asked_edit(("fine", kind, default_amount(kind, d), "")) for (kind, d), ts in adjustment.items()
+                for t in ts})
+    out.update({t: asked_edit(("part", action, side)) for (action, side), ts in part.items() for t in ts})
     return out
+
+
+@functools.cache
+def asks() -> dict[str, str]:
+    """Each held-out phrasing -> what it asks for, in a reading's words (``Reading.asks``)."""
+    return _asked(STYLE, ADJUSTMENT, PART)
+
+
+def edits() -> dict[str, tuple[str, str]]:
+    """Each held-out phrasing -> its edit as the instruction reader names it: (kind, what it asks for)."""
+    kinds = {t: expected_kind(group) for group, ts in heldout().items() for t in ts}
+    return {t: (kinds[t], words) for t, words in asks().items()}
+
+
+def dev_edits() -> dict[str, tuple[str, str]]:
+    """Each development phrasing -> its edit, (kind, what it asks for)."""
+    kinds = {t: expected_kind(group) for group, found in (("style", DEV_STYLE), ("adjustment", DEV_ADJUSTMENT),
+                                                        ("part", DEV_PART)) for ts in found.values() for t in ts}
+    return {t: (kinds[t], words) for t, words in _asked(DEV_STYLE, DEV_ADJUSTMENT, DEV_PART).items()}
