@@ -442,6 +442,17 @@ def test_an_instruction_refit_does_not_know_is_said_before_and_after(refit, walk
     assert record["known"] is False and record["nearest"][0]["similarity"] < 0.55
 
 
+def test_an_edit_that_follows_a_known_instruction_in_the_text_s_place_says_so(refit, walking_rig):
+    """The real engine: "less arm swing" is nearest to more arm swing; the reader reads less, the
+    edit follows a known less-arm-swing instruction, and the reading and the action's record say which."""
+    result = refit.api.edit_action(walking_rig, [(5, 20, "less arm swing")], sampler="ddim")
+    (reading,) = result.readings
+    assert reading.asks == "less arm swing" and reading.follows is not None
+    assert f"edited as '{reading.follows[0]}'" in reading.summary()
+    (record,) = json.loads(result.action["refit"])["understood"]
+    assert record["follows"]["text"] == reading.follows[0] and record["asks"] == "less arm swing"
+
+
 def test_continue_path_writes_the_rest_of_the_action_carried(refit, walking_rig, stand_in_engine, monkeypatch):
     """The engine's shift (continue_path) reaches the bones: the frames after the range are
     written as the source moved by it (the root bone's location moves, every other bone keeps

@@ -1101,12 +1101,13 @@ def test_a_reading_says_what_the_instruction_asks_for(editor):
 
 def test_held_out_phrasings_mostly_read_as_the_edit_they_ask_for(editor):
     """Worded as training never words them, most instructions still read as asking for their
-    edit (measured 78% of 124: ``scripts/calibrate_understanding.py``, model card)."""
+    edit (measured 85% of 124 with the instruction reader, 78% before it:
+    ``scripts/calibrate_understanding.py``, model card)."""
     from refit_addon.training import heldout_phrasings
 
     asks = heldout_phrasings.asks()
     readings = editor.understand(list(asks))
-    assert np.mean([r.asks == asks[r.text] for r in readings]) >= 0.7
+    assert np.mean([r.asks == asks[r.text] for r in readings]) >= 0.8
 
 
 def test_a_style_with_another_pace_plays_the_source_at_it_first(editor):

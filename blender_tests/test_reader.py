@@ -14,7 +14,7 @@ from refit_addon.core.procedural import walk_keypoints
 from refit_addon.core.reader import READER_PATH, load_reader
 from refit_addon.core.text import TextEncoder
 from refit_addon.training import heldout_phrasings
-from refit_addon.training.reader import ReaderTraining, reading_accuracy, train_reader
+from refit_addon.training.reader import ReaderTraining, nearest_accuracy, reading_accuracy, train_reader
 
 
 @pytest.fixture(scope="module")
@@ -51,9 +51,7 @@ def test_the_reader_reads_held_out_phrasings_better_than_the_nearest_known_instr
     """Worded as training never words them, the reader names the asked edit more often than the
     nearest known instruction does (model card: 86% against 76% of 124)."""
     asked = heldout_phrasings.edits()
-    texts = list(asked)
-    nearest = (TextEncoder().encode(texts) @ known.vectors.T).argmax(axis=1)
-    by_nearest = np.mean([(known.kinds[i], known.asks[i]) == asked[t] for t, i in zip(texts, nearest)])
+    by_nearest = nearest_accuracy(known, TextEncoder(), asked)
     by_reader = reading_accuracy(reader, sentence_encoder, asked)
     assert by_reader >= 0.8 and by_reader >= by_nearest + 0.05
 

@@ -8,8 +8,9 @@ edit, other languages) through ``core/understanding.py``. Prints, per group, the
 known instruction's similarity (min / median / max), the share read as known at
 ``KNOWN_SIMILARITY`` and at other thresholds, the share whose kind matches the phrasing's,
 the share read as asking for what the phrasing asks for (``Reading.asks``; a speed read
-only as "a change of speed" is not right), and the threshold that best separates held-out phrasings from unknown text (balanced
-accuracy). Changes nothing: the threshold in ``core/understanding.py`` is set by hand from it.
+only as "a change of speed" is not right), and the threshold that best separates held-out
+phrasings from unknown text (balanced accuracy). Changes nothing: the threshold in
+``core/understanding.py`` is set by hand from it.
 """
 
 from __future__ import annotations

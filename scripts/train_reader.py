@@ -18,20 +18,11 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from refit_addon.core.reader import READER_PATH  # noqa: E402
 from refit_addon.training.reader import ReaderTraining  # noqa: E402
-
-
-def nearest_accuracy(known, encoder, asked: dict) -> float:
-    """The share of ``asked`` (text -> edit) whose nearest known instruction asks for its edit."""
-    texts = list(asked)
-    nearest = (encoder.encode(texts) @ known.vectors.T).argmax(axis=1)
-    return float(np.mean([(known.kinds[i], known.asks[i]) == asked[t] for t, i in zip(texts, nearest)]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     from refit_addon.core.text import TextEncoder
     from refit_addon.core.understanding import KnownInstructions
     from refit_addon.training import heldout_phrasings
-    from refit_addon.training.reader import reading_accuracy, train_reader
+    from refit_addon.training.reader import nearest_accuracy, reading_accuracy, train_reader
 
     torch.set_num_threads(args.threads)
     cfg = ReaderTraining(steps=args.steps)

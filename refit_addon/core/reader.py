@@ -25,14 +25,14 @@ from . import WEIGHTS_DIR
 from .minilm import MiniLM, SentenceEncoder, pooled, run_layers
 
 READER_PATH = WEIGHTS_DIR / "instruction_reader.safetensors"
-#: A reader's edit: (kind, what it asks for), as the known-instruction table labels its rows.
-Edit = tuple[str, str]
+#: An edit as the reader names it: (kind, what it asks for), as the known-instruction table labels its rows.
+Asked = tuple[str, str]
 
 
 class InstructionReader(nn.Module):
     """The encoder's last layers, fine-tuned, and a prototype per edit."""
 
-    def __init__(self, encoder: MiniLM, edits: list[Edit], base_layers: int):
+    def __init__(self, encoder: MiniLM, edits: list[Asked], base_layers: int):
         super().__init__()
         if not 0 <= base_layers < len(encoder.layers):
             raise ValueError(f"a reader runs its own layers after 0 to {len(encoder.layers) - 1} of the encoder's")
@@ -48,7 +48,7 @@ class InstructionReader(nn.Module):
         """(B, E) cosine of each reader vector to each edit's prototype."""
         return vectors @ F.normalize(self.prototypes, dim=1).T
 
-    def read(self, encoder: SentenceEncoder, texts: list[str]) -> list[Edit]:
+    def read(self, encoder: SentenceEncoder, texts: list[str]) -> list[Asked]:
         """The edit each text asks for; one string at a time, as the encoder encodes."""
         from .threads import single_threaded_torch
 

@@ -255,7 +255,7 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
                                                       for t, f in zip(texts, follows)])
     readings = []
     for text, vector, idx, sim, move, vote, row in zip(texts, vectors, order, sims, moves, voted, follows):
-        exact = known.row.get(text.lower(), row)   # a known instruction reads as itself, a followed text as what it follows
+        exact = known.row.get(text.lower(), row)   # a known instruction reads as itself, a followed text as it
         kind, adjustment, asks, pace = vote if exact is None else known.reading_of(exact)
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),

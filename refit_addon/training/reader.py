@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from ..core.minilm import SentenceEncoder
-from ..core.reader import Edit, InstructionReader
+from ..core.reader import Asked, InstructionReader
 
 
 @dataclass
@@ -55,7 +55,7 @@ def reader_vectors(reader: InstructionReader, states: list[torch.Tensor], chunk:
         return torch.cat([reader.embed(*_batch(states[i:i + chunk])) for i in range(0, len(states), chunk)])
 
 
-def train_reader(encoder: SentenceEncoder, texts: list[str], labels: list[Edit], cfg: ReaderTraining,
+def train_reader(encoder: SentenceEncoder, texts: list[str], labels: list[Asked], cfg: ReaderTraining,
                  log=print) -> InstructionReader:
     """A reader fine-tuned to tell the edits of ``texts`` (each labelled in ``labels``) apart."""
     random.seed(cfg.seed)
@@ -86,7 +86,15 @@ def train_reader(encoder: SentenceEncoder, texts: list[str], labels: list[Edit],
     return reader.eval().requires_grad_(False)
 
 
-def reading_accuracy(reader: InstructionReader, encoder: SentenceEncoder, asked: dict[str, Edit]) -> float:
+def reading_accuracy(reader: InstructionReader, encoder: SentenceEncoder, asked: dict[str, Asked]) -> float:
     """The share of ``asked`` (text -> its edit) the reader reads as its edit."""
     texts = list(asked)
     return sum(r == asked[t] for t, r in zip(texts, reader.read(encoder, texts))) / max(len(texts), 1)
+
+
+def nearest_accuracy(known, encoder, asked: dict[str, Asked]) -> float:
+    """The share of ``asked`` whose nearest known instruction (``understanding.KnownInstructions``,
+    by the ``core/text.py`` encoder's cosine) asks for its edit: what the reader is measured against."""
+    texts = list(asked)
+    nearest = (encoder.encode(texts) @ known.vectors.T).argmax(axis=1)
+    return sum((known.kinds[i], known.asks[i]) == asked[t] for t, i in zip(texts, nearest)) / max(len(texts), 1)
