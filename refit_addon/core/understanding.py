@@ -161,6 +161,9 @@ class KnownInstructions:
         if len(self.adjustments) != len(texts) or len(self.asks) != len(texts):
             raise ValueError("a known-instruction table needs one adjustment and one 'asks' entry per row")
         self.row = {t: i for i, t in enumerate(self.texts)}
+        self._rows_of: dict[tuple[str, str], list[int]] = {}   # (kind, asks) -> rows
+        for i, edit in enumerate(zip(self.kinds, self.asks)):
+            self._rows_of.setdefault(edit, []).append(i)
         self.amounts = dict(amounts or {})     # adjustment -> {"unit": "deg" | "m", "largest": trained}
         self.paces = np.ones(len(texts)) if paces is None else np.asarray(paces, np.float64)
         if self.paces.shape != (len(texts),) or not (self.paces > 0).all():
@@ -208,9 +211,7 @@ class KnownInstructions:
         (kind, what it asks for) than the nearest instructions voted, the nearest known
         instruction of the read edit that names the same sides, if it is as near as
         KNOWN_SIMILARITY; else None (the edit follows the text)."""
-        if read == voted:
-            return None
-        rows = [i for i, e in enumerate(zip(self.kinds, self.asks)) if e == read]
+        rows = self._rows_of.get(read, []) if read != voted else []
         sides = _sides(text)
         rows = [i for i in rows if _sides(self.texts[i]) == sides] or rows
         if not rows:
@@ -221,8 +222,7 @@ class KnownInstructions:
 
     def reading_of(self, row: int) -> tuple[str, str, str, float]:
         """A row's kind, adjustment, what it asks for, and pace (1 within PACE_MIN of it)."""
-        pace = self.paces[row] if abs(self.paces[row] - 1.0) >= PACE_MIN else 1.0
-        return self.kinds[row], self.adjustments[row], self.asks[row], float(pace)
+        return self.kinds[row], self.adjustments[row], self.asks[row], _paced(float(self.paces[row]))
 
     def nearest_of(self, vectors: np.ndarray, adjustment: str) -> np.ndarray:
         """(N,) cosine of each vector's nearest known instruction of ``adjustment`` (-1 if none)."""
@@ -249,14 +249,15 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     speeds = known.nearest_of(vectors, "speed")
     read = reader.read(encoder.load(), texts)
     voted = [_vote(known, idx, sim, speed) for idx, sim, speed in zip(order, sims, speeds)]
-    follows = [known.follow(text, vector, (kind, asks), edit) if text.lower() not in known.row else None
-               for text, vector, (kind, _, asks, _), edit in zip(texts, vectors, voted, read)]
+    own = [known.row.get(text.lower()) for text in texts]      # a known instruction reads as its own row
+    follows = [known.follow(text, vector, (kind, asks), edit) if mine is None else None
+               for text, vector, (kind, _, asks, _), edit, mine in zip(texts, vectors, voted, read, own)]
     moves, _ = read_instructions(predictor, encoder, [known.texts[f] if f is not None else t
                                                       for t, f in zip(texts, follows)])
     readings = []
-    for text, vector, idx, sim, move, vote, row in zip(texts, vectors, order, sims, moves, voted, follows):
-        exact = known.row.get(text.lower(), row)   # a known instruction reads as itself, a followed text as it
-        kind, adjustment, asks, pace = vote if exact is None else known.reading_of(exact)
+    for text, vector, idx, sim, move, vote, mine, row in zip(texts, vectors, order, sims, moves, voted, own, follows):
+        labelled = mine if mine is not None else row          # its own row, or the one it follows
+        kind, adjustment, asks, pace = vote if labelled is None else known.reading_of(labelled)
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
                                 bool(sim[0] >= KNOWN_SIMILARITY),
@@ -269,6 +270,8 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
 def _vote(known: KnownInstructions, idx: np.ndarray, sim: np.ndarray, speed: float) -> tuple[str, str, str, float]:
     """The nearest known instructions' reading (their row indices and cosines, the nearest speed
     instruction's cosine): kind, which adjustment, what it asks for, and a style's pace."""
+    if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
+        return "adjustment", "speed", SPEED_ASKS, 1.0
     votes, paces = {}, []
     for i, s in zip(idx[:VOTERS], sim[:VOTERS]):
         vote = float(np.exp((s - sim[0]) / VOTE_WIDTH))
@@ -280,14 +283,16 @@ def _vote(known: KnownInstructions, idx: np.ndarray, sim: np.ndarray, speed: flo
         if kind == "adjustment" else ""
     voters = [(i, s) for i, s in zip(idx[:VOTERS], sim[:VOTERS])
               if known.kinds[i] == kind and known.adjustments[i] == adjustment]
-    if speed >= SPEED_SIMILARITY and speed >= sim[0] - SPEED_MARGIN:
-        return "adjustment", "speed", SPEED_ASKS, 1.0
     return kind, adjustment, _asked(known, voters), _pace(paces) if kind == "style" else 1.0
 
 
 def _pace(paces: list[tuple[float, float]]) -> float:
     """The pace of (weight, log pace) votes; 1 within PACE_MIN of it."""
-    pace = float(np.exp(sum(v * p for v, p in paces) / sum(v for v, _ in paces)))
+    return _paced(float(np.exp(sum(v * p for v, p in paces) / sum(v for v, _ in paces))))
+
+
+def _paced(pace: float) -> float:
+    """A pace, or 1 within PACE_MIN of it."""
     return pace if abs(pace - 1.0) >= PACE_MIN else 1.0
 
 

@@ -148,32 +148,31 @@ DEV_PART = {
 }
 
 
-def _asked(style: dict, adjustment: dict, part: dict) -> dict[str, str]:
-    """Phrasing -> what it asks for, in a reading's words ("neutral" is the plain, normal style)."""
+def _edits(style: dict, adjustment: dict, part: dict) -> dict[str, tuple[str, str]]:
+    """Phrasing -> its edit as a reading names it: (kind, what it asks for, in words); "neutral"
+    is the plain, normal style."""
     from .instructions import asked_edit, default_amount
 
-    out = {t: asked_edit(("style", "normal", "normal" if name == "neutral" else name, "walk"))
+    out = {t: ("style", asked_edit(("style", "normal", "normal" if name == "neutral" else name, "walk")))
            for name, ts in style.items() for t in ts}
-    out.update({t: asked_edit(("fine", kind, default_amount(kind, d), "")) for (kind, d), ts in adjustment.items()
-                for t in ts})
-    out.update({t: asked_edit(("part", action, side)) for (action, side), ts in part.items() for t in ts})
+    out.update({t: ("adjustment", asked_edit(("fine", kind, default_amount(kind, d), "")))
+                for (kind, d), ts in adjustment.items() for t in ts})
+    out.update({t: ("body part", asked_edit(("part", action, side)))
+                for (action, side), ts in part.items() for t in ts})
     return out
 
 
 @functools.cache
 def asks() -> dict[str, str]:
     """Each held-out phrasing -> what it asks for, in a reading's words (``Reading.asks``)."""
-    return _asked(STYLE, ADJUSTMENT, PART)
+    return {t: words for t, (_, words) in edits().items()}
 
 
 def edits() -> dict[str, tuple[str, str]]:
     """Each held-out phrasing -> its edit as the instruction reader names it: (kind, what it asks for)."""
-    kinds = {t: expected_kind(group) for group, ts in heldout().items() for t in ts}
-    return {t: (kinds[t], words) for t, words in asks().items()}
+    return _edits(STYLE, ADJUSTMENT, PART)
 
 
 def dev_edits() -> dict[str, tuple[str, str]]:
     """Each development phrasing -> its edit, (kind, what it asks for)."""
-    kinds = {t: expected_kind(group) for group, found in (("style", DEV_STYLE), ("adjustment", DEV_ADJUSTMENT),
-                                                        ("part", DEV_PART)) for ts in found.values() for t in ts}
-    return {t: (kinds[t], words) for t, words in _asked(DEV_STYLE, DEV_ADJUSTMENT, DEV_PART).items()}
+    return _edits(DEV_STYLE, DEV_ADJUSTMENT, DEV_PART)
