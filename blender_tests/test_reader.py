@@ -15,6 +15,7 @@ from refit_addon.core.reader import READER_PATH, load_reader
 from refit_addon.core.text import TextEncoder
 from refit_addon.training import heldout_phrasings
 from refit_addon.training.reader import ReaderTraining, nearest_accuracy, reading_accuracy, train_reader
+from refit_addon.training.reader_wording import reader_wordings
 
 
 @pytest.fixture(scope="module")
@@ -39,21 +40,24 @@ def reader(sentence_encoder):
 
 def test_the_reader_reads_the_training_instructions_as_their_edit(reader, sentence_encoder, known):
     """Every edit of the known table is one of the reader's, and it reads a sample of the
-    training instructions as the edit they were trained for."""
+    training instructions, and of its own wordings, as the edit they were trained for."""
     assert set(reader.edits) == set(zip(known.kinds, known.asks))
     rows = random.Random(1).sample(range(len(known.texts)), 300)
     asked = {known.texts[i]: (known.kinds[i], known.asks[i]) for i in rows}
     assert reading_accuracy(reader, sentence_encoder, asked) >= 0.97
+    wordings = reader_wordings()
+    own = dict(random.Random(1).sample(sorted(wordings.items()), 300))
+    assert reading_accuracy(reader, sentence_encoder, own) >= 0.97
 
 
 def test_the_reader_reads_held_out_phrasings_better_than_the_nearest_known_instruction(reader, sentence_encoder,
                                                                                        known):
     """Worded as training never words them, the reader names the asked edit more often than the
-    nearest known instruction does (model card: 86% against 76% of 124)."""
+    nearest known instruction does (model card: 89% against 76% of 124)."""
     asked = heldout_phrasings.edits()
     by_nearest = nearest_accuracy(known, TextEncoder(), asked)
     by_reader = reading_accuracy(reader, sentence_encoder, asked)
-    assert by_reader >= 0.8 and by_reader >= by_nearest + 0.05
+    assert by_reader >= 0.85 and by_reader >= by_nearest + 0.1
 
 
 def test_development_and_held_out_phrasings_are_apart_from_training_and_each_other(known):
@@ -61,6 +65,20 @@ def test_development_and_held_out_phrasings_are_apart_from_training_and_each_oth
     assert len(dev) >= 60 and not dev & held
     assert not dev & set(known.texts)
     assert set(heldout_phrasings.dev_edits().values()) <= set(zip(known.kinds, known.asks))
+
+
+def test_the_reader_s_own_wordings_are_apart_from_what_it_is_measured_on(known):
+    """The wordings the reader alone trains on name every adjustment and style, agree
+    with the table where they are one of its strings, and share no string with the development
+    or held-out phrasings."""
+    wordings = reader_wordings()
+    assert not set(wordings) & (set(heldout_phrasings.dev_edits()) | set(heldout_phrasings.edits()))
+    assert all(wordings[t] == (known.kinds[known.row[t]], known.asks[known.row[t]])
+               for t in wordings if t in known.row)
+    edits = set(zip(known.kinds, known.asks))
+    assert set(wordings.values()) <= edits
+    styles = {e for e in heldout_phrasings.edits().values() if e[0] == "style"}   # every style, plain included
+    assert {e for e in edits if e[0] == "adjustment"} | styles <= set(wordings.values())
 
 
 def test_a_misread_instruction_follows_a_known_one_of_the_edit_the_reader_reads(editor, known):
@@ -89,13 +107,51 @@ def test_an_edit_that_follows_a_known_instruction_is_that_instruction_s_edit(edi
     assert np.abs(mine - walk).max() > 1e-3
 
 
-def test_follow_keeps_the_text_where_reader_and_vote_agree_or_no_known_instruction_is_near(known):
+def test_follow_keeps_the_text_only_where_no_known_instruction_of_the_read_edit_is_near(known):
+    """Read as the vote reads it or not, an edit follows the nearest known instruction of the read
+    edit once one is near enough, so the network is conditioned on an instruction it was trained on."""
     vector = np.zeros(known.vectors.shape[1], np.float32)
-    assert known.follow("anything", vector, ("style", "the old style"), ("style", "the old style")) is None
-    assert known.follow("anything", vector, ("style", "the old style"), ("adjustment", "less arm swing")) is None
+    old = ("style", "", "the old style")
+    assert known.follow("anything", vector, old, ("style", "the old style")) is None
+    assert known.follow("anything", vector, old, ("adjustment", "less arm swing")) is None
     row = known.row["swing the arms a bit less"]
-    assert known.follow("fewer arm swings", known.vectors[row], ("adjustment", "more arm swing"),
-                        ("adjustment", "less arm swing")) == row
+    for voted in (("adjustment", "arm_swing", "more arm swing"), ("adjustment", "arm_swing", "less arm swing")):
+        assert known.follow("fewer arm swings", known.vectors[row], voted, ("adjustment", "less arm swing")) == row
+
+
+def test_a_style_follows_its_nearest_instruction_whatever_sides_the_text_seems_to_name():
+    """"no energy left" names no side: a style follows the nearest instruction of the style, where an
+    arm's edit keeps to instructions naming its side."""
+    known = understanding.KnownInstructions(
+        ["walk and turn left tiredly", "walk tiredly", "raise the left arm higher", "raise the right arm higher"],
+        ["style", "style", "adjustment", "adjustment"], np.eye(4), ["", "", "arm_raise", "arm_raise"],
+        asks=["the tired style", "the tired style", "the arm higher", "the arm higher"])
+    tired, higher = ("style", "", "the tired style"), ("adjustment", "arm_raise", "the arm higher")
+    near_plain = np.array([0.3, 0.95, 0.0, 0.0], np.float32)
+    assert known.follow("walk as if no energy is left", near_plain, tired, ("style", "the tired style")) == 1
+    near_right = np.array([0.0, 0.0, 0.68, 0.73], np.float32)   # nearer the right arm, but the text says left
+    assert known.follow("the left hand higher", near_right, higher, ("adjustment", "the arm higher")) == 2
+
+
+def test_a_voted_adjustment_turned_the_other_way_follows_a_less_near_instruction():
+    """Between the two floors a known instruction of the read edit is followed only where the
+    reader turns the voted adjustment's direction, not where it reads another edit."""
+    known = understanding.KnownInstructions(
+        ["look up", "look down", "walk like an old man"], ["adjustment", "adjustment", "style"], np.eye(3, 4),
+        ["head_pitch", "head_pitch", ""], asks=["looking up more", "looking down more", "the old style"])
+
+    def at(cosine):   # a unit vector at this cosine from "look down", orthogonal to the other rows
+        return np.array([0.0, cosine, 0.0, np.sqrt(1 - cosine ** 2)], np.float32)
+
+    between = (understanding.DIRECTION_SIMILARITY + understanding.KNOWN_SIMILARITY) / 2
+    up, old, down = ("adjustment", "head_pitch", "looking up more"), ("style", "", "the old style"), \
+        ("adjustment", "looking down more")
+    assert known.follow("look at the floor", at(between), up, down) == 1
+    assert known.follow("look at the floor", at(between), old, down) is None
+    assert known.follow("look at the floor", at(understanding.DIRECTION_SIMILARITY - 0.05), up, down) is None
+    assert known.follow("look at the floor", at(understanding.KNOWN_SIMILARITY + 0.01), old, down) == 1
+    speed = ("adjustment", "speed", understanding.SPEED_ASKS)
+    assert known.follow("look at the floor", at(0.99), speed, down) is None     # a voted speed stays a speed
 
 
 def test_a_reader_file_of_another_kind_is_refused(tmp_path, sentence_encoder):

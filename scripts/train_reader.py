@@ -3,9 +3,10 @@
     python scripts/train_reader.py [--steps 900] [--out refit_addon/weights/instruction_reader.safetensors]
 
 Trains on every instruction in ``weights/known_instructions.safetensors`` (written by
-``scripts/export_instructions.py``), each labelled with its edit (``training/reader.py``), on
-the CPU: about 7 minutes on 2 cores. Prints how often it reads a sample of those
-instructions, the development phrasings (what a recipe is chosen on) and the held-out ones
+``scripts/export_instructions.py``) and every wording of ``training/reader_wording.py``, each
+labelled with its edit (``training/reader.py``), on the CPU: about 10 minutes on 2 cores.
+Prints how often it reads a sample of those instructions, the development phrasings (what a
+recipe is chosen on) and the held-out ones
 (``training/heldout_phrasings.py``, the test) as their edit, beside the nearest known
 instruction's edit; writes the reader fp16 with its recipe and those figures.
 """
@@ -39,12 +40,15 @@ def main(argv: list[str] | None = None) -> int:
     from refit_addon.core.understanding import KnownInstructions
     from refit_addon.training import heldout_phrasings
     from refit_addon.training.reader import nearest_accuracy, reading_accuracy, train_reader
+    from refit_addon.training.reader_wording import reader_wordings
 
     torch.set_num_threads(args.threads)
     cfg = ReaderTraining(steps=args.steps)
     known, text = KnownInstructions.load(), TextEncoder()
     encoder = text.load()
-    reader = train_reader(encoder, known.texts, list(zip(known.kinds, known.asks)), cfg)
+    wordings = reader_wordings()
+    reader = train_reader(encoder, known.texts + list(wordings),
+                          list(zip(known.kinds, known.asks)) + list(wordings.values()), cfg)
     sample = dict(random.Random(0).sample(sorted(zip(known.texts, zip(known.kinds, known.asks))), 2000))
     figures = {}
     for name, asked in (("training sample", sample), ("development phrasings", heldout_phrasings.dev_edits()),

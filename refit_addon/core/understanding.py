@@ -16,14 +16,18 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   (``SPEED_SIMILARITY``, ``SPEED_MARGIN``): its templates are few among the styles, and the
   engine re-times the source for it (core/retime.py);
 - what the instruction reader (``core/reader.py``: the encoder's last layers fine-tuned to tell
-  the known instructions' edits apart) reads it as asking for. Where that is another edit than
-  the vote's, the reading is the reader's, and the edit follows the nearest known instruction of
-  that edit in the text's place (``KnownInstructions.follow``), so the edit does what the
-  reading says: the network was trained on that instruction, not on the user's words;
+  the known instructions' edits apart) reads it as asking for. The edit follows the nearest
+  known instruction of that edit in the text's place (``KnownInstructions.follow``) and the
+  reading is that instruction's, so the edit does what the reading says, and the network is
+  conditioned on an instruction it was trained on, not on words it never saw (held-out
+  phrasings reach their edit more often so: model card, ``instruction_reader.safetensors``).
+  Where the reader only turns the voted adjustment the other way, a nearer floor holds
+  (``DIRECTION_SIMILARITY``); where no instruction of the read edit is near enough, the
+  vote's reading stands and the edit follows the text;
 - the parts it will move (the part predictor's reading of what the edit follows, ``parts.describe_moves``);
-- for a style, its pace: how fast that style's real walks go against normal ones, the
-  voters' paces weighed as their kind votes, 1 within ``PACE_MIN`` of it (the engine plays
-  the source at it);
+- for a style, its pace: how fast that style's real walks go against normal ones (the followed
+  instruction's, else the voters' paces weighed as their kind votes), 1 within ``PACE_MIN`` of
+  it (the engine plays the source at it);
 - whether ReFit knows it: the nearest similarity at least ``KNOWN_SIMILARITY``, a threshold
   calibrated on held-out phrasings against nonsense and other languages
   (``scripts/calibrate_understanding.py``; the figures are in the model card);
@@ -62,6 +66,12 @@ VOTE_WIDTH = 0.02
 #: 0.05 further from a speed; no held-out phrasing of another kind reads as one (model card,
 #: "Instructions ReFit knows").
 SPEED_SIMILARITY, SPEED_MARGIN = 0.55, 0.06
+#: Where the reader turns the adjustment the vote read the other way ("look at the floor": voted
+#: looking up, read looking down), the edit follows a known instruction of the read way this near:
+#: the reader tells directions apart where the encoder does not, and the vote has found the
+#: adjustment. Below it the vote stands ("set the frame rate to 24" is 0.45 from a slower speed;
+#: model card, ``instruction_reader.safetensors``).
+DIRECTION_SIMILARITY = 0.5
 #: A style's pace nearer 1 than this share reads as none: re-timing moves every bone, so a
 #: pace the style measure cannot tell from the source's is not worth it (model card, "Design
 #: choices, measured": a style at its own pace).
@@ -206,19 +216,27 @@ class KnownInstructions:
         return (f"'{text}' asks for {shown(asked)}; ReFit learned this edit up to {shown(largest)}, and the "
                 f"result stays near that: edit again from the result for more")
 
-    def follow(self, text: str, vector: np.ndarray, voted: tuple[str, str], read: tuple[str, str]) -> int | None:
-        """The row an edit of ``text`` follows in its place: where the reader reads another edit
-        (kind, what it asks for) than the nearest instructions voted, the nearest known
-        instruction of the read edit that names the same sides, if it is as near as
-        KNOWN_SIMILARITY; else None (the edit follows the text)."""
-        rows = self._rows_of.get(read, []) if read != voted else []
-        sides = _sides(text)
-        rows = [i for i in rows if _sides(self.texts[i]) == sides] or rows
+    def follow(self, text: str, vector: np.ndarray, voted: tuple[str, str, str], read: tuple[str, str]) -> int | None:
+        """The row an edit of ``text`` follows in its place: the nearest known instruction of the
+        edit the reader reads (kind, what it asks for), naming the same sides unless a style, if
+        it is as near as KNOWN_SIMILARITY, or as DIRECTION_SIMILARITY where the reader turns the
+        adjustment the nearest instructions voted (kind, adjustment, what it asks for) the other
+        way; else None (the edit follows the text). A voted speed follows only a speed: the speed
+        rule (SPEED_SIMILARITY) reads no held-out phrasing of another kind as one, so the reader
+        only gives its direction."""
+        kind, adjustment, asks = voted
+        rows = self._rows_of.get(read, [])
+        if read[0] != "style":   # a style moves the whole body ("no energy left" names no side)
+            sides = _sides(text)
+            rows = [i for i in rows if _sides(self.texts[i]) == sides] or rows
         if not rows:
             return None
         cosines = self.vectors[rows] @ np.asarray(vector, np.float32)
         best = int(np.argmax(cosines))
-        return rows[best] if cosines[best] >= KNOWN_SIMILARITY else None
+        if adjustment == "speed" and self.adjustments[rows[best]] != "speed":
+            return None
+        turned = read != (kind, asks) and kind == "adjustment" and self.adjustments[rows[best]] == adjustment
+        return rows[best] if cosines[best] >= (DIRECTION_SIMILARITY if turned else KNOWN_SIMILARITY) else None
 
     def reading_of(self, row: int) -> tuple[str, str, str, float]:
         """A row's kind, adjustment, what it asks for, and pace (1 within PACE_MIN of it)."""
@@ -250,8 +268,8 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     read = reader.read(encoder.load(), texts)
     voted = [_vote(known, idx, sim, speed) for idx, sim, speed in zip(order, sims, speeds)]
     own = [known.row.get(text.lower()) for text in texts]      # a known instruction reads as its own row
-    follows = [known.follow(text, vector, (kind, asks), edit) if mine is None else None
-               for text, vector, (kind, _, asks, _), edit, mine in zip(texts, vectors, voted, read, own)]
+    follows = [known.follow(text, vector, vote[:3], edit) if mine is None else None
+               for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
     moves, _ = read_instructions(predictor, encoder, [known.texts[f] if f is not None else t
                                                       for t, f in zip(texts, follows)])
     readings = []

@@ -1,7 +1,8 @@
 """Fine-tune the instruction reader (core/reader.py) on the instructions ReFit knows.
 
-Every row of the known-instruction table (``scripts/export_instructions.py``) is a training
-string labelled with its edit: its kind and what it asks for ("adjustment", "less arm swing").
+Every row of the known-instruction table (``scripts/export_instructions.py``) and every wording
+of ``reader_wording.py`` is a training string labelled with its edit: its kind and what it asks
+for ("adjustment", "less arm swing").
 Batches draw edits uniformly, then a string of each, since styles are most of the table; the
 loss is the cross-entropy of the cosines to the edits' prototypes over a temperature, the
 prototypes starting at the mean vector of each edit's strings. The encoder's first layers stay
