@@ -107,16 +107,27 @@ def test_an_edit_that_follows_a_known_instruction_is_that_instruction_s_edit(edi
     assert np.abs(mine - walk).max() > 1e-3
 
 
-def test_follow_keeps_the_text_only_where_no_known_instruction_of_the_read_edit_is_near(known):
-    """Read as the vote reads it or not, an edit follows the nearest known instruction of the read
-    edit once one is near enough, so the network is conditioned on an instruction it was trained on."""
+def test_follow_keeps_the_text_where_an_adjustment_reads_as_voted_or_nothing_of_the_read_edit_is_near(known):
+    """A style follows the nearest known instruction of the style read, read as voted or not; an
+    adjustment only where the reader reads another edit than the vote, since its own words carry
+    its side and amount."""
     vector = np.zeros(known.vectors.shape[1], np.float32)
     old = ("style", "", "the old style")
     assert known.follow("anything", vector, old, ("style", "the old style")) is None
     assert known.follow("anything", vector, old, ("adjustment", "less arm swing")) is None
     row = known.row["swing the arms a bit less"]
-    for voted in (("adjustment", "arm_swing", "more arm swing"), ("adjustment", "arm_swing", "less arm swing")):
-        assert known.follow("fewer arm swings", known.vectors[row], voted, ("adjustment", "less arm swing")) == row
+    less = ("adjustment", "less arm swing")
+    assert known.follow("fewer arm swings", known.vectors[row], ("adjustment", "arm_swing", "more arm swing"), less) == row
+    assert known.follow("fewer arm swings", known.vectors[row], ("adjustment", "arm_swing", "less arm swing"), less) is None
+    row = known.row["walk like an old person"]
+    assert known.follow("walk like an old fellow", known.vectors[row], old, ("style", "the old style")) == row
+
+
+def test_raise_the_right_hand_higher_is_edited_from_its_own_words(editor):
+    """Its nearest known instruction, "raise the right hand", is a body-part instruction too, whose
+    parts take in the spine: the edit keeps to the words that say "higher"."""
+    (reading,) = editor.understand(["raise the right hand higher"])
+    assert reading.asks == "the arm higher" and reading.follows is None
 
 
 def test_a_style_follows_its_nearest_instruction_whatever_sides_the_text_seems_to_name():
@@ -126,11 +137,11 @@ def test_a_style_follows_its_nearest_instruction_whatever_sides_the_text_seems_t
         ["walk and turn left tiredly", "walk tiredly", "raise the left arm higher", "raise the right arm higher"],
         ["style", "style", "adjustment", "adjustment"], np.eye(4), ["", "", "arm_raise", "arm_raise"],
         asks=["the tired style", "the tired style", "the arm higher", "the arm higher"])
-    tired, higher = ("style", "", "the tired style"), ("adjustment", "arm_raise", "the arm higher")
+    tired, lower = ("style", "", "the tired style"), ("adjustment", "arm_raise", "the arm lower")
     near_plain = np.array([0.3, 0.95, 0.0, 0.0], np.float32)
     assert known.follow("walk as if no energy is left", near_plain, tired, ("style", "the tired style")) == 1
     near_right = np.array([0.0, 0.0, 0.68, 0.73], np.float32)   # nearer the right arm, but the text says left
-    assert known.follow("the left hand higher", near_right, higher, ("adjustment", "the arm higher")) == 2
+    assert known.follow("the left hand higher", near_right, lower, ("adjustment", "the arm higher")) == 2
 
 
 def test_a_voted_adjustment_turned_the_other_way_follows_a_less_near_instruction():

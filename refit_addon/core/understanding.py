@@ -17,13 +17,14 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   engine re-times the source for it (core/retime.py);
 - what the instruction reader (``core/reader.py``: the encoder's last layers fine-tuned to tell
   the known instructions' edits apart) reads it as asking for. The edit follows the nearest
-  known instruction of that edit in the text's place (``KnownInstructions.follow``) and the
-  reading is that instruction's, so the edit does what the reading says, and the network is
-  conditioned on an instruction it was trained on, not on words it never saw (held-out
-  phrasings reach their edit more often so: model card, ``instruction_reader.safetensors``).
-  Where the reader only turns the voted adjustment the other way, a nearer floor holds
-  (``DIRECTION_SIMILARITY``); where no instruction of the read edit is near enough, the
-  vote's reading stands and the edit follows the text;
+  known instruction of that edit in the text's place (``KnownInstructions.follow``) where the
+  reader reads another edit than the vote, and for every style, and the reading is that
+  instruction's: the edit does what the reading says, and the network is conditioned on an
+  instruction it was trained on, not on words it never saw (held-out styles reach their style
+  more often so: model card, ``instruction_reader.safetensors``). Where the reader only turns
+  the voted adjustment the other way, a nearer floor holds (``DIRECTION_SIMILARITY``); where
+  no instruction of the read edit is near enough, the vote's reading stands and the edit
+  follows the text;
 - the parts it will move (the part predictor's reading of what the edit follows, ``parts.describe_moves``);
 - for a style, its pace: how fast that style's real walks go against normal ones (the followed
   instruction's, else the voters' paces weighed as their kind votes), 1 within ``PACE_MIN`` of
@@ -221,10 +222,15 @@ class KnownInstructions:
         edit the reader reads (kind, what it asks for), naming the same sides unless a style, if
         it is as near as KNOWN_SIMILARITY, or as DIRECTION_SIMILARITY where the reader turns the
         adjustment the nearest instructions voted (kind, adjustment, what it asks for) the other
-        way; else None (the edit follows the text). A voted speed follows only a speed: the speed
-        rule (SPEED_SIMILARITY) reads no held-out phrasing of another kind as one, so the reader
-        only gives its direction."""
+        way; else None (the edit follows the text). A style always follows one: it names no part
+        or amount, and the network reaches a known style instruction more often than unseen words.
+        An adjustment or body part read as voted follows its own words, which carry its side and
+        amount ("raise the right hand higher" is nearest "raise the right hand", a body-part
+        instruction too). A voted speed follows only a speed: the speed rule (SPEED_SIMILARITY)
+        reads no held-out phrasing of another kind as one, so the reader only gives its direction."""
         kind, adjustment, asks = voted
+        if read == (kind, asks) and read[0] != "style":   # read as voted: its own words say the side and amount
+            return None
         rows = self._rows_of.get(read, [])
         if read[0] != "style":   # a style moves the whole body ("no energy left" names no side)
             sides = _sides(text)
