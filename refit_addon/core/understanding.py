@@ -241,7 +241,7 @@ class KnownInstructions:
         best = int(np.argmax(cosines))
         if adjustment == "speed" and self.adjustments[rows[best]] != "speed":
             return None
-        turned = read != (kind, asks) and kind == "adjustment" and self.adjustments[rows[best]] == adjustment
+        turned = kind == "adjustment" and self.adjustments[rows[best]] == adjustment   # the other way
         return rows[best] if cosines[best] >= (DIRECTION_SIMILARITY if turned else KNOWN_SIMILARITY) else None
 
     def reading_of(self, row: int) -> tuple[str, str, str, float]:
