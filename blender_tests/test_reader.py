@@ -117,8 +117,9 @@ def test_follow_keeps_the_text_where_an_adjustment_reads_as_voted_or_nothing_of_
     assert known.follow("anything", vector, old, ("adjustment", "less arm swing")) is None
     row = known.row["swing the arms a bit less"]
     less = ("adjustment", "less arm swing")
-    assert known.follow("fewer arm swings", known.vectors[row], ("adjustment", "arm_swing", "more arm swing"), less) == row
-    assert known.follow("fewer arm swings", known.vectors[row], ("adjustment", "arm_swing", "less arm swing"), less) is None
+    more_voted, less_voted = ("adjustment", "arm_swing", "more arm swing"), ("adjustment", "arm_swing", "less arm swing")
+    assert known.follow("fewer arm swings", known.vectors[row], more_voted, less) == row
+    assert known.follow("fewer arm swings", known.vectors[row], less_voted, less) is None
     row = known.row["walk like an old person"]
     assert known.follow("walk like an old fellow", known.vectors[row], old, ("style", "the old style")) == row
 

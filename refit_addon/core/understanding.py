@@ -229,10 +229,11 @@ class KnownInstructions:
         instruction too). A voted speed follows only a speed: the speed rule (SPEED_SIMILARITY)
         reads no held-out phrasing of another kind as one, so the reader only gives its direction."""
         kind, adjustment, asks = voted
-        if read == (kind, asks) and read[0] != "style":   # read as voted: its own words say the side and amount
+        style = read[0] == "style"
+        if read == (kind, asks) and not style:   # read as voted: its own words say the side and amount
             return None
         rows = self._rows_of.get(read, [])
-        if read[0] != "style":   # a style moves the whole body ("no energy left" names no side)
+        if not style:   # a style moves the whole body ("no energy left" names no side)
             sides = _sides(text)
             rows = [i for i in rows if _sides(self.texts[i]) == sides] or rows
         if not rows:

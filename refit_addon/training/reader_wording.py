@@ -16,8 +16,9 @@ keeps them apart from the held-out and development phrasings.
 from __future__ import annotations
 
 import functools
+import itertools
 
-from .instructions import asked_edit, default_amount
+from .instructions import _unique, asked_edit, default_amount
 
 #: How a request is put around a verb phrase, a noun phrase, and a description of what is wrong.
 _ASK = ("{}", "{} please", "please {}", "can you {}", "could you {}", "try to {}", "i want you to {}",
@@ -240,26 +241,20 @@ _ADJ = ("{verb} in a {} way", "a {} {gait}", "make the {gait} {}", "make it more
 
 @functools.cache
 def reader_wordings() -> dict[str, tuple[str, str]]:
-    """Each string of the grammar -> its edit as the reader names it (kind, what it asks for)."""
+    """Each string of the grammar -> its edit as the reader names it (kind, what it asks for);
+    a string two edits write stays the first's."""
     out: dict[str, tuple[str, str]] = {}
-
-    def add(text: str, edit: tuple[str, str]) -> None:
-        out.setdefault(" ".join(text.split()), edit)
-
     for (kind, direction), (verbs, nouns, wrongs) in _WORDS.items():
         edit = ("adjustment", asked_edit(("fine", kind, default_amount(kind, direction), "")))
-        for side in _SIDES.get(kind, ("",)):
-            fill = _FILL[side]
-            for forms, frames in ((verbs, _ASK), (nouns, _WANT), (wrongs, _WRONG)):
-                for form in forms:
-                    for frame in frames:
-                        add(frame.format(form.format(**fill)), edit)
+        texts = [frame.format(form.format(**_FILL[side]))
+                 for side in _SIDES.get(kind, ("",))
+                 for forms, frames in ((verbs, _ASK), (nouns, _WANT), (wrongs, _WRONG))
+                 for form, frame in itertools.product(forms, frames)]
+        out.update((t, edit) for t in _unique(texts) if t not in out)
     for style, (who, adjectives, adverbs, clauses) in _STYLES.items():
         edit = ("style", asked_edit(("style", "normal", style, "walk")))
-        for forms, frames in ((who, _WHO), (adverbs, _HOW), (clauses, _AS_IF), (adjectives, _ADJ)):
-            for form in forms:
-                for frame in frames:
-                    for verb in _STYLE_VERBS:
-                        for gait in _GAITS:
-                            add(frame.format(form, verb=verb, gait=gait), edit)
+        texts = [frame.format(form, verb=verb, gait=gait)
+                 for forms, frames in ((who, _WHO), (adverbs, _HOW), (clauses, _AS_IF), (adjectives, _ADJ))
+                 for form, frame, verb, gait in itertools.product(forms, frames, _STYLE_VERBS, _GAITS)]
+        out.update((t, edit) for t in _unique(texts) if t not in out)
     return out
