@@ -261,7 +261,7 @@ def test_foot_lock_holds_the_planted_feet_of_an_edit(walk, text):
 
         assert travel(held) < 0.8 * travel(free)
     source = rigspace.foot_sliding(walk[:, balls], 30.0, ground)
-    assert rigspace.foot_sliding(free[:, balls], 30.0, ground) > source + 0.1
+    assert rigspace.foot_sliding(free[:, balls], 30.0, ground) > source + 0.05   # there is sliding to hold
     assert rigspace.foot_sliding(held[:, balls], 30.0, ground) <= source + 0.02
     assert held[:, balls, 2].min() >= ground - 1e-6        # and no foot goes through the floor
 

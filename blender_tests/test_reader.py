@@ -166,6 +166,52 @@ def test_a_voted_adjustment_turned_the_other_way_follows_a_less_near_instruction
     assert known.follow("look at the floor", at(0.99), speed, down) is None     # a voted speed stays a speed
 
 
+def test_a_style_read_as_one_the_checkpoint_chose_an_instruction_for_is_edited_as_that_instruction(
+        tmp_path, tiny_config, known, editor):
+    """A checkpoint's ``STYLE_INSTRUCTIONS`` name the wording of a style its network renders most
+    often: a known instruction of that style, or a text that follows one, is edited as it; the
+    chosen instruction itself, other styles and other kinds keep what they followed before."""
+    from refit_addon.core.canonical import NormalizationStats
+    from refit_addon.core.diffusion import SchedulerConfig
+    from refit_addon.core.engine import STYLE_INSTRUCTIONS, Editor, save_editor
+    from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
+
+    chosen = "make the movement look elderly"
+    path = tmp_path / "chosen.safetensors"
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    save_editor(path, MotionDenoiser(tiny_config), BodyPartCoordinator(tiny_config), stats, SchedulerConfig(),
+                window=16, context=2, fp16=False,
+                extra={STYLE_INSTRUCTIONS: {"the old style": {"text": chosen},
+                                            "the sad style": {"text": "no such instruction"}}})
+    assert editor.understand(["walk like an old person"])[0].follows is None    # no choice: itself
+    known_old, itself, sad, less = Editor(path).understand(
+        ["walk like an old person", chosen, "walk sadly", "less arm swing"])
+    assert known.asks[known.row["walk like an old person"]] == "the old style"
+    assert known_old.follows[0] == chosen and known_old.asks == "the old style"
+    assert f"edited as '{chosen}'" in known_old.summary()
+    assert itself.follows is None and itself.asks == "the old style"
+    assert sad.follows is None and sad.asks == "the sad style"     # a chosen text the table lacks is ignored
+    assert less.asks == "less arm swing" and less.follows is not None and less.follows[0] != chosen
+
+
+def test_the_shipped_editor_names_an_instruction_for_every_style_the_style_measure_knows(known):
+    """``scripts/choose_style_instructions.py`` wrote them: a training instruction of each style
+    that names no content, so a dance asked to look elderly is not asked to walk."""
+    from refit_addon.core.engine import STYLE_INSTRUCTIONS, default_editor
+    from refit_addon.training.instructions import asked_edit, style_instructions
+    from refit_addon.training.style_measure import STYLES
+
+    editor = default_editor()
+    chosen = {asks: c["text"] for asks, c in editor.metadata[STYLE_INSTRUCTIONS].items()}
+    assert len(chosen) == len(STYLES) - 1
+    for style in STYLES[1:]:
+        asks = asked_edit(("style", "normal", style, "any"))
+        assert chosen[asks] in style_instructions("normal", style, "any") and "walk" not in chosen[asks]
+        assert known.asks[known.row[chosen[asks]]] == asks
+        (reading,) = editor.understand([style_instructions("normal", style, "walk")[0]])
+        assert reading.follows[0] == chosen[asks]     # a training instruction of the style is edited as it
+
+
 def test_a_reader_file_of_another_kind_is_refused(tmp_path, sentence_encoder):
     with pytest.raises(FileNotFoundError, match="train_reader.py"):
         load_reader(sentence_encoder, tmp_path / "missing.safetensors")

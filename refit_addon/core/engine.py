@@ -92,6 +92,9 @@ SHORT_RANGE_SHARE = 0.9                  # a range whose fades leave it less of 
 #: misread its rate (model card, "Design choices, measured").
 RESTYLE_SHARE = 1.0 / 3.0
 STYLE_SHARES = np.where(kp.part_mask("upper_body") > 0, 1.0, RESTYLE_SHARE)   # (28,) per keypoint
+#: The checkpoint metadata key naming, per style, the known instruction its edits follow
+#: (``scripts/choose_style_instructions.py``: the wording this network renders most often).
+STYLE_INSTRUCTIONS = "style_instructions"
 SWITCH_OVERLAP = 4                       # 10 fps frames the next instruction fades in over
 #: Savitzky-Golay weights (7 frames, quadratic) for the change at 10 fps: they take off the
 #: sampling noise and the step where windows meet (model card, "Design choices, measured").
@@ -270,6 +273,7 @@ class Editor:
         self.metadata = meta
         self._known: KnownInstructions | None = None   # loaded on the first ``understand``, with the reader
         self._reader = None
+        self._styles: dict[str, str] = {}   # what a style asks for -> the known instruction it is edited as
         self._readings: dict[str, Reading] = {}
         self._lock = threading.Lock()
 
@@ -286,8 +290,12 @@ class Editor:
         edit's instructions before it, the engine again inside it)."""
         if self._known is None:
             self._known, self._reader = KnownInstructions.load(), load_reader(self.text.load())
+            rows = self._known.row   # an instruction the known table lacks: the style follows its nearest
+            self._styles = {asks: chosen["text"] for asks, chosen in self.metadata.get(STYLE_INSTRUCTIONS, {}).items()
+                            if chosen["text"] in rows and self._known.asks[rows[chosen["text"]]] == asks}
         new = [t for t in dict.fromkeys(texts) if t not in self._readings]
-        self._readings.update(zip(new, understand(self.parts, self.text, self._known, self._reader, new)))
+        self._readings.update(zip(new, understand(self.parts, self.text, self._known, self._reader, new,
+                                                  self._styles)))
         return [self._readings[t] for t in texts]
 
     def edit(self, joints, fps: float, edits: Sequence, options: EditOptions | None = None, **overrides) -> np.ndarray:

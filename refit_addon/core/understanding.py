@@ -24,7 +24,9 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   more often so: model card, ``instruction_reader.safetensors``). Where the reader only turns
   the voted adjustment the other way, a nearer floor holds (``DIRECTION_SIMILARITY``); where
   no instruction of the read edit is near enough, the vote's reading stands and the edit
-  follows the text;
+  follows the text. A style whose instruction the editing model's checkpoint names (the
+  wording its network renders most often, ``scripts/choose_style_instructions.py``) is
+  edited as that instruction, known or followed;
 - the parts it will move (the part predictor's reading of what the edit follows, ``parts.describe_moves``);
 - for a style, its pace: how fast that style's real walks go against normal ones (the followed
   instruction's, else the voters' paces weighed as their kind votes), 1 within ``PACE_MIN`` of
@@ -263,9 +265,12 @@ class KnownInstructions:
         return order, np.take_along_axis(sims, order, axis=1)
 
 
-def understand(predictor, encoder, known: KnownInstructions, reader, texts: list[str]) -> list[Reading]:
+def understand(predictor, encoder, known: KnownInstructions, reader, texts: list[str],
+               styles: dict[str, str] | None = None) -> list[Reading]:
     """A Reading of each instruction (the part predictor, the text encoder, the known table, the
-    instruction reader, ``core/reader.py``)."""
+    instruction reader, ``core/reader.py``). ``styles``: what a style asks for -> the known
+    instruction of it the editing model renders most often (its checkpoint's
+    ``engine.STYLE_INSTRUCTIONS``); a text read as that style, known or followed, is edited as it."""
     texts = list(texts)
     if not texts:
         return []
@@ -277,11 +282,16 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     own = [known.row.get(text.lower()) for text in texts]      # a known instruction reads as its own row
     follows = [known.follow(text, vector, vote[:3], edit) if mine is None else None
                for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
+    chosen = {asks: known.row[text] for asks, text in (styles or {}).items()}
+    for n, (row, mine) in enumerate(zip(follows, own)):
+        labelled = row if row is not None else mine
+        if labelled is not None and known.kinds[labelled] == "style" and chosen.get(known.asks[labelled], mine) != mine:
+            follows[n] = chosen[known.asks[labelled]]
     moves, _ = read_instructions(predictor, encoder, [known.texts[f] if f is not None else t
                                                       for t, f in zip(texts, follows)])
     readings = []
     for text, vector, idx, sim, move, vote, mine, row in zip(texts, vectors, order, sims, moves, voted, own, follows):
-        labelled = mine if mine is not None else row          # its own row, or the one it follows
+        labelled = row if row is not None else mine           # the row it follows, or its own
         kind, adjustment, asks, pace = vote if labelled is None else known.reading_of(labelled)
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
