@@ -2,10 +2,10 @@
 
 A style edit follows a known instruction of the style the instruction reader reads
 (``understanding.KnownInstructions.follow``). The network renders some wordings of a style far
-more often than others: on the validation walks "make the movement look elderly" reads as
-elderly on every walk, "move like an elderly person" on few. So for each style the style
-measure knows (``training/style_measure.py``, dataset-2), every training instruction for it
-that names no content ("move ...", "do it ...") edits ``--screen`` validation walks; the
+more often than others (model card, "Does a style instruction reach its style?"). So for
+each style the style measure knows (``training/style_measure.py``, dataset-2), every training
+instruction for it that names no content ("move ...", "do it ...") edits ``--screen``
+validation walks; the
 ``--finalists`` reached most often edit every validation walk and ``--train-walks`` train
 walks; the one reached most often (ties: the higher mean log-probability of the style) is
 written into the checkpoint's metadata ("style_instructions"), which the engine reads. No

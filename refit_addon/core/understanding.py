@@ -283,7 +283,7 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     follows = [known.follow(text, vector, vote[:3], edit) if mine is None else None
                for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
     chosen = {asks: known.row[text] for asks, text in (styles or {}).items()}
-    for n, (row, mine) in enumerate(zip(follows, own)):
+    for n, (row, mine) in enumerate(zip(follows, own)):   # a style read, known or followed: its chosen row
         labelled = row if row is not None else mine
         if labelled is not None and known.kinds[labelled] == "style" and chosen.get(known.asks[labelled], mine) != mine:
             follows[n] = chosen[known.asks[labelled]]
