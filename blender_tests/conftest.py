@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from helpers import (BANDAI_CLIP, BANDAI_WALK_CLIP, CMU_WALK_CLIP, DATA_DIR, EXTENSION_MODULE, ROOT, TINY_CONFIG, StandInEngine,
-                     animate_walk, build_refit_armature)
+                     animate_walk, build_refit_armature, save_tiny_editor)
 
 _USER_DIR = tempfile.mkdtemp(prefix="refit-blender-user-")
 os.environ["BLENDER_USER_RESOURCES"] = _USER_DIR
@@ -99,21 +99,9 @@ def tiny_config():
 
 @pytest.fixture(scope="session")
 def tiny_editor(tmp_path_factory, tiny_config):
-    """A tiny randomly initialised editing model in the shipped checkpoint format: the real
-    sampling code on a model whose quality does not matter (scripts/evaluate.py measures that)."""
-    import torch
-
-    from refit_addon.core.canonical import NormalizationStats
-    from refit_addon.core.diffusion import SchedulerConfig
-    from refit_addon.core.engine import Editor, save_editor
-    from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
-
-    torch.manual_seed(0)
-    path = tmp_path_factory.mktemp("editor") / "tiny.safetensors"
-    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
-    save_editor(path, MotionDenoiser(tiny_config), BodyPartCoordinator(tiny_config), stats, SchedulerConfig(),
-                window=16, context=2, fp16=False)
-    return Editor(path)
+    """The real sampling code on a model whose quality does not matter (scripts/evaluate.py
+    measures that)."""
+    return save_tiny_editor(tmp_path_factory.mktemp("editor") / "tiny.safetensors", tiny_config)
 
 
 @pytest.fixture

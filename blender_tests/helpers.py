@@ -30,6 +30,23 @@ TINY_CONFIG = dict(d_model=32, n_layers=1, n_heads=2, ffn=64)
 ROTATION_MODES = {"L_Elbow": 'XYZ', "R_Knee": 'ZXY', "Spine2": 'AXIS_ANGLE', "R_Shoulder": 'YXZ'}
 
 
+def save_tiny_editor(path, config, extra: dict | None = None):
+    """A tiny randomly initialised editing model (seed 0) in the shipped checkpoint format at
+    ``path``, with ``extra`` metadata; -> its Editor."""
+    import torch
+
+    from refit_addon.core.canonical import NormalizationStats
+    from refit_addon.core.diffusion import SchedulerConfig
+    from refit_addon.core.engine import Editor, save_editor
+    from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
+
+    torch.manual_seed(0)
+    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
+    save_editor(path, MotionDenoiser(config), BodyPartCoordinator(config), stats, SchedulerConfig(),
+                window=16, context=2, fp16=False, extra=extra)
+    return Editor(path)
+
+
 def _character(refit):
     from importlib import import_module
 

@@ -17,6 +17,8 @@ from refit_addon.training import heldout_phrasings
 from refit_addon.training.reader import ReaderTraining, nearest_accuracy, reading_accuracy, train_reader
 from refit_addon.training.reader_wording import reader_wordings
 
+from helpers import save_tiny_editor
+
 
 @pytest.fixture(scope="module")
 def editor(tiny_editor):
@@ -171,20 +173,14 @@ def test_a_style_read_as_one_the_checkpoint_chose_an_instruction_for_is_edited_a
     """A checkpoint's ``STYLE_INSTRUCTIONS`` name the wording of a style its network renders most
     often: a known instruction of that style, or a text that follows one, is edited as it; the
     chosen instruction itself, other styles and other kinds keep what they followed before."""
-    from refit_addon.core.canonical import NormalizationStats
-    from refit_addon.core.diffusion import SchedulerConfig
-    from refit_addon.core.engine import STYLE_INSTRUCTIONS, Editor, save_editor
-    from refit_addon.core.model import BodyPartCoordinator, MotionDenoiser
+    from refit_addon.core.engine import STYLE_INSTRUCTIONS
 
     chosen = "make the movement look elderly"
-    path = tmp_path / "chosen.safetensors"
-    stats = NormalizationStats(np.array([-1.0, 0.0, -1.0]), np.array([1.0, 1.8, 1.0]))
-    save_editor(path, MotionDenoiser(tiny_config), BodyPartCoordinator(tiny_config), stats, SchedulerConfig(),
-                window=16, context=2, fp16=False,
-                extra={STYLE_INSTRUCTIONS: {"the old style": {"text": chosen},
-                                            "the sad style": {"text": "no such instruction"}}})
+    styled = save_tiny_editor(tmp_path / "chosen.safetensors", tiny_config,
+                              {STYLE_INSTRUCTIONS: {"the old style": {"text": chosen},
+                                                    "the sad style": {"text": "no such instruction"}}})
     assert editor.understand(["walk like an old person"])[0].follows is None    # no choice: itself
-    known_old, itself, sad, less = Editor(path).understand(
+    known_old, itself, sad, less = styled.understand(
         ["walk like an old person", chosen, "walk sadly", "less arm swing"])
     assert known.asks[known.row["walk like an old person"]] == "the old style"
     assert known_old.follows[0] == chosen and known_old.asks == "the old style"

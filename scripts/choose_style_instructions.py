@@ -17,8 +17,6 @@ test-split walk is used: ``evaluate_phrasings.py`` measures the choice on those.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -30,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from refit_addon.core.engine import EDITOR_PATH, STYLE_INSTRUCTIONS, Editor  # noqa: E402
+from refit_addon.core.model import add_checkpoint_metadata  # noqa: E402
 from refit_addon.core.understanding import KnownInstructions  # noqa: E402
 from refit_addon.training.instructions import asked_edit, style_instructions  # noqa: E402
 from refit_addon.training.motion_cache import MotionCache  # noqa: E402
@@ -88,17 +87,8 @@ def main(argv=None) -> int:
               f"next: {', '.join(f'{t!r} {s:.0%}' for (s, _), t in finals[1:4])}) "
               f"[{len(candidates)} candidates, {time.perf_counter() - start:.0f} s]", flush=True)
 
-    from safetensors import safe_open
-    from safetensors.torch import save_file
-
-    with safe_open(str(args.weights), framework="pt") as f:
-        metadata = dict(f.metadata())
-        tensors = {key: f.get_tensor(key) for key in f.keys()}
-    metadata[STYLE_INSTRUCTIONS] = json.dumps(chosen)
-    out = str(args.out or args.weights)
-    save_file(tensors, out + ".tmp", metadata=metadata)
-    os.replace(out + ".tmp", out)     # a crash mid-write leaves the checkpoint as it was
-    print(f"wrote {out}")
+    add_checkpoint_metadata(args.weights, {STYLE_INSTRUCTIONS: chosen}, args.out)
+    print(f"wrote {args.out or args.weights}")
     return 0
 
 

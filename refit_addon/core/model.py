@@ -392,8 +392,23 @@ def save_checkpoint(
         if key in metadata:
             raise ValueError(f"extra_metadata may not override {key!r}")
         metadata[key] = value
-    metadata = {key: json.dumps(value, default=_to_json) for key, value in metadata.items()}
+    _write(path, tensors, {key: json.dumps(value, default=_to_json) for key, value in metadata.items()})
 
+
+def add_checkpoint_metadata(path: str | os.PathLike, extra: dict, out: str | os.PathLike | None = None) -> None:
+    """Write the checkpoint at ``path`` to ``out`` (default: itself) with ``extra`` metadata
+    entries added or replaced, its tensors as they are (what a network was found to do best,
+    measured after training)."""
+    from safetensors import safe_open
+
+    with safe_open(os.fspath(path), framework="pt") as f:
+        metadata = dict(f.metadata())
+        tensors = {key: f.get_tensor(key) for key in f.keys()}
+    metadata.update({key: json.dumps(value, default=_to_json) for key, value in extra.items()})
+    _write(out if out is not None else path, tensors, metadata)
+
+
+def _write(path: str | os.PathLike, tensors: dict[str, Tensor], metadata: dict[str, str]) -> None:
     from safetensors.torch import save_file
 
     path = os.fspath(path)

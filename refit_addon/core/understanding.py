@@ -280,19 +280,18 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     read = reader.read(encoder.load(), texts)
     voted = [_vote(known, idx, sim, speed) for idx, sim, speed in zip(order, sims, speeds)]
     own = [known.row.get(text.lower()) for text in texts]      # a known instruction reads as its own row
-    follows = [known.follow(text, vector, vote[:3], edit) if mine is None else None
-               for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
-    chosen = {asks: known.row[text] for asks, text in (styles or {}).items()}
-    for n, (row, mine) in enumerate(zip(follows, own)):   # a style read, known or followed: its chosen row
-        labelled = row if row is not None else mine
-        if labelled is not None and known.kinds[labelled] == "style" and chosen.get(known.asks[labelled], mine) != mine:
-            follows[n] = chosen[known.asks[labelled]]
+    labelled = [mine if mine is not None else known.follow(text, vector, vote[:3], edit)   # the row it reads as
+                for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
+    chosen = {asks: known.row[text] for asks, text in (styles or {}).items()}   # a style: its chosen wording
+    labelled = [chosen.get(known.asks[row], row) if row is not None and known.kinds[row] == "style" else row
+                for row in labelled]
+    follows = [row if row != mine else None for row, mine in zip(labelled, own)]   # a row in the text's place
     moves, _ = read_instructions(predictor, encoder, [known.texts[f] if f is not None else t
                                                       for t, f in zip(texts, follows)])
     readings = []
-    for text, vector, idx, sim, move, vote, mine, row in zip(texts, vectors, order, sims, moves, voted, own, follows):
-        labelled = row if row is not None else mine           # the row it follows, or its own
-        kind, adjustment, asks, pace = vote if labelled is None else known.reading_of(labelled)
+    for text, vector, idx, sim, move, vote, row, label in zip(texts, vectors, order, sims, moves, voted, follows,
+                                                              labelled):
+        kind, adjustment, asks, pace = vote if label is None else known.reading_of(label)
         readings.append(Reading(text, kind, describe_moves(move),
                                 tuple((known.texts[i], float(s)) for i, s in zip(idx[:REPORTED], sim[:REPORTED])),
                                 bool(sim[0] >= KNOWN_SIMILARITY),
