@@ -128,6 +128,20 @@ def test_rig_space_measures():
     assert rigspace.foot_sliding(feet, 30.0, 0.0) == 0.0
 
 
+def test_foot_sliding_in_a_range_reads_a_swing_that_began_before_it():
+    """A range that begins as a low swing lands: cut to the range, the swing's end looks like
+    a foot sliding on the ground; read on the whole motion it is the swing it is."""
+    feet = np.zeros((30, 1, 3))
+    feet[:14, 0, 0] = np.arange(14) * 0.05           # 1.5 m/s at 30 fps ...
+    feet[14:, 0, 0] = feet[13, 0, 0] + 0.01          # ... slowing to a plant
+    feet[3:10, 0, 2] = 0.1                           # lifted mid-swing, low as it lands
+    within = np.arange(30) >= 10
+    assert rigspace.foot_sliding(feet[10:], 30.0, 0.0) > 0.1
+    assert rigspace.foot_sliding(feet, 30.0, 0.0, within) == 0.0
+    feet[14:, 0, 0] = feet[13, 0, 0] + np.arange(16) * 0.05    # it lands and slides on
+    assert rigspace.foot_sliding(feet, 30.0, 0.0, within) > 0.5
+
+
 @pytest.fixture(scope="module")
 def editor(tiny_editor):
     """A tiny random editing model: the floor is the engine's business, not the model's."""

@@ -183,7 +183,8 @@ SPEEDS = (0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
 def retimed_sliding(obj, source, span: tuple[int, int]) -> list[float]:
     """Foot sliding (the rig's foot and toe bones, as ``edit_in_bones`` measures it) of the
     source's own motion from the span's first frame played at each of SPEEDS, over the span's
-    length (fewer frames where the clip runs out)."""
+    length (fewer frames where the clip runs out), contact read on the frames before it and the
+    re-timed motion after it too."""
     from refit_addon.blender.measure import FEET
     from refit_addon.blender.read import sample_motion
     from refit_addon.core import rigspace
@@ -199,8 +200,10 @@ def retimed_sliding(obj, source, span: tuple[int, int]) -> list[float]:
     ground = float(heads[..., 2].min())           # as rig_space_report takes it
     shares = []
     for factor in SPEEDS:
-        frames = min(last - first, int((len(heads) - 1 - first) / factor)) + 1   # before the clip runs out
-        shares.append(rigspace.foot_sliding(retimed(heads, first, factor, np.ones(frames)), fps, ground))
+        played = int((len(heads) - 1 - first) / factor) + 1                      # before the clip runs out
+        motion = np.concatenate([heads[:first], retimed(heads, first, factor, np.ones(played))])
+        within = (np.arange(len(motion)) >= first) & (np.arange(len(motion)) <= first + min(last - first, played - 1))
+        shares.append(rigspace.foot_sliding(motion, fps, ground, within))
     return shares
 
 

@@ -88,11 +88,13 @@ def flips(source: np.ndarray, result: np.ndarray, frames: np.ndarray) -> np.ndar
     return (new > src.max(axis=0) + FLIP_MARGIN_DEG).sum(axis=0)
 
 
-def foot_sliding(feet: np.ndarray, fps: float, ground: float) -> float:
+def foot_sliding(feet: np.ndarray, fps: float, ground: float, within: np.ndarray | None = None) -> float:
     """Share of frame steps (at SLIDING_FPS) in which a foot point (T, F, 3), world Z up, metres,
     is put down (within CONTACT_M of ``ground``, ``feet.put_down``) and slides faster than
     SLIDE_MS. A foot swinging low at walking speed is not put down: real walks of every
-    style read near zero (model card)."""
+    style read near zero (model card). ``within`` (T,) bool counts only the steps between two
+    such frames (an edit's range), with contact read on the whole motion: a swing that began
+    before the range is still a swing, not a foot sliding in its first frames."""
     from .canonical import resample
     from .feet import horizontal_speed, put_down
 
@@ -104,7 +106,12 @@ def foot_sliding(feet: np.ndarray, fps: float, ground: float) -> float:
                      for f in range(feet.shape[1])], axis=1)
     contact = down[1:] & down[:-1]
     step = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * SLIDING_FPS
-    return float((contact & (step > SLIDE_MS)).any(axis=1).mean())
+    sliding = (contact & (step > SLIDE_MS)).any(axis=1)
+    if within is None:
+        return float(sliding.mean())
+    inside = resample(np.asarray(within, np.float64), fps, SLIDING_FPS) > 1.0 - 1e-9   # both neighbours inside
+    counted = inside[1:] & inside[:-1]
+    return float(sliding[counted].mean()) if counted.any() else 0.0
 
 
 @dataclass
@@ -146,8 +153,8 @@ def rig_space_report(source_local: np.ndarray, result_local: np.ndarray, axes: n
         twist_max_deg=float(twist[free].max()) if free.any() else 0.0,
         twist_mean_deg=float(twist[free].mean()) if free.any() else 0.0,
         flips=int(flips(source_local, result_local, edited).sum()),
-        sliding_source=foot_sliding(source_feet[edited], fps, ground),
-        sliding_result=foot_sliding(result_feet[edited], fps, ground))
+        sliding_source=foot_sliding(source_feet, fps, ground, edited),
+        sliding_result=foot_sliding(result_feet, fps, ground, edited))
 
 
 def keypoint_rig_report(rig, source_deltas: np.ndarray, result_deltas: np.ndarray, kept: np.ndarray,
