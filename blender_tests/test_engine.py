@@ -1049,8 +1049,9 @@ def test_a_speed_edit_plays_the_source_at_the_networks_rate():
     feet = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
     ground = float(walk[:, feet, 2].min())
     locked = editor.edit_motion(walk, 30.0, [span], sampler="ddim", continue_path=True)
-    assert rigspace.foot_sliding(locked.joints[20:121, feet], 30.0, ground) <= \
-        rigspace.foot_sliding(walk[20:121, feet], 30.0, ground) + 0.02
+    inside = (np.arange(len(walk)) >= 20) & (np.arange(len(walk)) <= 120)
+    assert rigspace.foot_sliding(locked.joints[:, feet], 30.0, ground, inside) <= \
+        rigspace.foot_sliding(walk[:, feet], 30.0, ground, inside) + 0.02
     assert editor.edit_motion(walk, 30.0, [(20, 120, "walk sadly")], sampler="ddim").retimed == ()
 
 
