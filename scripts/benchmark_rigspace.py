@@ -202,7 +202,8 @@ def retimed_sliding(obj, source, span: tuple[int, int]) -> list[float]:
     for factor in SPEEDS:
         played = int((len(heads) - 1 - first) / factor) + 1                      # before the clip runs out
         motion = np.concatenate([heads[:first], retimed(heads, first, factor, np.ones(played))])
-        within = (np.arange(len(motion)) >= first) & (np.arange(len(motion)) <= first + min(last - first, played - 1))
+        frames = np.arange(len(motion))
+        within = (frames >= first) & (frames <= first + min(last - first, played - 1))
         shares.append(rigspace.foot_sliding(motion, fps, ground, within))
     return shares
 

@@ -273,7 +273,8 @@ class Editor:
         self.metadata = meta
         self._known: KnownInstructions | None = None   # loaded on the first ``understand``, with the reader
         self._reader = None
-        self._styles: dict[str, str] = {}   # what a style asks for -> the known instruction it is edited as
+        #: what a style asks for -> the known instruction it is edited as (``understand`` checks it)
+        self._styles = {asks: chosen["text"] for asks, chosen in meta.get(STYLE_INSTRUCTIONS, {}).items()}
         self._readings: dict[str, Reading] = {}
         self._lock = threading.Lock()
 
@@ -290,9 +291,6 @@ class Editor:
         edit's instructions before it, the engine again inside it)."""
         if self._known is None:
             self._known, self._reader = KnownInstructions.load(), load_reader(self.text.load())
-            rows = self._known.row   # an instruction the known table lacks: the style follows its nearest
-            self._styles = {asks: chosen["text"] for asks, chosen in self.metadata.get(STYLE_INSTRUCTIONS, {}).items()
-                            if chosen["text"] in rows and self._known.asks[rows[chosen["text"]]] == asks}
         new = [t for t in dict.fromkeys(texts) if t not in self._readings]
         self._readings.update(zip(new, understand(self.parts, self.text, self._known, self._reader, new,
                                                   self._styles)))

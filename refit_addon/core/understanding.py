@@ -270,7 +270,8 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     """A Reading of each instruction (the part predictor, the text encoder, the known table, the
     instruction reader, ``core/reader.py``). ``styles``: what a style asks for -> the known
     instruction of it the editing model renders most often (its checkpoint's
-    ``engine.STYLE_INSTRUCTIONS``); a text read as that style, known or followed, is edited as it."""
+    ``engine.STYLE_INSTRUCTIONS``); a text read as that style, known or followed, is edited as it
+    (one that is not a known instruction of that style is passed over)."""
     texts = list(texts)
     if not texts:
         return []
@@ -282,7 +283,8 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     own = [known.row.get(text.lower()) for text in texts]      # a known instruction reads as its own row
     labelled = [mine if mine is not None else known.follow(text, vector, vote[:3], edit)   # the row it reads as
                 for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
-    chosen = {asks: known.row[text] for asks, text in (styles or {}).items()}   # a style: its chosen wording
+    chosen = {asks: known.row[text] for asks, text in (styles or {}).items()   # a style: its chosen wording, one
+              if text in known.row and known.asks[known.row[text]] == asks}    # the table lacks: its nearest
     labelled = [chosen.get(known.asks[row], row) if row is not None and known.kinds[row] == "style" else row
                 for row in labelled]
     follows = [row if row != mine else None for row, mine in zip(labelled, own)]   # a row in the text's place
