@@ -19,6 +19,7 @@ from refit_addon.core.model import (
     GuidedDenoiser,
     MotionDenoiser,
     load_checkpoint,
+    pack_for_inference,
     save_checkpoint,
     travel_part,
 )
@@ -105,6 +106,46 @@ def test_coordinator_gives_one_logit_per_window_and_a_gradient():
     assert logits.shape == (5,)
     logits.sum().backward()  # the guidance pushes the sample along this gradient
     assert x.grad.shape == x.shape and x.grad.abs().sum() > 0
+
+
+@pytest.mark.skipif(not torch.backends.mkldnn.is_available(), reason="this torch has no oneDNN")
+def test_packed_inference_gives_the_plain_numbers_and_leaves_autograd_to_addmm():
+    model = tiny_denoiser()
+    inputs = make_inputs()
+    with torch.no_grad():
+        plain = model(*inputs)
+    assert pack_for_inference(model, rows=34)
+    with torch.no_grad():
+        packed = model(*inputs)
+    torch.testing.assert_close(packed, plain, rtol=1e-4, atol=1e-4)
+    layer = Dense(8, 4)   # the packed weight is the one used: a zero one gives the bias alone
+    layer.pack(rows=3)
+    layer._packed = (torch.ops.mkldnn._reorder_linear_weight(torch.zeros(4, 8), 3), layer.weight._version)
+    with torch.no_grad():
+        assert torch.equal(layer(torch.ones(3, 8)), layer.bias.expand(3, 4))
+    # under autograd the plain path runs, so a gradient reaches the input (the coordinator's use)
+    x_t = inputs[0].clone().requires_grad_(True)
+    out = model(x_t, *inputs[1:])
+    torch.testing.assert_close(out.detach(), plain, rtol=0, atol=0)
+    out.sum().backward()
+    assert x_t.grad.abs().sum() > 0
+    # a weight changed after packing is used as it is now, not as packed
+    with torch.no_grad():
+        model.out.weight.mul_(2.0)
+        changed = model(*inputs)
+        model.out._packed = None
+        expected = model(*inputs)
+    torch.testing.assert_close(changed, expected, rtol=0, atol=0)
+
+
+def test_the_editor_packs_its_denoiser_where_onednn_is_there():
+    from refit_addon.core.engine import Editor
+
+    editor = Editor()
+    assert editor.packed == torch.backends.mkldnn.is_available()
+    assert editor.packed == (editor.denoiser.out._packed is not None)
+    assert editor.coordinator is None or all(m._packed is None for m in editor.coordinator.modules()
+                                             if isinstance(m, Dense))
 
 
 def test_same_seed_same_weights_and_outputs():

@@ -65,8 +65,8 @@ from .feet import FEET, ground_height, lock_feet, standing_lift
 from .diffusion import DDIMScheduler, DDPMScheduler, SchedulerConfig
 from .threads import single_threaded_torch
 from .options import ENGINE_DEFAULTS, EditOptions, check_edits
-from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint, pose_noise,
-                    save_checkpoint)
+from .model import (MAX_PROGRESS, BodyPartCoordinator, DenoiserConfig, GuidedDenoiser, MotionDenoiser, load_checkpoint,
+                    pack_for_inference, pose_noise, save_checkpoint)
 from .parts import PARTS_PATH, hold_parts, load_part_predictor, read_instructions, with_source_bone_lengths
 from .reader import load_reader
 from .retime import played_at, speed_edit
@@ -265,6 +265,9 @@ class Editor:
                 _check_fits(module, state, f"{path}'s {name}")
                 module.load_state_dict(state)
                 module.eval().requires_grad_(False)
+        # a sampling step runs both guidance branches' 1 + W tokens; the coordinator runs
+        # under autograd, where the packed path does not apply
+        self.packed = pack_for_inference(self.denoiser, 2 * (self.window + 1))
         self.parts, parts_meta = load_part_predictor(parts_path)
         for file, info in ((path, meta), (parts_path, parts_meta)):
             if info.get("text_encoder") != TextEncoder.ENCODER_ID:

@@ -106,6 +106,10 @@ class Dense(nn.Module):
     output took 37 us with the weight stored (in, out) against 192 us for nn.Linear's (out, in),
     and 14 against 45 us for the 128 -> 84 output layer. A training batch (thousands of rows)
     runs as fast either way. Initialized as nn.Linear is.
+
+    ``pack`` adds an inference path: the weight reordered once for oneDNN's matmul, used while
+    autograd is off and the weight is as packed. On the AMD EPYC machines of this project MKL's
+    float32 matmul of 34 rows ran at about half oneDNN's (model card, "Speed").
     """
 
     def __init__(self, n_in: int, n_out: int):
@@ -113,10 +117,42 @@ class Dense(nn.Module):
         bound = 1.0 / math.sqrt(n_in)
         self.weight = nn.Parameter(torch.empty(n_in, n_out).uniform_(-bound, bound))
         self.bias = nn.Parameter(torch.empty(n_out).uniform_(-bound, bound))
+        self._packed: tuple[Tensor, int] | None = None   # (oneDNN weight, weight._version packed)
 
     def forward(self, x: Tensor) -> Tensor:
+        if self._packed is not None and not torch.is_grad_enabled() and self._packed[1] == self.weight._version:
+            return torch.ops.mkldnn._linear_pointwise(x, self._packed[0], self.bias, "none", [], "")
         y = torch.addmm(self.bias, x.reshape(-1, x.shape[-1]), self.weight)
         return y.view(*x.shape[:-1], y.shape[-1])
+
+    def pack(self, rows: int) -> None:
+        """Reorder the weight for oneDNN, tuned for ``rows`` rows a call (any count works)."""
+        weight = self.weight.detach().t().contiguous()   # oneDNN takes nn.Linear's (out, in)
+        self._packed = (torch.ops.mkldnn._reorder_linear_weight(weight, rows), self.weight._version)
+
+
+def pack_for_inference(module: nn.Module, rows: int) -> bool:
+    """Give every Dense layer of ``module`` oneDNN's packed weight (``Dense.pack``), when this
+    torch has it and it gives addmm's numbers (a probe checks, to 1e-4 of the output's scale);
+    -> whether it did. Call it once the weights are final: a later in-place change of a weight
+    falls back to addmm for that layer."""
+    layers = [m for m in module.modules() if isinstance(m, Dense)]
+    if not layers or not torch.backends.mkldnn.is_available():
+        return False
+    try:
+        with torch.no_grad():
+            for layer in layers:
+                layer.pack(rows)
+            probe = torch.randn(rows, layers[0].weight.shape[0], generator=torch.Generator().manual_seed(0))
+            packed = layers[0](probe)
+            plain = torch.addmm(layers[0].bias, probe, layers[0].weight)
+        if (packed - plain).abs().max() <= 1e-4 * plain.abs().max().clamp_min(1.0):
+            return True
+    except (AttributeError, RuntimeError):   # a torch without oneDNN's linear ops
+        pass
+    for layer in layers:
+        layer._packed = None
+    return False
 
 
 class ScalarEmbedding(nn.Module):
