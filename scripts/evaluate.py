@@ -15,10 +15,10 @@ body from its source's bones (``posefit.fit_edit``, as the add-on does); the emb
 retrieval and FID is the retrieval encoder (scripts/train_retrieval.py). Writes eval.md
 (tables) and eval.json (numbers, per-kind success, run times) to --out and prints the tables.
 
-Run time of the default run (n=20: 240 triplets, ~11k frames at 10 fps; the 0.94M-parameter
-cpu model, one torch thread on 2 CPU cores shared with a training job): 4.5-7.5 min in all,
-of which ReFit ddpm 230-380 s (100 steps per window), ReFit ddim and inpainting ddim 20-30 s
-each, embedding and scoring a few seconds. ``--sampler ddim`` skips the slow row.
+Run time of the default run (n=20: 240 triplets, ~11k frames at 10 fps; the shipped 3.59M-parameter
+wide model, one torch thread on 2 CPU cores shared with other work, 2026-12-25): ReFit ddpm
+about 510 s (100 steps per window), ReFit ddim and inpainting ddim 50-100 s each, embedding
+and scoring a few seconds. ``--sampler ddim`` skips the slow row.
 """
 
 from __future__ import annotations

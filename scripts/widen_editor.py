@@ -1,9 +1,13 @@
-"""Write the shipped editing model twice as wide, computing the same function, to train on.
+"""Write an editing model twice as wide, computing the same function, to train on.
 
-    python scripts/widen_editor.py [--weights refit_addon/weights/refit_editor.safetensors]
+The shipped step-41,936 model began so, from the step-33,151 one (`DenoiserConfig.cpu()`,
+in git at fac45a5); widened, it is `DenoiserConfig.wide()`, which ``train.py --size wide`` trains:
+
+    git show fac45a5:refit_addon/weights/refit_editor.safetensors > cache/step33151.safetensors
+    python scripts/widen_editor.py --weights cache/step33151.safetensors \\
                                    --out cache/train_widened/init.safetensors [--noise 0.01]
     python scripts/train.py --cache cache/refit_data --state cache/train_widened --size wide \\
-        --init-from cache/train_widened/init.safetensors --lr 2e-3 --total-steps 40000 --minutes 60
+        --init-from cache/train_widened/init.safetensors --lr 1.5e-3 --total-steps 40000 --minutes 60
 
 ``refit_addon/training/widen.py`` says how (Net2WiderNet); the output keeps the input's
 normalization, scheduler, window and training step, so the learning-rate schedule goes on from
@@ -22,13 +26,13 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from refit_addon.core.engine import EDITOR_PATH, Editor, save_editor  # noqa: E402
+from refit_addon.core.engine import Editor, save_editor  # noqa: E402
 from refit_addon.training.widen import widen_coordinator, widen_denoiser  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--weights", type=Path, default=EDITOR_PATH)
+    ap.add_argument("--weights", type=Path, required=True, help="the editing model to widen")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--noise", type=float, default=0.01, help="x each tensor's spread, to break the copies' symmetry")
     ap.add_argument("--seed", type=int, default=0)

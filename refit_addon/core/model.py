@@ -65,9 +65,8 @@ class DenoiserConfig:
 
     @classmethod
     def wide(cls) -> "DenoiserConfig":
-        """Twice the default's width (d=256, 8 heads, FFN 1024, 4 layers): the larger
-        configuration in training on the CPU for the wider instruction space (model card,
-        "The instruction space")."""
+        """Twice the default's width (d=256, 8 heads, FFN 1024, 4 layers): the shipped model's,
+        widened from a cpu() one and trained on (model card, "The instruction space")."""
         return cls(d_model=256, n_heads=8, ffn=1024)
 
     @classmethod
@@ -76,8 +75,8 @@ class DenoiserConfig:
 
         Measured on the shared 2-core machine (batch 256, W=16, forward + backward, 1 thread,
         other jobs running): 528 windows/s, against 310 for d=256 (2.5M parameters) and 328 for
-        d=192; scripts/bench_denoiser_sizes.py measures more. The shipped model's training
-        budget is a few CPU hours, so steps matter more than width here.
+        d=192; scripts/bench_denoiser_sizes.py measures more. A new model's first training
+        budget is a few CPU hours, so steps matter more than width there.
         """
         return cls()
 
