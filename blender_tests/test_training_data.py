@@ -446,6 +446,25 @@ def test_kind_weights_share_the_fine_samples(synthetic_cache):
         WindowSampler(synthetic_cache, normalize=False, kind_weights={"sped": 2.0})
 
 
+def test_style_weights_share_the_style_pairs(synthetic_cache):
+    plain = WindowSampler(synthetic_cache, normalize=False, seed=2)
+    targets = np.array([plain._pair_key(p)[0] for p in plain.pair_ids])
+    style = targets[0]
+    weighted = WindowSampler(synthetic_cache, normalize=False, seed=2, style_weights={style: 50.0})
+    share = {name: sampler.pair_weights[targets == style].sum() for name, sampler in (("plain", plain),
+                                                                                       ("weighted", weighted))}
+    assert 0 < share["plain"] < 0.9   # other styles' pairs are there to take share from
+    assert share["weighted"] == pytest.approx(50 * share["plain"] / (50 * share["plain"] + 1 - share["plain"]))
+    pairs = []   # what the style draw hands on to style_group
+    weighted.style_group = lambda pair, start, length: pairs.extend(pair)
+    for _ in range(4):
+        weighted._draw("style", 64)
+    drawn = [weighted._pair_key(p)[0] for p in pairs]
+    assert abs(drawn.count(style) / len(drawn) - share["weighted"]) < 0.08
+    with pytest.raises(ValueError, match="style_weights"):
+        WindowSampler(synthetic_cache, normalize=False, style_weights={"sprightly": 2.0})
+
+
 def test_cache_saves_and_loads_unchanged(synthetic_cache, tmp_path):
     synthetic_cache.save(tmp_path)
     loaded = MotionCache.load(tmp_path)

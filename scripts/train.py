@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--kind-weights", nargs="+", default=[], metavar="KIND=W",
                     help="share of the fine-grained samples per adjustment kind (default 1 each), "
                          "e.g. speed=3 kick_height=3")
+    ap.add_argument("--style-weights", nargs="+", default=[], metavar="STYLE=W",
+                    help="factor on the style pairs' share per target style (default 1 each), e.g. active=3 tired=3")
     ap.add_argument("--relative-floor", type=float, default=DEFAULTS.relative_floor,
                     help="weigh each window's loss by 1 / max(its edit's mean square, this); 0: unweighted")
     ap.add_argument("--high-noise-share", type=float, default=DEFAULTS.high_noise_share,
@@ -83,9 +85,11 @@ def main(argv=None) -> int:
                          velocity_weight=args.velocity_weight)
     kind_weights = _pairs("--kind-weights", args.kind_weights)
     task_weights = _pairs("--task-weights", args.task_weights)
+    style_weights = _pairs("--style-weights", args.style_weights)
     rank = int(__import__("os").environ.get("RANK", 0))
     sampler = WindowSampler(cache, "train", window=config.denoiser.max_frames, mcm_ratio=config.mcm_ratio,
-                            task_weights=task_weights, kind_weights=kind_weights, seed=config.seed * 7919 + rank)
+                            task_weights=task_weights, kind_weights=kind_weights,
+                            style_weights=style_weights, seed=config.seed * 7919 + rank)
     trainer = Trainer(config, sampler, text_embeddings(cache, args.cache), state_dir, stats=cache.stats,
                       context=CONTEXT)
     resumed = trainer.load_state()
@@ -96,7 +100,7 @@ def main(argv=None) -> int:
     trainer.log(f"{start}; "
                 f"{sum(p.numel() for p in trainer.denoiser.parameters()) / 1e6:.2f}M denoiser parameters; "
                 f"device {trainer.device}, world size {trainer.world}; task weights {task_weights}; "
-                f"kind weights {kind_weights}; "
+                f"kind weights {kind_weights}; style weights {style_weights}; "
                 f"config {json.dumps(asdict(config.denoiser))}")
     if args.export_only and not resumed:
         raise SystemExit(f"no training state in {state_dir} to export")

@@ -73,13 +73,14 @@ class WindowSampler:
 
     ``task_weights`` share the samples MotionCutMix leaves (1 - ``mcm_ratio``) between
     style, fine and keep; ``kind_weights`` (default 1 each) share the fine samples between
-    the adjustment kinds, to train the kinds a model follows worst more often.
+    the adjustment kinds, to train the kinds a model follows worst more often;
+    ``style_weights`` (target style -> factor, default 1) do the same for the style pairs.
     ``normalize=False`` returns canonical model-space metres (for fitting the stats).
     """
 
     def __init__(self, cache: MotionCache, split: str = "train", window: int = 16, mcm_ratio: float = MCM_RATIO,
                  task_weights: dict[str, float] | None = None, kind_weights: dict[str, float] | None = None,
-                 seed: int = 0, mirror_share: float = 0.5,
+                 style_weights: dict[str, float] | None = None, seed: int = 0, mirror_share: float = 0.5,
                  proportion_spread: float = 0.1, ramp_share: float = 0.5, onset_share: float = 0.5,
                  hard_mask_share: float = 0.3, max_softness: float = 0.5, normalize: bool = True):
         if normalize and cache.stats is None:
@@ -108,7 +109,16 @@ class WindowSampler:
 
         self.pair_ids = np.array([p for p, (s, _, _) in enumerate(cache.pairs) if in_split[s] and long_enough[s]],
                                  np.int64)
-        self.pair_weights = self._balanced([self._pair_key(p) for p in self.pair_ids])
+        keys = [self._pair_key(p) for p in self.pair_ids]
+        self.pair_weights = self._balanced(keys)
+        if style_weights:
+            targets = np.array([target for target, _ in keys])
+            unknown = set(style_weights) - set(targets)
+            if unknown:
+                raise ValueError(f"style_weights are for the target styles {', '.join(sorted(set(targets)))}; "
+                                 f"got {sorted(unknown)}")
+            self.pair_weights = self.pair_weights * np.array([style_weights.get(t, 1.0) for t in targets])
+            self.pair_weights /= self.pair_weights.sum()
         self.segments = [s for s in cache.segments if in_split[s[0]] and long_enough[s[0]]]
         self.segment_weights = self._balanced([(a, side) for _, _, _, a, side in self.segments])
         self.kicks = [k for k in cache.kicks if in_split[k[0]] and long_enough[k[0]]]
