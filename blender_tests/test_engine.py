@@ -600,11 +600,59 @@ def test_foot_lock_only_moves_the_feet_inside_the_edit(editor, walk):
     np.testing.assert_array_equal(held[:, others], free[:, others])
     np.testing.assert_array_equal(held[:20], walk[:20])
     np.testing.assert_array_equal(held[71:], walk[71:])
-    # heights: a foot is only raised, the ankle with its ball, and never left under the floor
+    # heights: a foot is only raised, the ankle with its ball or more (a heel lifted to stay in
+    # the leg's reach), and never left under the floor
     lift = held[:, feet, 2] - free[:, feet, 2]
     assert lift.min() >= -1e-6
-    np.testing.assert_allclose(lift[:, 0::2], lift[:, 1::2], atol=1e-6)
+    assert (lift[:, 1::2] >= lift[:, 0::2] - 1e-6).all()
     assert held[:, feet[0::2], 2].min() >= ground_height(walk) - 1e-6
+
+
+def _gliding_body(step: float, n: int = 40):
+    """A body gliding ``step`` m a frame along -Y (its way forward) with its left foot on the
+    ground, the hip 19 cm ahead of the ball at the start; the lock holds the foot where it
+    stands on average, so the body moves on past it or falls back behind it."""
+    joints = np.tile(walk_keypoints(22, fps=30.0)[21:], (n, 1, 1)).astype(np.float64)
+    joints[..., 1] -= (step * np.arange(n))[:, None]
+    return joints, float(joints[:, FEET[0][0], 2].min())
+
+
+def test_a_held_foot_the_body_moves_on_from_lifts_its_heel_into_the_legs_reach():
+    from refit_addon.core.feet import LEGS, MAX_TOE_PITCH, REACH_SLACK
+
+    (ball, ankle), (hip, knee) = FEET[0], LEGS[0]
+    joints, ground = _gliding_body(0.025)
+    out = lock_feet(joints, ground, 30.0, np.ones(len(joints)))
+    assert np.ptp(out[5:35, ball, :2], axis=0).max() < 1e-9                        # the ball is held
+    leg = np.linalg.norm(joints[0, knee] - joints[0, hip]) + np.linalg.norm(joints[0, ankle] - joints[0, knee])
+    held = np.linalg.norm(joints[:, ankle] + (out[:, ball] - joints[:, ball]) - joints[:, hip], axis=-1)
+    stretched = held > leg + REACH_SLACK + 1e-6              # where the hold alone would stretch the leg
+    lifted = np.abs((out[:, ankle] - joints[:, ankle]) - (out[:, ball] - joints[:, ball])).max(-1) > 1e-12
+    reach = np.linalg.norm(out[:, ankle] - joints[:, hip], axis=-1)
+    pitch = np.arctan2(out[:, ankle, 2] - out[:, ball, 2], np.linalg.norm(out[:, ankle, :2] - out[:, ball, :2], axis=-1))
+    in_reach = np.abs(reach - (leg + REACH_SLACK)) < 1e-6
+    assert (lifted & in_reach).sum() >= 4 and not (lifted & ~stretched).any()
+    assert (in_reach | np.isclose(pitch, MAX_TOE_PITCH))[lifted].all()            # just in reach, or on its toes
+    assert pitch.max() <= MAX_TOE_PITCH + 1e-9
+    np.testing.assert_allclose(np.linalg.norm(out[:, ankle] - out[:, ball], axis=-1),   # the foot keeps its length
+                               np.linalg.norm(joints[:, ankle] - joints[:, ball], axis=-1), atol=1e-9)
+    assert (out[lifted, ankle, 2] > joints[lifted, ankle, 2]).all()                # the heel goes up
+    assert np.abs(np.diff(out[:, ankle], axis=0)).max() < 0.05                     # and comes down, no pop
+
+
+def test_a_foot_held_ahead_of_the_hip_keeps_its_heel_down():
+    """Out of reach either way: behind the hip the heel lifts; ahead of it a heel strikes first."""
+    from refit_addon.core.feet import _heel_lifted
+
+    hip = np.array([[0.0, 0.0, 0.77]])
+    for side, lifts in ((1.0, False), (-1.0, True)):   # the toes point -Y; the ball ahead, then behind
+        ball = np.array([[0.0, -0.55 * side, 0.0]])
+        ankle = ball + np.array([[0.0, 0.13, 0.055]])
+        assert np.linalg.norm(ankle - hip) > 0.8
+        out = _heel_lifted(ball, ankle, hip, 0.8, np.array([True]))
+        assert (out[0, 2] > ankle[0, 2]) == lifts
+        if not lifts:
+            np.testing.assert_array_equal(out, ankle)
 
 
 def test_a_foot_travelling_along_the_ground_is_a_shuffle_and_is_not_held():

@@ -13,11 +13,13 @@ of sliding one from the edit's plant to the source's (model card, "Design choice
 measured"); one inside the range that is down while the edit fades, where the motion faded
 into has that foot down too, is held so that the faded foot stands still. A contact that
 would need a shift over ``MAX_SHIFT`` is left as it is: that foot travels along the ground
-(a shuffle), and pinning it would tear it off the leg. The shift fades in and out over
+(a shuffle), and pinning it would tear it off the leg. A held foot the body has moved on
+from, further from the hip than the leg reaches, lifts its heel about the ball (``_heel_lifted``),
+as a foot does before it leaves the ground. The shift fades in and out over
 ``FADE_SECONDS`` around each contact and is scaled by the edit's own weight, so frames the
 edit does not touch (weight 0) are never moved. A foot the edit puts under the floor (its
-ball below the lowest the source's go) is raised onto it, the ankle with it: otherwise
-heights are left alone. ``put_down`` is also what the foot-sliding measure
+ball below the lowest the source's go) is raised onto it, the ankle with it: no other
+height changes but a lifted heel's. ``put_down`` is also what the foot-sliding measure
 (core/rigspace.py) counts as a planted foot. Blender world (Z up, metres); no bpy.
 """
 
@@ -31,6 +33,9 @@ from .skeleton import refit_rest_keypoints
 #: (ball, ankle) keypoints of each foot.
 FEET = ((kp.KEYPOINT_INDEX["left_foot"], kp.KEYPOINT_INDEX["left_ankle"]),
         (kp.KEYPOINT_INDEX["right_foot"], kp.KEYPOINT_INDEX["right_ankle"]))
+#: (hip, knee) keypoints of the leg above each foot of FEET.
+LEGS = ((kp.KEYPOINT_INDEX["left_hip"], kp.KEYPOINT_INDEX["left_knee"]),
+        (kp.KEYPOINT_INDEX["right_hip"], kp.KEYPOINT_INDEX["right_knee"]))
 #: The keypoints a clip stands on, and their lowest height on the ReFit body at rest.
 STANDING = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
 REST_FEET_HEIGHT = float(refit_rest_keypoints()[STANDING, 2].min())
@@ -40,6 +45,8 @@ SWING_SPEED = 1.0        # m/s along the ground for SWING_SECONDS or more, SWING
 SWING_SECONDS = 0.2      # a swing, even near the ground (model card, "Design choices, measured")
 SWING_LIFT = 0.015       # m above the point's lowest
 FADE_SECONDS = 0.1
+REACH_SLACK = 0.01                  # m past thigh + shin a held ankle may be before its heel lifts ...
+MAX_TOE_PITCH = np.radians(80.0)    # ... up to this pitch of ball -> ankle over the ground
 
 
 def ground_height(source: np.ndarray) -> float:
@@ -61,11 +68,14 @@ def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray,
     the fade, where the reference has that foot down too, is held so that the fade does not
     slide the foot from one plant to the other (``_holding_shift``)."""
     out = np.array(joints, dtype=np.float64)
+    legs = [np.median(np.linalg.norm(out[:, knee] - out[:, hip], axis=-1))
+            + np.median(np.linalg.norm(out[:, ankle] - out[:, knee], axis=-1))
+            for (_, ankle), (hip, knee) in zip(FEET, LEGS)]   # thigh + shin, before any hold
     weight = np.asarray(weight, np.float64)
     weight = np.broadcast_to(weight[:, None] if weight.ndim == 1 else weight, (len(out), len(FEET)))
     ramp = max(int(round(FADE_SECONDS * fps)), 1)
     fading = np.zeros(len(out), bool) if fade is None else (np.asarray(fade) > 0) & (np.asarray(fade) < 1)
-    for (ball, ankle), w in zip(FEET, weight.T):
+    for (ball, ankle), (hip, _), leg, w in zip(FEET, LEGS, legs, weight.T):
         contact = put_down(out[:, ball, 2] - ground, horizontal_speed(out[:, ball], fps), fps, CONTACT_MARGIN)
         anchor, anchored = None, np.zeros(len(out), bool)
         if reference is not None and fading.any():
@@ -74,9 +84,40 @@ def lock_feet(joints: np.ndarray, ground: float, fps: float, weight: np.ndarray,
         shift = _holding_shift(out[:, ball, :2], contact, w > 0, ramp, anchor, anchored, fade)
         out[:, ball, :2] += shift * w[:, None]
         out[:, ankle, :2] += shift * w[:, None]
+        out[:, ankle] = _heel_lifted(out[:, ball], out[:, ankle], out[:, hip], leg + REACH_SLACK, w > 0)
         sunk = (ground - out[:, ball, 2]).clip(min=0.0) * w   # under the floor: raised onto it
         out[:, ball, 2] += sunk
         out[:, ankle, 2] += sunk
+    return out
+
+
+def _heel_lifted(ball: np.ndarray, ankle: np.ndarray, hip: np.ndarray, reach: float,
+                 movable: np.ndarray) -> np.ndarray:
+    """(T, 3) the ankle, pitched up about the ball on each ``movable`` frame where it is further
+    than ``reach`` from a hip ahead of the ball, just far enough to be in reach or as far as
+    MAX_TOE_PITCH: a held foot the body has moved on from rolls onto its toes, as a foot does
+    before it leaves the ground (a hold the leg cannot follow had the pose fit drag the pelvis
+    and the other foot towards it: model card, "Design choices, measured"). A foot ahead of
+    the hip is left as it is (a heel strikes first)."""
+    d, v = ball - hip, ankle - ball
+    r, flat = np.linalg.norm(v, axis=-1), np.linalg.norm(v[:, :2], axis=-1)
+    back = np.zeros_like(v)
+    back[:, :2] = v[:, :2] / flat.clip(min=1e-9)[:, None]      # the ankle's side of the ball, along the ground
+    # |ball + r (cos p back + sin p up) - hip|^2 = |d|^2 + r^2 + A cos p + B sin p
+    a, b = 2 * r * (d * back).sum(-1), 2 * r * d[:, 2]
+    c = reach ** 2 - (d * d).sum(-1) - r ** 2
+    radius = np.hypot(a, b)
+    ahead = (d * back).sum(-1) > 0                              # the hip is on the toes' side of the ball
+    over = movable & ahead & (np.linalg.norm(ankle - hip, axis=-1) > reach) & (flat > 1e-6)
+    pitch = np.arctan2(v[:, 2], flat)
+    turn = np.arctan2(b, a)
+    gap = np.arccos((c / radius.clip(min=1e-12)).clip(-1.0, 1.0))   # pi where no pitch reaches
+    wrapped = np.angle(np.exp(1j * (pitch - turn)))                 # pitch - turn in (-pi, pi]
+    lifted = np.minimum(pitch + gap - wrapped, MAX_TOE_PITCH)       # the first pitch above this one in reach
+    over &= lifted > pitch
+    out = np.array(ankle)
+    out[over] = ball[over] + r[over, None] * (np.cos(lifted[over])[:, None] * back[over]
+                                               + np.sin(lifted[over])[:, None] * np.array([0.0, 0.0, 1.0]))
     return out
 
 
