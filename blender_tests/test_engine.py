@@ -611,7 +611,7 @@ def test_foot_lock_only_moves_the_feet_inside_the_edit(editor, walk):
 def _gliding_body(step: float, n: int = 40):
     """A body gliding ``step`` m a frame along -Y (its way forward) with its left foot on the
     ground, the hip 19 cm ahead of the ball at the start; the lock holds the foot where it
-    stands on average, so the body moves on past it or falls back behind it."""
+    stands on average, so the body moves on past it."""
     joints = np.tile(walk_keypoints(22, fps=30.0)[21:], (n, 1, 1)).astype(np.float64)
     joints[..., 1] -= (step * np.arange(n))[:, None]
     return joints, float(joints[:, FEET[0][0], 2].min())
