@@ -63,8 +63,12 @@ MAX_EXTRA_STEP = np.radians(20.0)
 #: after the fit, any step may go this far past the source's largest (the flip measure: 45).
 GLITCH_FRAMES = 3
 MAX_MOTION_STEP = np.radians(40.0)
-#: A bone swung further than this from the source starts from its own previous frame instead.
+#: A bone swung further than this from the source for FAR_FRAMES frames or more starts from its
+#: own previous frame instead: the smallest swing's axis is unstable there and would roll it to
+#: and fro. One that only passes through keeps the smallest swing and rolls once, which the
+#: snap limit spreads; going on from the frame before and back twisted it (model card).
 FAR_SWING = np.radians(150.0)
+FAR_FRAMES = 3
 
 
 # ---------------------------------------------------------------------------------------------
@@ -256,7 +260,7 @@ def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> t
             swung = _turn_onto(a, b, spread) @ carried
             carried = np.where(keep[:, j, None, None], carried, swung)
             if not spread:   # a turn near 180 degrees has no stable axis: go on from the frame before
-                far = _angle(a.mean(1), b.mean(1)) > FAR_SWING
+                far = _lasting(_angle(a.mean(1), b.mean(1)) > FAR_SWING, FAR_FRAMES)
                 for t in np.flatnonzero(far[1:] & ~keep[1:, j]) + 1:
                     before = carried[t - 1] if p < 0 else deltas[t, p] @ deltas[t - 1, p].T @ carried[t - 1]
                     carried[t] = _turn_onto((before @ vectors.T).T[None], b[t:t + 1], False)[0] @ before
@@ -265,6 +269,15 @@ def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> t
                                    src[:, p] if p >= 0 else None, ~keep[:, j])
         deltas[:, j] = carried
     return deltas, root
+
+
+def _lasting(mask: np.ndarray, frames: int) -> np.ndarray:
+    """(T,) bool: ``mask`` where it holds for at least ``frames`` consecutive frames."""
+    out = np.zeros_like(mask)
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        out[start:stop] = stop - start >= frames
+    return out
 
 
 def _limit_steps(world: np.ndarray, parent: np.ndarray | None, src_world: np.ndarray,
