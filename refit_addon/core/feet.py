@@ -137,7 +137,7 @@ def put_down(height: np.ndarray, speed: np.ndarray, fps: float, margin: float) -
     leaving the ground is sliding."""
     height, fast = np.asarray(height, np.float64), np.asarray(speed) >= SWING_SPEED
     swing = np.zeros_like(fast)
-    for first, last in _runs(fast):
+    for first, last in runs(fast):
         if last - first + 1 >= SWING_SECONDS * fps and height[first:last + 1].max() - height.min() >= SWING_LIFT:
             swing[first:last + 1] = True
     return (height < margin) & ~swing
@@ -161,7 +161,7 @@ def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fad
     anchor's for one that lasts to its end."""
     shift = np.zeros_like(xy)
     strength = np.zeros(len(xy))
-    for first, last in _runs(contact):
+    for first, last in runs(contact):
         span = slice(first, last + 1)
         fixed = ~movable[span]
         if fixed.all():
@@ -188,7 +188,7 @@ def _holding_shift(xy: np.ndarray, contact: np.ndarray, movable: np.ndarray, fad
     return shift
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(first, last) of each run of True."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))

@@ -36,7 +36,7 @@ from torch import nn
 
 from . import WEIGHTS_DIR
 from . import keypoints as kp
-from .feet import CONTACT_MARGIN, FEET
+from .feet import CONTACT_MARGIN, FEET, runs
 from .rigspace import angle_deg, local_deltas, world_deltas
 from .rigmaps import BODY_NAMES, KeypointRig, body_size, refit_keypoint_rig, rest_anatomy
 from .rotations import (matrix_to_quaternion, matrix_to_rotation_6d, quaternion_to_matrix,
@@ -274,9 +274,8 @@ def source_start(rig: KeypointRig, targets: np.ndarray, source: SourcePose) -> t
 def _lasting(mask: np.ndarray, frames: int) -> np.ndarray:
     """(T,) bool: ``mask`` where it holds for at least ``frames`` consecutive frames."""
     out = np.zeros_like(mask)
-    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
-    for start, stop in zip(edges[::2], edges[1::2]):
-        out[start:stop] = stop - start >= frames
+    for first, last in runs(mask):
+        out[first:last + 1] = last - first + 1 >= frames
     return out
 
 
