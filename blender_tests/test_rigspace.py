@@ -356,9 +356,12 @@ def test_a_bone_swung_near_half_a_turn_goes_on_from_the_frame_before():
         _swung_near_half_a_turn(axis_angle_to_matrix(np.array([0.0, 0.0, heading * np.pi / 2])))
 
 
-def _swung_near_half_a_turn(facing):
+def _forearm_swung(angles, facing=np.eye(3)):
+    """A still pose, ``facing`` turned, whose right forearm's target is turned ``angles`` (T,)
+    radians from its source direction about an axis circling 20 degrees a frame; -> the targets,
+    the source's deltas and root, and the fit's start."""
     targets, g, root = _source()
-    n = 20
+    n = len(angles)
     targets, g, root = np.repeat(targets[:1], n, 0) @ facing.T, facing @ np.repeat(g[:1], n, 0), \
         np.repeat(root[:1], n, 0) @ facing.T
     i = kp.KEYPOINT_INDEX
@@ -368,14 +371,21 @@ def _swung_near_half_a_turn(facing):
     u /= np.linalg.norm(u)
     v = np.cross(d0 / np.linalg.norm(d0), u)
     phi = np.radians(20) * np.arange(n)
-    turns = axis_angle_to_matrix(np.radians(170) * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v))
+    turns = axis_angle_to_matrix(np.asarray(angles)[:, None] * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v))
     swung = targets.copy()
     swung[:, hand] = targets[:, elbow, None] + np.einsum("tab,tkb->tka", turns, targets[:, hand] - targets[:, elbow, None])
     start, _ = source_start(RIG, swung, SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    return swung, g, root, start
+
+
+def _swung_near_half_a_turn(facing):
+    swung, g, root, start = _forearm_swung(np.full(20, np.radians(170)), facing)
+    i = kp.KEYPOINT_INDEX
+    elbow, wrist = i["right_elbow"], i["right_wrist"]
     j = RIG.joint_names.index("right_elbow")
     direction = np.einsum("tab,b->ta", start[:, j], RIG.rest_positions[RIG.joint_names.index("right_wrist")]
                           - RIG.rest_positions[j])
-    wanted = swung[:, hand[0]] - swung[:, elbow]
+    wanted = swung[:, wrist] - swung[:, elbow]
 
     def degrees(a, b):
         cos = np.sum(a * b, 1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
@@ -389,23 +399,10 @@ def test_a_bone_that_passes_near_half_a_turn_for_a_frame_keeps_the_sources_twist
     """The forearm's target 130 degrees from its source direction, 170 for one frame, the axis
     circling 20 degrees a frame: going on from the frame before there and back to the smallest
     swing after it twisted the forearm from its source (a network's fold did it by 137 degrees)."""
-    targets, g, root = _source()
-    n = 20
-    targets, g, root = np.repeat(targets[:1], n, 0), np.repeat(g[:1], n, 0), np.repeat(root[:1], n, 0)
-    i = kp.KEYPOINT_INDEX
-    elbow, hand = i["right_elbow"], [i["right_wrist"], i["right_index1"], i["right_ring1"]]
-    d0 = targets[0, hand[0]] - targets[0, elbow]
-    u = np.cross(d0, [0.0, 0.0, 1.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(d0 / np.linalg.norm(d0), u)
-    phi = np.radians(20) * np.arange(n)
-    angle = np.where(np.arange(n) == 10, np.radians(170), np.radians(130))
-    turns = axis_angle_to_matrix(angle[:, None] * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v))
-    swung = targets.copy()
-    swung[:, hand] = targets[:, elbow, None] + np.einsum("tab,tkb->tka", turns, targets[:, hand] - targets[:, elbow, None])
-    start, _ = source_start(RIG, swung, SourcePose(g, root, np.zeros(g.shape[:2], bool)))
+    angles = np.where(np.arange(20) == 10, np.radians(170), np.radians(130))
+    _, g, _, start = _forearm_swung(angles)
     j = RIG.joint_names.index("right_elbow")
     axis = RIG.rest_positions[RIG.joint_names.index("right_wrist")] - RIG.rest_positions[j]
     twist = rigspace.twist_deg(np.swapaxes(_local(g)[:, j], -1, -2) @ _local(start)[:, j],
-                               np.tile(axis / np.linalg.norm(axis), (n, 1)))
+                               np.tile(axis / np.linalg.norm(axis), (len(g), 1)))
     assert twist.max() < 1.0, f"the forearm twisted {twist.max():.0f} degrees from its source"
