@@ -1144,7 +1144,7 @@ def test_a_reading_says_what_the_instruction_asks_for(editor):
     assert readings["walk like an old man"].to_dict()["asks"] == "the old style"
     known = understanding.KnownInstructions.load()
     assert "" not in known.asks and len(set(known.asks)) > 30
-    with pytest.raises(ValueError, match="'asks' entry per row"):
+    with pytest.raises(ValueError, match="'asks' and 'defaults' entry per row"):
         understanding.KnownInstructions(["a"], ["style"], np.ones((1, 384)), asks=[])
 
 

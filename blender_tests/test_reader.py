@@ -109,10 +109,10 @@ def test_an_edit_that_follows_a_known_instruction_is_that_instruction_s_edit(edi
     assert np.abs(mine - walk).max() > 1e-3
 
 
-def test_follow_keeps_the_text_where_an_adjustment_reads_as_voted_or_nothing_of_the_read_edit_is_near(known):
-    """A style follows the nearest known instruction of the style read, read as voted or not; an
-    adjustment only where the reader reads another edit than the vote, since its own words carry
-    its side and amount."""
+def test_follow_keeps_the_text_only_for_a_number_a_body_part_read_as_voted_or_nothing_of_the_read_edit_near(known):
+    """A style follows the nearest known instruction of the style read, read as voted or not; so
+    does an adjustment, unless its words name an amount in a unit (the network reads the number);
+    a body part read as voted keeps its own words."""
     vector = np.zeros(known.vectors.shape[1], np.float32)
     old = ("style", "", "the old style")
     assert known.follow("anything", vector, old, ("style", "the old style")) is None
@@ -121,14 +121,73 @@ def test_follow_keeps_the_text_where_an_adjustment_reads_as_voted_or_nothing_of_
     less = ("adjustment", "less arm swing")
     more_voted, less_voted = ("adjustment", "arm_swing", "more arm swing"), ("adjustment", "arm_swing", "less arm swing")
     assert known.follow("fewer arm swings", known.vectors[row], more_voted, less) == row
-    assert known.follow("fewer arm swings", known.vectors[row], less_voted, less) is None
+    assert known.follow("fewer arm swings", known.vectors[row], less_voted, less) == row
+    row = known.row["raise the right arm by 30 degrees"]
+    higher, higher_voted = ("adjustment", "the arm higher"), ("adjustment", "arm_raise", "the arm higher")
+    assert known.follow("put the right arm up by 30 degrees", known.vectors[row], higher_voted, higher) is None
+    assert known.follow("put the right arm up 30 cm", known.vectors[row], higher_voted, higher) is None
+    row = known.row["wave the right hand"]
+    wave = (known.kinds[row], known.asks[row])
+    assert wave[0] == "body part"
+    assert known.follow("give a wave with the right hand", known.vectors[row], (*wave[:1], "", wave[1]), wave) is None
     row = known.row["walk like an old person"]
     assert known.follow("walk like an old fellow", known.vectors[row], old, ("style", "the old style")) == row
 
 
+def test_an_adjustment_read_as_voted_follows_only_an_instruction_naming_its_sides():
+    """Read as voted, the side is the text's: with no known instruction of that side, the edit
+    keeps the text's words rather than take another side's."""
+    known = understanding.KnownInstructions(
+        ["raise the right arm higher", "raise the arms higher"], ["adjustment", "adjustment"], np.eye(2, 4),
+        ["arm_raise", "arm_raise"], asks=["the arm higher", "the arm higher"])
+    higher, higher_voted = ("adjustment", "the arm higher"), ("adjustment", "arm_raise", "the arm higher")
+    near_both = np.array([0.7, 0.7, 0.0, np.sqrt(0.02)], np.float32)
+    assert known.follow("the left hand up more", near_both, higher_voted, higher) is None
+    assert known.follow("the right hand up more", near_both, higher_voted, higher) == 0
+    assert known.follow("the hands up more", near_both, higher_voted, higher) == 1
+
+
+def test_an_adjustment_naming_no_size_follows_an_instruction_of_the_default_amount():
+    """Read as voted, "look up" asks for the default amount: it follows "look up a bit" though
+    "look up a lot" is nearer; "look up loads" names a size and follows the nearest."""
+    known = understanding.KnownInstructions(
+        ["look up a bit", "look up a lot"], ["adjustment", "adjustment"], np.eye(2, 4), ["head_pitch", "head_pitch"],
+        asks=["looking up more", "looking up more"], defaults=[True, False])
+    up, up_voted = ("adjustment", "looking up more"), ("adjustment", "head_pitch", "looking up more")
+    nearer_a_lot = np.array([0.7, 0.71, 0.0, np.sqrt(1 - 0.7 ** 2 - 0.71 ** 2)], np.float32)
+    assert known.follow("look up", nearer_a_lot, up_voted, up) == 0
+    assert known.follow("look up loads", nearer_a_lot, up_voted, up) == 1
+    assert known.follow("look up a tiny bit", nearer_a_lot, up_voted, up) == 1   # sized: the nearest's words
+    with pytest.raises(ValueError):
+        understanding.KnownInstructions(["a"], ["adjustment"], np.ones((1, 4)), defaults=[True, False])
+
+
+def test_the_shipped_table_marks_default_amount_instructions(known):
+    """Wordings that name no size, or the size the direction's default is ("a bit" of two),
+    are marked; larger ones are not."""
+    marked = dict(zip(known.texts, known.defaults))
+    assert marked["look up a bit"] and marked["raise the right hand"] and marked["do it faster"]
+    assert not marked["look up a lot"] and not marked["swing the arms much more"] and not marked["much faster"]
+    assert not any(d for d, k in zip(known.defaults, known.kinds) if k != "adjustment")
+
+
+def test_an_adjustment_in_unseen_words_is_edited_as_its_nearest_known_instruction(editor, known):
+    """"arch back more", a held-out phrasing, reads as leaning back as the nearest instructions
+    vote: the edit follows a known lean-back instruction, and does what that one does."""
+    (reading,) = editor.understand(["arch back more"])
+    assert reading.asks == "leaning back more" and reading.follows is not None
+    followed = known.row[reading.follows[0]]
+    assert (known.kinds[followed], known.adjustments[followed], known.asks[followed]) == \
+        ("adjustment", "lean", "leaning back more")
+    walk = walk_keypoints(90, fps=30.0).astype(np.float32)
+    np.testing.assert_array_equal(editor.edit(walk, 30.0, [(0, 89, "arch back more")], sampler="ddim", seed=3),
+                                  editor.edit(walk, 30.0, [(0, 89, reading.follows[0])], sampler="ddim", seed=3))
+
+
 def test_raise_the_right_hand_higher_is_edited_from_its_own_words(editor):
-    """Its nearest known instruction, "raise the right hand", is a body-part instruction too, whose
-    parts take in the spine: the edit keeps to the words that say "higher"."""
+    """Its nearest known instruction of the arm raised, "raise the right hand", is a body-part
+    instruction too, whose parts take in the spine: following it would free a part the text
+    holds, so the edit keeps to the words that say "higher" (``understanding.PART_SLACK``)."""
     (reading,) = editor.understand(["raise the right hand higher"])
     assert reading.asks == "the arm higher" and reading.follows is None
 

@@ -23,6 +23,10 @@ amount. Kick height is left out (its phrasings name no leg).
 Under each table: how often held-out edits reached their target where ReFit's reading named
 the edit asked for (``Reading.asks``) and where it named another.
 
+``--phrasings development`` puts the development list (``heldout_phrasings.DEV_*``) in the
+held-out list's place: what a change to how instructions are read is chosen on, so the
+held-out list stays a test.
+
     python scripts/evaluate_phrasings.py --cache ../cache/refit_data [--only styles|adjustments] [--out eval/]
 """
 
@@ -45,11 +49,8 @@ from refit_addon.core.engine import EDITOR_PATH, Editor  # noqa: E402
 from refit_addon.core.feet import ground_height  # noqa: E402
 from refit_addon.core.posefit import fit_edit, fit_pose, load_initializer  # noqa: E402
 from refit_addon.core.rigmaps import refit_keypoint_rig  # noqa: E402
-from refit_addon.training import adjustments, body  # noqa: E402
+from refit_addon.training import adjustments, body, heldout_phrasings  # noqa: E402
 from refit_addon.training.evaluation import AdjustmentSpec  # noqa: E402
-from refit_addon.training.heldout_phrasings import ADJUSTMENT  # noqa: E402
-from refit_addon.training.heldout_phrasings import STYLE as HELDOUT_STYLE  # noqa: E402
-from refit_addon.training.heldout_phrasings import asks as heldout_asks  # noqa: E402
 from refit_addon.training.instructions import (adjustment_instructions, default_amount, style_instructions,  # noqa: E402
                                                style_key)
 from refit_addon.training.metrics import fine_success  # noqa: E402
@@ -58,11 +59,19 @@ from refit_addon.training.sampler import LOCOMOTION, WindowSampler  # noqa: E402
 from refit_addon.training.style_measure import FEATURE_GROUPS, STYLES, WALKS, StyleMeasure, walk_takes  # noqa: E402
 
 
-def phrasings(style: str, content: str, n_train: int, rng: np.random.Generator) -> dict[str, list[str]]:
-    """{"training": n_train drawn training instructions, "held-out": every held-out phrasing}."""
+#: --phrasings -> (style phrasings, adjustment phrasings, each phrasing's edit) of that list.
+PHRASINGS = {"held-out": (heldout_phrasings.STYLE, heldout_phrasings.ADJUSTMENT, heldout_phrasings.edits),
+             "development": (heldout_phrasings.DEV_STYLE, heldout_phrasings.DEV_ADJUSTMENT,
+                             heldout_phrasings.dev_edits)}
+
+
+def phrasings(args, style: str, content: str, rng: np.random.Generator) -> dict[str, list[str]]:
+    """{"training": ``--train-phrasings`` drawn training instructions, "held-out": every
+    phrasing of the style in ``--phrasings``' list}."""
     known = style_instructions("normal", style, content)
-    return {"training": [known[i] for i in rng.choice(len(known), min(n_train, len(known)), replace=False)],
-            "held-out": list(HELDOUT_STYLE[style_key(style)])}
+    n = min(args.train_phrasings, len(known))
+    return {"training": [known[i] for i in rng.choice(len(known), n, replace=False)],
+            "held-out": list(PHRASINGS[args.phrasings][0][style_key(style)])}
 
 
 def side_of(kind: str, text: str) -> str:
@@ -138,7 +147,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
         for style in STYLES[1:]:
             takes_of = real.get((clip.content, style))     # their mean evidence
             base = measure.evidence(motion, style)
-            for group, texts in phrasings(style, clip.content, args.train_phrasings, rng).items():
+            for group, texts in phrasings(args, style, clip.content, rng).items():
                 for text in texts:
                     m = editor.edit_motion(motion.astype(np.float32), 10.0, [(0, len(motion) - 1, text)],
                                            sampler=args.sampler, seed=args.seed)
@@ -147,7 +156,7 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
                                                floor=floor)
                     bones = rig.keypoints_from_deltas(torch.from_numpy(deltas), torch.from_numpy(root)).numpy()
                     results.append((style, group, text, clip.name, measure.style(edited), measure.style(bones),
-                                    group == "held-out" and read_right(editor, text)))
+                                    group == "held-out" and read_right(editor, args, text)))
                     if takes_of:
                         gain = measure.evidence(edited, style)
                         evidence[style].append(({k: gain[k] - base[k] for k in base},
@@ -203,7 +212,7 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
     amount against held-out phrasings: the table's lines and the results."""
     start = time.perf_counter()
     rows, results, keypoints = [], [], {}     # keypoints: clip -> its frames, shared by the kinds
-    for (kind, direction), heldout in ADJUSTMENT.items():
+    for (kind, direction), heldout in PHRASINGS[args.phrasings][1].items():
         if kind == "kick_height":
             continue
         spec = adjustments.KINDS[kind]
@@ -226,7 +235,7 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
                         shares[group].append(ok)
                         results.append(dict(kind=kind, direction=direction, side=side, group=group, text=text,
                                             success=bool(ok),
-                                            reading_right=group == "held-out" and read_right(editor, text)))
+                                            reading_right=group == "held-out" and read_right(editor, args, text)))
         t, h = (100.0 * np.mean(shares[g]) if shares[g] else float("nan") for g in ("training", "held-out"))
         rows.append(f"| {kind} {'+' if direction > 0 else '-'} ({amount:g}) | {t:.0f}% ({len(shares['training'])}) | "
                     f"{h:.0f}% ({len(shares['held-out'])}) | {h - t:+.0f} |")
@@ -241,9 +250,10 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
     return table, results
 
 
-def read_right(editor: Editor, text: str) -> bool:
-    """Whether ReFit reads the held-out phrasing ``text`` as asking for its edit (``Reading.asks``)."""
-    return editor.understand([text])[0].asks == heldout_asks()[text]
+def read_right(editor: Editor, args, text: str) -> bool:
+    """Whether ReFit reads the phrasing ``text`` (of ``--phrasings``' list) as asking for its
+    edit (``Reading.asks``)."""
+    return editor.understand([text])[0].asks == PHRASINGS[args.phrasings][2]()[text][1]
 
 
 def by_reading(rows: list[tuple[bool, bool]]) -> str:
@@ -268,12 +278,15 @@ def main(argv=None) -> int:
     ap.add_argument("--walks", type=int, default=None, help="styles: the split's first this many normal walks")
     ap.add_argument("--train-phrasings", type=int, default=3, help="training instructions per clip (or walk and style)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--phrasings", default="held-out", choices=tuple(PHRASINGS),
+                    help="development: the list changes to reading are chosen on, in the held-out list's place")
     ap.add_argument("--out", type=Path, help="write phrasings.md and phrasings.json here")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
 
     cache, editor = MotionCache.load(args.cache), Editor(args.weights)
-    lines = [f"# Held-out phrasings ({args.split} split, {args.sampler}, {args.weights.name})", ""]
+    title = "Held-out" if args.phrasings == "held-out" else "Development (as held-out)"
+    lines = [f"# {title} phrasings ({args.split} split, {args.sampler}, {args.weights.name})", ""]
     results = {}
     for name, table in (("styles", style_table), ("adjustments", adjustment_table)):
         if args.only in (None, name):

@@ -5,8 +5,10 @@
 Every instruction the training sampler can draw from a prepared cache
 (``scripts/prepare_data.py``), labelled with its kind (a style, a body-part swap, an
 adjustment, keep; which adjustment), what it asks for in words ("less arm swing",
-``instructions.asked_edit``) and, for a style, its pace (``style_paces``), and written
-with its sentence vector (fp16) to
+``instructions.asked_edit``), for an adjustment whether it asks for its direction's default
+amount (what a wording that names none asks for: "look up a bit", not "look up a lot") and,
+for a style, its pace (``style_paces``), and written
+with its sentence vector (fp16), pace and default mark as tensors to
 ``refit_addon/weights/known_instructions.safetensors``, texts and kinds in the metadata, with
 the largest amount training asked of each adjustment. All
 of them, not a covering subset: the nearest one a user is shown should be the instruction
@@ -32,10 +34,12 @@ from refit_addon.training.motion_cache import FPS  # noqa: E402
 KIND_OF_TASK = {"style": "style", "part": "body part", "fine": "adjustment", "keep": "keep"}
 
 
-def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dict[str, float], dict[str, str]]:
+def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dict[str, float], dict[str, str],
+                                                 set[str]]:
     """Every training instruction -> its kind and, for an adjustment, which one ("arm_raise"),
     mirror images included; the pace of each style instruction that asks for one style
-    (``style_paces``); and what each asks for, in words (``asked_edit``)."""
+    (``style_paces``); what each asks for, in words (``asked_edit``); and the adjustment
+    instructions drawn for their direction's default amount (``default_amount``)."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
     from refit_addon.training.motion_cache import MotionCache, instruction_cases
@@ -59,7 +63,20 @@ def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dic
             for t, found in cases.items()}     # the cases of the kind it is labelled with
     for t, words in list(asks.items()):        # a mirror image asks for the mirrored edit
         asks.setdefault(mirror_text(t), mirror_text(words))
-    return dict(sorted(kinds.items())), paces, asks
+    defaults = {t for t, found in cases.items() if any(c[0] == "fine" and label_of(c) == kinds[t] and _at_default(c)
+                                                        for c in found)}
+    defaults |= {mirror_text(t) for t in defaults if kinds.get(mirror_text(t)) == kinds[t]}
+    return dict(sorted(kinds.items())), paces, asks, defaults
+
+
+def _at_default(case: tuple) -> bool:
+    """Whether a ("fine", kind, amount, side) case asks for its direction's default amount."""
+    from refit_addon.training.adjustments import KINDS
+    from refit_addon.training.instructions import default_amount
+
+    _, kind, amount, _ = case
+    shift = 1.0 if KINDS[kind].relative else 0.0
+    return amount == default_amount(kind, 1 if amount - shift > 0 else -1)
 
 
 def label_of(case: tuple) -> tuple[str, str]:
@@ -124,13 +141,14 @@ def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
 
     from refit_addon.core.text import TextEncoder
 
-    kinds, paces, asks = known_instructions(cache_dir)
+    kinds, paces, asks, defaults = known_instructions(cache_dir)
     assert set(KINDS) >= {kind for kind, _ in kinds.values()}
     texts = list(kinds)
     vectors = torch.from_numpy(TextEncoder(cache_path=cache_dir / "text_embeddings.npz").encode(texts))  # the trainer's
     pace = torch.tensor([paces.get(t, 1.0) for t in texts], dtype=torch.float32)
     tmp = out.with_suffix(".tmp")
-    save_file({"vectors": vectors.half().contiguous(), "paces": pace}, str(tmp),
+    default = torch.tensor([t in defaults for t in texts], dtype=torch.uint8)
+    save_file({"vectors": vectors.half().contiguous(), "paces": pace, "defaults": default}, str(tmp),
               metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t][0] for t in texts]),
                         "adjustments": json.dumps([kinds[t][1] for t in texts]),
                         "asks": json.dumps([asks[t] for t in texts]),

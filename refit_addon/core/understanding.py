@@ -18,7 +18,9 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
 - what the instruction reader (``core/reader.py``: the encoder's last layers fine-tuned to tell
   the known instructions' edits apart) reads it as asking for. The edit follows the nearest
   known instruction of that edit in the text's place (``KnownInstructions.follow``) where the
-  reader reads another edit than the vote, and for every style, and the reading is that
+  reader reads another edit than the vote, for every style, and for an adjustment that names
+  no amount in a unit (one of the default amount where its words name no size) unless that
+  instruction frees a part the text holds (``PART_SLACK``), and the reading is that
   instruction's: the edit does what the reading says, and the network is conditioned on an
   instruction it was trained on, not on words it never saw (held-out styles reach their style
   more often so: model card, ``instruction_reader.safetensors``). Where the reader only turns
@@ -75,6 +77,10 @@ SPEED_SIMILARITY, SPEED_MARGIN = 0.55, 0.06
 #: adjustment. Below it the vote stands ("set the frame rate to 24" is 0.45 from a slower speed;
 #: model card, ``instruction_reader.safetensors``).
 DIRECTION_SIMILARITY = 0.5
+#: An adjustment read as voted follows a known wording only where the part predictor lets no
+#: keypoint move more by it than by the text's own words (soft part readings: 0 or 0.3 apart on
+#: the development phrasings).
+PART_SLACK = 0.05
 #: A style's pace nearer 1 than this share reads as none: re-timing moves every bone, so a
 #: pace the style measure cannot tell from the source's is not worth it (model card, "Design
 #: choices, measured": a style at its own pace).
@@ -90,6 +96,13 @@ _WORD = "|".join(_UNITS + list(_TENS) + ["hundred", "a", "and"])
 #: An amount with its unit in an instruction: "by 90 degrees", "20 cm", "0.3 m", "by ninety degrees".
 _AMOUNT = re.compile(rf"(\d+(?:\.\d+)?|(?:\b(?:{_WORD})\b[\s-]*)+)\s*"
                      r"(degrees?|deg\b|°|centimet(?:re|er)s?|cm\b|met(?:re|er)s?\b|m\b)")
+
+
+#: Words that size an adjustment ("a bit higher", "much wider", "way faster"): an instruction
+#: without any asks for its direction's default amount (``KnownInstructions.follow``).
+_SIZE_WORDS = re.compile(r"\b(a bit|a little|a touch|a tad|tiny|slightly|somewhat|barely|hardly|lots?|loads|much|"
+                         r"way|far|considerably|greatly|hugely|massively|really|very|extremely|twice|double|half|"
+                         r"huge|big|small|all the way|maximum|as (?:high|low|far|wide|much) as)\b")
 
 
 def _sides(text: str) -> frozenset[str]:
@@ -165,14 +178,17 @@ class KnownInstructions:
     ``style_paces``; 1 for the rest)."""
 
     def __init__(self, texts: list[str], kinds: list[str], vectors: np.ndarray, adjustments: list[str] | None = None,
-                 amounts: dict | None = None, paces: np.ndarray | None = None, asks: list[str] | None = None):
+                 amounts: dict | None = None, paces: np.ndarray | None = None, asks: list[str] | None = None,
+                 defaults: list[bool] | None = None):
         if not (len(texts) == len(kinds) == len(vectors)) or not set(kinds) <= set(KINDS):
             raise ValueError("a known-instruction table needs one text, kind and vector per row")
         self.texts, self.kinds, self.vectors = list(texts), list(kinds), np.asarray(vectors, np.float32)
         self.adjustments = list(adjustments) if adjustments is not None else [""] * len(texts)
         self.asks = list(asks) if asks is not None else [""] * len(texts)
-        if len(self.adjustments) != len(texts) or len(self.asks) != len(texts):
-            raise ValueError("a known-instruction table needs one adjustment and one 'asks' entry per row")
+        #: whether an adjustment row asks for its direction's default amount (all, if not told)
+        self.defaults = [True] * len(texts) if defaults is None else [bool(d) for d in defaults]
+        if len(self.adjustments) != len(texts) or len(self.asks) != len(texts) or len(self.defaults) != len(texts):
+            raise ValueError("a known-instruction table needs one adjustment, 'asks' and 'defaults' entry per row")
         self.row = {t: i for i, t in enumerate(self.texts)}
         self._rows_of: dict[tuple[str, str], list[int]] = {}   # (kind, asks) -> rows
         for i, edit in enumerate(zip(self.kinds, self.asks)):
@@ -194,9 +210,10 @@ class KnownInstructions:
             meta = f.metadata()
             vectors = f.get_tensor("vectors").astype(np.float32)
             paces = f.get_tensor("paces") if "paces" in f.keys() else None
+            defaults = f.get_tensor("defaults").astype(bool).tolist() if "defaults" in f.keys() else None
         return cls(json.loads(meta["texts"]), json.loads(meta["kinds"]), vectors,
                    json.loads(meta.get("adjustments", "null")), json.loads(meta.get("amounts", "{}")), paces,
-                   json.loads(meta.get("asks", "null")))
+                   json.loads(meta.get("asks", "null")), defaults)
 
     def beyond_training(self, text: str, nearest: int) -> str | None:
         """Words for an amount in ``text`` past the largest training asked of the adjustment
@@ -226,25 +243,34 @@ class KnownInstructions:
         adjustment the nearest instructions voted (kind, adjustment, what it asks for) the other
         way; else None (the edit follows the text). A style always follows one: it names no part
         or amount, and the network reaches a known style instruction more often than unseen words.
-        An adjustment or body part read as voted follows its own words, which carry its side and
-        amount ("raise the right hand higher" is nearest "raise the right hand", a body-part
-        instruction too). A voted speed follows only a speed: the speed rule (SPEED_SIMILARITY)
-        reads no held-out phrasing of another kind as one, so the reader only gives its direction."""
+        So does an adjustment read as voted, unless it names an amount in a unit (its own words
+        carry the number): the network under-edits unseen wordings ("arch back more" 3 of 6 from
+        its words; model card). One with no word of size (``_SIZE_WORDS``) asks for the default
+        amount, so it follows the nearest instruction that asks for that ("look up" is nearer
+        "look up a lot" than "look up a bit"); one with such words, the nearest, which carries
+        like words ("a tiny bit less" -> "a bit less"). A body part read as voted follows its own
+        words. A voted speed follows only a speed: the speed rule (SPEED_SIMILARITY) reads no
+        held-out phrasing of another kind as one, so the reader only gives its direction.
+        ``understand`` drops a follow that frees a part the text holds."""
         kind, adjustment, asks = voted
         style = read[0] == "style"
-        if read == (kind, asks) and not style:   # read as voted: its own words say the side and amount
+        as_voted = read == (kind, asks) and not style
+        if as_voted and (kind != "adjustment" or _AMOUNT.search(text.lower())):
             return None
         rows = self._rows_of.get(read, [])
         if not style:   # a style moves the whole body ("no energy left" names no side)
             sides = _sides(text)
-            rows = [i for i in rows if _sides(self.texts[i]) == sides] or rows
+            same = [i for i in rows if _sides(self.texts[i]) == sides]
+            rows = same if same or as_voted else rows       # read as voted, the side is the text's
+        if as_voted and not _SIZE_WORDS.search(text.lower()):     # an adjustment of no size named
+            rows = [i for i in rows if self.defaults[i]]
         if not rows:
             return None
         cosines = self.vectors[rows] @ np.asarray(vector, np.float32)
         best = int(np.argmax(cosines))
         if adjustment == "speed" and self.adjustments[rows[best]] != "speed":
             return None
-        turned = kind == "adjustment" and self.adjustments[rows[best]] == adjustment   # the other way
+        turned = kind == "adjustment" and self.adjustments[rows[best]] == adjustment and not as_voted   # the other way
         return rows[best] if cosines[best] >= (DIRECTION_SIMILARITY if turned else KNOWN_SIMILARITY) else None
 
     def reading_of(self, row: int) -> tuple[str, str, str, float]:
@@ -283,6 +309,7 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     own = [known.row.get(text.lower()) for text in texts]      # a known instruction reads as its own row
     labelled = [mine if mine is not None else known.follow(text, vector, vote[:3], edit)   # the row it reads as
                 for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
+    labelled = _holding_the_parts(predictor, encoder, known, texts, voted, labelled, own)
     chosen = {asks: known.row[text] for asks, text in (styles or {}).items()   # a style: its chosen wording, one
               if text in known.row and known.asks[known.row[text]] == asks}    # the table lacks: its nearest
     labelled = [chosen.get(known.asks[row], row) if row is not None and known.kinds[row] == "style" else row
@@ -301,6 +328,23 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
                                 adjustment, pace, asks,
                                 None if row is None else (known.texts[row], float(known.vectors[row] @ vector))))
     return readings
+
+
+def _holding_the_parts(predictor, encoder, known: KnownInstructions, texts: list[str], voted, labelled, own):
+    """``labelled`` without the follows of adjustments read as voted whose known instruction the
+    part predictor lets move a keypoint more than the text (by over PART_SLACK): such a follow
+    only changes the words, and "raise the right hand", nearest "raise the right hand higher",
+    is a body-part instruction too, freeing the spine (model card, "Adjustments worded otherwise")."""
+    as_voted = [i for i, (row, vote, mine) in enumerate(zip(labelled, voted, own))
+                if row is not None and row != mine and vote[0] == "adjustment"
+                and known.reading_of(row)[:3] == tuple(vote[:3])]
+    if not as_voted:
+        return labelled
+    moves, _ = read_instructions(predictor, encoder, [texts[i] for i in as_voted]
+                                 + [known.texts[labelled[i]] for i in as_voted])
+    freed = (moves[len(as_voted):] - moves[:len(as_voted)]).max(axis=1)
+    dropped = {i for i, f in zip(as_voted, freed) if f > PART_SLACK}
+    return [None if i in dropped else row for i, row in enumerate(labelled)]
 
 
 def _vote(known: KnownInstructions, idx: np.ndarray, sim: np.ndarray, speed: float) -> tuple[str, str, str, float]:
