@@ -149,7 +149,8 @@ def test_an_adjustment_read_as_voted_follows_only_an_instruction_naming_its_side
 
 def test_an_adjustment_naming_no_size_follows_an_instruction_of_the_default_amount():
     """Read as voted, "look up" asks for the default amount: it follows "look up a bit" though
-    "look up a lot" is nearer; "look up loads" names a size and follows the nearest."""
+    "look up a lot" is nearer; "look up loads" names a size and follows the nearest. So does a
+    speed, whose direction the reader gives."""
     known = understanding.KnownInstructions(
         ["look up a bit", "look up a lot"], ["adjustment", "adjustment"], np.eye(2, 4), ["head_pitch", "head_pitch"],
         asks=["looking up more", "looking up more"], defaults=[True, False])
@@ -158,6 +159,13 @@ def test_an_adjustment_naming_no_size_follows_an_instruction_of_the_default_amou
     assert known.follow("look up", nearer_a_lot, up_voted, up) == 0
     assert known.follow("look up loads", nearer_a_lot, up_voted, up) == 1
     assert known.follow("look up a tiny bit", nearer_a_lot, up_voted, up) == 1   # sized: the nearest's words
+    speeds = understanding.KnownInstructions(
+        ["move slightly slower", "move in slow motion"], ["adjustment", "adjustment"], np.eye(2, 4),
+        ["speed", "speed"], asks=["slower", "slower"], defaults=[False, True])
+    voted_speed = ("adjustment", "speed", understanding.SPEED_ASKS)    # a speed's vote: no direction
+    nearer_slightly = nearer_a_lot[[1, 0, 2, 3]]
+    assert speeds.follow("walk slower", nearer_slightly, voted_speed, ("adjustment", "slower")) == 1
+    assert speeds.follow("walk a bit slower", nearer_slightly, voted_speed, ("adjustment", "slower")) == 0
     with pytest.raises(ValueError):
         understanding.KnownInstructions(["a"], ["adjustment"], np.ones((1, 4)), defaults=[True, False])
 

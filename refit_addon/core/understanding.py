@@ -19,9 +19,9 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   the known instructions' edits apart) reads it as asking for. The edit follows the nearest
   known instruction of that edit in the text's place (``KnownInstructions.follow``) where the
   reader reads another edit than the vote, for every style, and for an adjustment that names
-  no amount in a unit (one of the default amount where its words name no size) unless that
-  instruction frees a part the text holds (``PART_SLACK``), and the reading is that
-  instruction's: the edit does what the reading says, and the network is conditioned on an
+  no amount in a unit unless that instruction frees a part the text holds (``PART_SLACK``);
+  for an adjustment whose words name no size, one that asks for the default amount. The
+  reading is that instruction's: the edit does what the reading says, and the network is conditioned on an
   instruction it was trained on, not on words it never saw (held-out styles reach their style
   more often so: model card, ``instruction_reader.safetensors``). Where the reader only turns
   the voted adjustment the other way, a nearer floor holds (``DIRECTION_SIMILARITY``); where
@@ -245,13 +245,13 @@ class KnownInstructions:
         or amount, and the network reaches a known style instruction more often than unseen words.
         So does an adjustment read as voted, unless it names an amount in a unit (its own words
         carry the number): the network under-edits unseen wordings ("arch back more" 3 of 6 from
-        its words; model card). One with no word of size (``_SIZE_WORDS``) asks for the default
-        amount, so it follows the nearest instruction that asks for that ("look up" is nearer
-        "look up a lot" than "look up a bit"); one with such words, the nearest, which carries
-        like words ("a tiny bit less" -> "a bit less"). A body part read as voted follows its own
-        words. A voted speed follows only a speed: the speed rule (SPEED_SIMILARITY) reads no
-        held-out phrasing of another kind as one, so the reader only gives its direction.
-        ``understand`` drops a follow that frees a part the text holds."""
+        its words; model card). An adjustment with no word of size (``_SIZE_WORDS``) asks for the
+        default amount, so it follows the nearest instruction that asks for that ("look up" is
+        nearer "look up a lot" than "look up a bit"); one with such words, the nearest, which
+        carries like words ("a tiny bit less" -> "a bit less"). A body part read as voted
+        follows its own words. A voted speed follows only a speed: the speed rule
+        (SPEED_SIMILARITY) reads no held-out phrasing of another kind as one, so the reader only
+        gives its direction. ``understand`` drops a follow that frees a part the text holds."""
         kind, adjustment, asks = voted
         style = read[0] == "style"
         as_voted = read == (kind, asks) and not style
@@ -262,7 +262,7 @@ class KnownInstructions:
             sides = _sides(text)
             same = [i for i in rows if _sides(self.texts[i]) == sides]
             rows = same if same or as_voted else rows       # read as voted, the side is the text's
-        if as_voted and not _SIZE_WORDS.search(text.lower()):     # an adjustment of no size named
+        if read[0] == "adjustment" and not _SIZE_WORDS.search(text.lower()):   # no size: the default
             rows = [i for i in rows if self.defaults[i]]
         if not rows:
             return None
