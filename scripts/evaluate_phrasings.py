@@ -33,6 +33,7 @@ held-out list stays a test.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -128,8 +129,8 @@ def style_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generat
              f"{sum(p == c.style for c, p in real)} right "
              f"({', '.join(f'{s} {100 * a:.0f}%' for s, a in accuracy.items())}).", ""]
     aligned = aligned_targets_read_right(cache, measure, args.split)
-    lines += [f"The style pairs' time-aligned targets (what training asks of the network, whole clips, "
-              f"normal walks as sources) read as their style: "
+    lines += ["The style pairs' time-aligned targets (what training asks of the network, whole clips, "
+              "normal walks as sources) read as their style: "
               + ", ".join(f"{s} {100 * a:.0f}%" for s, a in aligned.items()) + ".", ""]
     walks = [(clip, motion) for clip, motion in takes if clip.style == "normal"][:args.walks]
     per_take = defaultdict(list)   # (content, style) -> each real take's evidence for its style
@@ -253,7 +254,13 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
 def read_right(editor: Editor, args, text: str) -> bool:
     """Whether ReFit reads the phrasing ``text`` (of ``--phrasings``' list) as asking for its
     edit (``Reading.asks``)."""
-    return editor.understand([text])[0].asks == PHRASINGS[args.phrasings][2]()[text][1]
+    return editor.understand([text])[0].asks == _asked(args.phrasings)[text]
+
+
+@functools.cache
+def _asked(phrasings: str) -> dict[str, str]:
+    """Each phrasing of the ``--phrasings`` list -> what it asks for, in a reading's words."""
+    return {t: words for t, (_, words) in PHRASINGS[phrasings][2]().items()}
 
 
 def by_reading(rows: list[tuple[bool, bool]]) -> str:

@@ -63,20 +63,11 @@ def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dic
             for t, found in cases.items()}     # the cases of the kind it is labelled with
     for t, words in list(asks.items()):        # a mirror image asks for the mirrored edit
         asks.setdefault(mirror_text(t), mirror_text(words))
-    defaults = {t for t, found in cases.items() if any(c[0] == "fine" and label_of(c) == kinds[t] and _at_default(c)
-                                                        for c in found)}
+    defaults = {t for t, found in cases.items()
+                if any(c[0] == "fine" and label_of(c) == kinds[t] and instructions.is_default_amount(c[1], c[2])
+                       for c in found)}
     defaults |= {mirror_text(t) for t in defaults if kinds.get(mirror_text(t)) == kinds[t]}
     return dict(sorted(kinds.items())), paces, asks, defaults
-
-
-def _at_default(case: tuple) -> bool:
-    """Whether a ("fine", kind, amount, side) case asks for its direction's default amount."""
-    from refit_addon.training.adjustments import KINDS
-    from refit_addon.training.instructions import default_amount
-
-    _, kind, amount, _ = case
-    shift = 1.0 if KINDS[kind].relative else 0.0
-    return amount == default_amount(kind, 1 if amount - shift > 0 else -1)
 
 
 def label_of(case: tuple) -> tuple[str, str]:

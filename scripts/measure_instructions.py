@@ -33,7 +33,6 @@ def edit_labels(cache_dir: Path) -> dict[str, set[str]]:
     on the other side, which the label leaves out)."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
-    from refit_addon.training.adjustments import KINDS
     from refit_addon.training.motion_cache import MotionCache, instruction_cases
 
     cache = MotionCache.load(cache_dir)
@@ -46,7 +45,7 @@ def edit_labels(cache_dir: Path) -> dict[str, set[str]]:
             label = f"part {args[0]}"
         elif task == "fine":
             kind, amount = args[0], args[1]
-            label = f"fine {kind} {'+' if amount > (1.0 if KINDS[kind].relative else 0.0) else '-'}"
+            label = f"fine {kind} {'+' if instructions.direction_of(kind, amount) > 0 else '-'}"
         else:
             label = "keep"
         for text in instructions.instructions_for(case):

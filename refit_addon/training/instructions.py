@@ -363,6 +363,16 @@ def _is_default(amount: float, options: tuple[float, ...]) -> bool:
     return _size(amount, options) == ("middle" if "middle" in sizes else "small")
 
 
+def direction_of(kind: str, amount: float) -> int:
+    """+1 or -1: which way an adjustment of ``amount`` goes (a factor above 1 is more)."""
+    return 1 if amount - (1.0 if KINDS[kind].relative else 0.0) > 0 else -1
+
+
+def is_default_amount(kind: str, amount: float) -> bool:
+    """Whether ``amount`` is what a wording of ``kind`` that names no amount asks for."""
+    return amount == default_amount(kind, direction_of(kind, amount))
+
+
 def default_amount(kind: str, direction: int) -> float:
     """The amount an adjustment of ``kind`` in ``direction`` (+1 or -1) asks for when its
     instruction names none: what ``adjustment_instructions`` serves its amount-free wordings."""
@@ -450,9 +460,7 @@ def asked_edit(case: tuple) -> str:
     if task == "style":
         return f"the {style_name(args[1])} style"
     if task == "fine":
-        kind, amount = args[0], args[1]
-        shift = 1.0 if KINDS[kind].relative else 0.0
-        return _FINE_WORDS[(kind, 1 if amount - shift > 0 else -1)]
+        return _FINE_WORDS[(args[0], direction_of(args[0], args[1]))]
     if task == "part":
         return _PART_WORDS[args[0]]
     if task == "keep":
