@@ -1078,21 +1078,27 @@ def test_the_rate_moves_to_where_the_range_meets_the_source_in_step():
     assert 1.1 <= rate <= fastest and gap(rate) == pytest.approx(min(gap(r) for r in tried)) and not in_step
 
 
-def test_a_speed_edit_plays_the_source_at_the_networks_rate():
-    """With the shipped model: every frame of "walk slower" is a source pose (re-timed), the
-    rate is the network's within SPEED_RANGE and slower, the feet slide no more than the
-    source's plus 2 points, and the result says so; a style is the network's own."""
+def test_a_speed_edit_plays_the_source_at_the_rate_its_reading_asks_for():
+    """With the shipped model: every frame of "walk slower" is a source pose (re-timed) at the
+    rate of the known instruction it reads as (0.5x, moved at most half way to 1 to meet the
+    source in step), the feet slide no more than the source's plus 2 points, and the result
+    says so; "speed it up a lot" (2x) plays faster than 1.5x; a style is the network's own."""
     from refit_addon.core import rigspace
     from refit_addon.core.engine import default_editor, edit_weight
-    from refit_addon.core.retime import SPEED_RANGE, retimed
+    from refit_addon.core.retime import played_at, retimed
 
     editor = default_editor()
+    slower, much_faster = editor.understand(["walk slower", "speed it up a lot"])
+    assert (slower.amount, much_faster.amount) == (0.5, 2.0) and "read as slower (0.5x)" in slower.summary()
+    assert slower.to_dict()["amount"] == 0.5
     walk = walk_keypoints(150, fps=30.0).astype(np.float32)
     span = (20, 120, "walk slower")
     edited = editor.edit_motion(walk, 30.0, [span], sampler="ddim", foot_lock=False)
     ((said, rate),) = edited.retimed
-    assert said == span and SPEED_RANGE[0] <= rate < 0.9 and edited.out_of_step == ()
+    assert said == span and 0.5 <= rate <= 0.75 and edited.out_of_step == ()
     ramp = edit_weight(len(walk), 30.0, [span])[20:121]
+    frames = np.arange(20, 121)
+    assert rate == played_at(walk, 30.0, 20, 0.5, ramp, frames[(ramp < 1) & (frames > 70)])[1]
     np.testing.assert_allclose(edited.unfaded[20:121], retimed(walk, 20, rate, ramp), atol=1e-5)
     feet = [kp.KEYPOINT_INDEX[n] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
     ground = float(walk[:, feet, 2].min())
@@ -1100,7 +1106,28 @@ def test_a_speed_edit_plays_the_source_at_the_networks_rate():
     inside = (np.arange(len(walk)) >= 20) & (np.arange(len(walk)) <= 120)
     assert rigspace.foot_sliding(locked.joints[:, feet], 30.0, ground, inside) <= \
         rigspace.foot_sliding(walk[:, feet], 30.0, ground, inside) + 0.02
+    ((_, rate),) = editor.edit_motion(walk, 30.0, [(20, 120, "speed it up a lot")], sampler="ddim").retimed
+    assert 1.5 <= rate <= 2.0
     assert editor.edit_motion(walk, 30.0, [(20, 120, "walk sadly")], sampler="ddim").retimed == ()
+
+
+def test_a_speed_read_as_no_known_instruction_plays_at_the_networks_rate(editor, monkeypatch):
+    """Where a speed reads as no known instruction (no amount), the source plays at the rate
+    the network's own edit moves at (``retime.speed_edit``), not at a fixed one."""
+    import dataclasses
+
+    from refit_addon.core import engine as engine_module
+
+    walk = walk_keypoints(150, fps=30.0).astype(np.float32)
+    span = (20, 120, "walk slower")
+    asked = []
+    real_speed_edit = engine_module.speed_edit
+    monkeypatch.setattr(engine_module, "speed_edit", lambda *a: asked.append(real_speed_edit(*a)) or asked[-1])
+    understood = editor._understood
+    monkeypatch.setattr(editor, "_understood", lambda texts: [dataclasses.replace(r, amount=None)
+                                                              for r in understood(texts)])
+    ((said, rate),) = editor.edit_motion(walk, 30.0, [span], sampler="ddim", foot_lock=False).retimed
+    assert said == span and len(asked) == 1 and rate == asked[0][1]
 
 
 def test_a_style_reads_with_the_pace_of_its_real_walks(editor):
@@ -1144,7 +1171,7 @@ def test_a_reading_says_what_the_instruction_asks_for(editor):
     assert readings["walk like an old man"].to_dict()["asks"] == "the old style"
     known = understanding.KnownInstructions.load()
     assert "" not in known.asks and len(set(known.asks)) > 30
-    with pytest.raises(ValueError, match="'asks' and 'defaults' entry per row"):
+    with pytest.raises(ValueError, match="'asks', 'defaults' and amount entry per row"):
         understanding.KnownInstructions(["a"], ["style"], np.ones((1, 384)), asks=[])
 
 

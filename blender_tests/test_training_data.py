@@ -753,8 +753,8 @@ def test_style_fit_sees_what_the_instruction_tells_the_shipped_network(real_cach
 def test_real_cache_style_paces_are_the_shipped_table_s(real_cache):
     """The styles' paces come from the split's real walks: elderly slower, active and youthful
     faster than normal; dataset-1's styles (one or two walks each) get none; the shipped
-    known-instruction table holds the paces and default-amount marks the export computes from
-    this cache."""
+    known-instruction table holds the paces, default-amount marks and amounts the export computes
+    from this cache (a speed's its rate: "move in slow motion" 0.5x)."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
@@ -765,10 +765,12 @@ def test_real_cache_style_paces_are_the_shipped_table_s(real_cache):
     paces = style_paces(real_cache)
     assert paces["elderly"] < 0.75 and paces["active"] > 1.15 and paces["youthful"] > 1.05
     assert not {"sad", "proud", "old", "angry"} & set(paces)
-    _, per_text, _, defaults = known_instructions(REAL_CACHE)
+    _, per_text, _, defaults, amounts = known_instructions(REAL_CACHE)
     table = KnownInstructions.load()
     shipped = dict(zip(table.texts, table.paces))
     assert all(shipped[t] == pytest.approx(p, rel=1e-6) for t, p in list(per_text.items())[::97])
     assert {t for t, d in zip(table.texts, table.defaults) if d} == defaults
+    assert {t: a for t, a in zip(table.texts, table.asked_amounts) if a == a} == pytest.approx(amounts)
+    assert amounts["move in slow motion"] == 0.5 and amounts["move a lot faster"] == 2.0
     assert all(p == 1.0 for t, p in shipped.items() if t not in per_text)
     assert min(per_text.values()) < 0.75 < 1.15 < max(per_text.values())

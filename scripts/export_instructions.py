@@ -6,9 +6,9 @@ Every instruction the training sampler can draw from a prepared cache
 (``scripts/prepare_data.py``), labelled with its kind (a style, a body-part swap, an
 adjustment, keep; which adjustment), what it asks for in words ("less arm swing",
 ``instructions.asked_edit``), for an adjustment whether it asks for its direction's default
-amount (what a wording that names none asks for: "look up a bit", not "look up a lot") and,
-for a style, its pace (``style_paces``), and written
-with its sentence vector (fp16), pace and default mark as tensors to
+amount (what a wording that names none asks for: "look up a bit", not "look up a lot") and
+the amount it asks for (a speed plays at it), for a style, its pace (``style_paces``), and
+written with its sentence vector (fp16), pace, default mark and amount as tensors to
 ``refit_addon/weights/known_instructions.safetensors``, texts and kinds in the metadata, with
 the largest amount training asked of each adjustment. All
 of them, not a covering subset: the nearest one a user is shown should be the instruction
@@ -35,11 +35,13 @@ KIND_OF_TASK = {"style": "style", "part": "body part", "fine": "adjustment", "ke
 
 
 def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dict[str, float], dict[str, str],
-                                                 set[str]]:
+                                                 set[str], dict[str, float]]:
     """Every training instruction -> its kind and, for an adjustment, which one ("arm_raise"),
     mirror images included; the pace of each style instruction that asks for one style
-    (``style_paces``); what each asks for, in words (``asked_edit``); and the adjustment
-    instructions drawn for their direction's default amount (``default_amount``)."""
+    (``style_paces``); what each asks for, in words (``asked_edit``); the adjustment
+    instructions drawn for their direction's default amount (``default_amount``); and the
+    amount each adjustment instruction is drawn for (one each; a mirror image no case draws
+    has none: a turn mirrored is the other way)."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
     from refit_addon.training.motion_cache import MotionCache, instruction_cases
@@ -67,7 +69,9 @@ def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dic
                 if any(c[0] == "fine" and label_of(c) == kinds[t] and instructions.is_default_amount(c[1], c[2])
                        for c in found)}
     defaults |= {mirror_text(t) for t in defaults if kinds.get(mirror_text(t)) == kinds[t]}
-    return dict(sorted(kinds.items())), paces, asks, defaults
+    amounts = {t: float(c[2]) for t, found in cases.items() for c in found[:1]
+               if c[0] == "fine" and label_of(c) == kinds[t]}
+    return dict(sorted(kinds.items())), paces, asks, defaults, amounts
 
 
 def label_of(case: tuple) -> tuple[str, str]:
@@ -132,14 +136,16 @@ def export(cache_dir: Path, out: Path = KNOWN_PATH) -> int:
 
     from refit_addon.core.text import TextEncoder
 
-    kinds, paces, asks, defaults = known_instructions(cache_dir)
+    kinds, paces, asks, defaults, amounts = known_instructions(cache_dir)
     assert set(KINDS) >= {kind for kind, _ in kinds.values()}
     texts = list(kinds)
     vectors = torch.from_numpy(TextEncoder(cache_path=cache_dir / "text_embeddings.npz").encode(texts))  # the trainer's
     pace = torch.tensor([paces.get(t, 1.0) for t in texts], dtype=torch.float32)
     tmp = out.with_suffix(".tmp")
     default = torch.tensor([t in defaults for t in texts], dtype=torch.uint8)
-    save_file({"vectors": vectors.half().contiguous(), "paces": pace, "defaults": default}, str(tmp),
+    amount = torch.tensor([amounts.get(t, float("nan")) for t in texts], dtype=torch.float32)
+    save_file({"vectors": vectors.half().contiguous(), "paces": pace, "defaults": default, "amounts": amount},
+              str(tmp),
               metadata={"texts": json.dumps(texts), "kinds": json.dumps([kinds[t][0] for t in texts]),
                         "adjustments": json.dumps([kinds[t][1] for t in texts]),
                         "asks": json.dumps([asks[t] for t in texts]),

@@ -30,8 +30,10 @@ How an edit runs (appendix B.1-B.6, E.1):
 5. The body parts an instruction does not name are put back on the source's pose
    (``keep_other_parts``, core/parts.py: a small network reads which keypoints the
    instruction moves), before the change is taken.
-6. An instruction that reads as a speed plays the source at the rate the network chose
-   (core/retime.py): the source's own poses, re-timed, so its feet step as they did. A
+6. An instruction that reads as a speed plays the source at the rate of the known speed
+   instruction it reads as (``Reading.amount``: "walk slower" follows "move in slow motion",
+   0.5x), or the rate the network chose where it reads as none (core/retime.py): the
+   source's own poses, re-timed, so its feet step as they did. A
    style whose real walks go at another pace (an old walk at about 0.65 of a normal one,
    ``Reading.pace``) has the source played at that pace first, then restyled
    (``style_pace``): the network edits frame by frame and cannot change the pace itself.
@@ -358,7 +360,7 @@ class Editor:
         plan = plan_windows(edits, fps, len(source10), self.window, self.context)
         texts = sorted({w.text for w in plan})
         readings = self._understood(texts)
-        speeds = {r.text for r in readings if r.adjustment == "speed" and r.known}
+        speeds = {r.text: r.amount for r in readings if r.adjustment == "speed" and r.known}   # text -> rate or None
         paces = {r.text: r.pace for r in readings if options.style_pace and r.known and r.pace != 1.0}
         joints, paced = self._paced(joints, fps, edits, paces)
         if paced:
@@ -416,11 +418,12 @@ class Editor:
             progress(1.0)
         return out10, moves10
 
-    def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions, speeds=frozenset()):
+    def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions, speeds=None):
         """Hold the parts not named, smooth the change, bring it to the input's frames, play
-        the source at the network's rate for a speed (``speeds``: those texts): -> the
-        unfaded edit, what each keypoint took of it, the fade, and (range, rate, in step) of
-        each re-timed speed."""
+        the source at a speed's rate (``speeds``: text -> the rate of the known instruction it
+        reads as, None for the network's): -> the unfaded edit, what each keypoint took of it,
+        the fade, and (range, rate, in step) of each re-timed speed."""
+        speeds = speeds or {}
         if options.keep_other_parts:
             out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))
@@ -432,7 +435,8 @@ class Editor:
         rates = []
         for (first, last, text), rate, in_step, handover in played_ranges(
                 out, fps, edits, weight, speeds,
-                lambda text, first, ramp, fading: speed_edit(joints, out, fps, first, ramp, fading)):
+                lambda text, first, ramp, fading: speed_edit(joints, out, fps, first, ramp, fading)
+                if speeds[text] is None else played_at(joints, fps, first, speeds[text], ramp, fading)):
             moves[first:last + 1] = np.maximum(moves[first:last + 1], handover[:, None])
             rates.append(((first, last, text), rate, in_step))
         return out, moves, weight, tuple(rates)

@@ -1,16 +1,17 @@
-"""Speed edits re-time the source: the network says how much faster, the source's own poses show it.
+"""Speed edits re-time the source at the rate asked, so the source's own poses show it.
 
 Training asks a speed instruction for the source played faster or slower (the targets are
 re-timings of the source, training/adjustments.py ``warp_times``), but the network's own
 speed edits glide the feet instead of stepping (model card, "Design choices, measured";
 README, "Feet on the ground"). For an instruction that reads as a speed (core/understanding.py),
-the engine keeps the speed the network chose, measured as training measures it (the mean
-keypoint speed, within ``SPEED_RANGE``), and plays the source at that rate: every pose is the
-source's, so a planted foot stays planted and nothing changes shape. The rate ramps in and
-out with the edit's fade, as the training's speed profiles do. Playing faster takes source
-frames from after the range; a motion that repeats at its end (a walk) runs on past it a
-cycle at a time (``continued``), and where one that does not has too few for at least half
-the change (``largest_rate``), the network's own edit stands.
+the engine plays the source at a rate: the one the known speed instruction it reads as asks
+for (``played_at``), or, where it reads as none, the speed the network chose, measured as
+training measures it (the mean keypoint speed, within ``SPEED_RANGE``; ``speed_edit``). Every
+pose is the source's, so a planted foot stays planted and nothing changes shape. The rate
+ramps in and out with the edit's fade, as the training's speed profiles do. Playing faster
+takes source frames from after the range; a motion that repeats at its end (a walk) runs on
+past it a cycle at a time (``continued``), and where one that does not has too few for at
+least half the change (``largest_rate``), the network's own edit stands.
 
 Where the range fades back into the source, the re-timed frames and the source's own are a
 different moment of the motion, and blending them slides the feet (a step half done, blended

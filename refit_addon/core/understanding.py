@@ -29,6 +29,8 @@ edited anyway, in silence. ``read_instructions`` tells the user instead:
   follows the text. A style whose instruction the editing model's checkpoint names (the
   wording its network renders most often, ``scripts/choose_style_instructions.py``) is
   edited as that instruction, known or followed;
+- for an adjustment read as a known instruction (its own or the one it follows), the amount that
+  instruction asks for: a speed plays the source at it (core/retime.py);
 - the parts it will move (the part predictor's reading of what the edit follows, ``parts.describe_moves``);
 - for a style, its pace: how fast that style's real walks go against normal ones (the followed
   instruction's, else the voters' paces weighed as their kind votes), 1 within ``PACE_MIN`` of
@@ -85,9 +87,10 @@ PART_SLACK = 0.05
 #: pace the style measure cannot tell from the source's is not worth it (model card, "Design
 #: choices, measured": a style at its own pace).
 PACE_MIN = 0.1
-#: What a speed reads as asking for: which way is the network's to say ("walk slower" is 0.71 from
-#: "move faster", 0.67 from "move slightly slower", yet plays at about 0.6), and the edit's note
-#: gives the rate it played at.
+#: What a speed reads as asking for by the vote alone, which cannot say which way ("walk slower" is
+#: 0.71 from "move faster", 0.67 from "move slightly slower"): the instruction reader gives the
+#: way and the known instruction it follows the rate (``Reading.amount``); without one the source
+#: plays at the network's rate. The edit's note gives the rate it played at.
 SPEED_ASKS = "a change of speed"
 _UNITS = ("zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen fifteen "
           "sixteen seventeen eighteen nineteen").split()
@@ -139,6 +142,7 @@ class Reading:
     pace: float = 1.0                           # for a style, how fast its real walks go against normal ones (1: no pace)
     asks: str = ""                              # what it reads as asking for, in words ("less arm swing")
     follows: tuple[str, float] | None = None    # the known instruction the edit follows in its place, and its cosine
+    amount: float | None = None                 # what the known instruction it reads as asks for (a speed: its rate)
 
     @property
     def similarity(self) -> float:
@@ -150,6 +154,7 @@ class Reading:
         a known instruction in the text's place."""
         closest, similarity = self.follows or self.nearest[0]
         asks = f", read as {self.asks}" if self.asks else ""
+        asks += f" ({self.amount:g}x)" if self.adjustment == "speed" and self.amount is not None else ""
         pace = f" (its real walks go {self.pace:.2f}x as fast)" if self.pace != 1.0 else ""
         like = "edited as" if self.follows else "like"
         return f"'{self.text}': {self.kind} edit of {self.parts}{asks}{pace}, {like} '{closest}' ({similarity:.2f})"
@@ -167,19 +172,19 @@ class Reading:
         return {"text": self.text, "kind": self.kind, "parts": self.parts, "known": self.known,
                 "nearest": [{"text": t, "similarity": round(s, 4)} for t, s in self.nearest],
                 "beyond_training": self.beyond_training, "adjustment": self.adjustment,
-                "asks": self.asks, "pace": round(self.pace, 4),
+                "asks": self.asks, "pace": round(self.pace, 4), "amount": self.amount,
                 "follows": None if self.follows is None else {"text": self.follows[0],
                                                               "similarity": round(self.follows[1], 4)}}
 
 
 class KnownInstructions:
     """The table of known instructions: texts, kinds, unit vectors (N, 384), what each asks for
-    in words, and each style instruction's pace (``scripts/export_instructions.py``,
-    ``style_paces``; 1 for the rest)."""
+    in words, each style instruction's pace (``scripts/export_instructions.py``,
+    ``style_paces``; 1 for the rest) and each adjustment instruction's amount (NaN for none)."""
 
     def __init__(self, texts: list[str], kinds: list[str], vectors: np.ndarray, adjustments: list[str] | None = None,
                  amounts: dict | None = None, paces: np.ndarray | None = None, asks: list[str] | None = None,
-                 defaults: list[bool] | None = None):
+                 defaults: list[bool] | None = None, asked_amounts: np.ndarray | None = None):
         if not (len(texts) == len(kinds) == len(vectors)) or not set(kinds) <= set(KINDS):
             raise ValueError("a known-instruction table needs one text, kind and vector per row")
         self.texts, self.kinds, self.vectors = list(texts), list(kinds), np.asarray(vectors, np.float32)
@@ -187,8 +192,13 @@ class KnownInstructions:
         self.asks = list(asks) if asks is not None else [""] * len(texts)
         #: whether an adjustment row asks for its direction's default amount (all, if not told)
         self.defaults = [True] * len(texts) if defaults is None else [bool(d) for d in defaults]
-        if len(self.adjustments) != len(texts) or len(self.asks) != len(texts) or len(self.defaults) != len(texts):
-            raise ValueError("a known-instruction table needs one adjustment, 'asks' and 'defaults' entry per row")
+        #: the amount each adjustment row asks for (degrees, metres or a factor); NaN where none is known
+        self.asked_amounts = np.full(len(texts), np.nan) if asked_amounts is None else \
+            np.asarray(asked_amounts, np.float64)
+        if len(self.adjustments) != len(texts) or len(self.asks) != len(texts) or len(self.defaults) != len(texts) \
+                or self.asked_amounts.shape != (len(texts),):
+            raise ValueError("a known-instruction table needs one adjustment, 'asks', 'defaults' and amount entry "
+                             "per row")
         self.row = {t: i for i, t in enumerate(self.texts)}
         self._rows_of: dict[tuple[str, str], list[int]] = {}   # (kind, asks) -> rows
         for i, edit in enumerate(zip(self.kinds, self.asks)):
@@ -211,9 +221,10 @@ class KnownInstructions:
             vectors = f.get_tensor("vectors").astype(np.float32)
             paces = f.get_tensor("paces") if "paces" in f.keys() else None
             defaults = f.get_tensor("defaults").astype(bool).tolist() if "defaults" in f.keys() else None
+            asked = f.get_tensor("amounts") if "amounts" in f.keys() else None
         return cls(json.loads(meta["texts"]), json.loads(meta["kinds"]), vectors,
                    json.loads(meta.get("adjustments", "null")), json.loads(meta.get("amounts", "{}")), paces,
-                   json.loads(meta.get("asks", "null")), defaults)
+                   json.loads(meta.get("asks", "null")), defaults, asked)
 
     def beyond_training(self, text: str, nearest: int) -> str | None:
         """Words for an amount in ``text`` past the largest training asked of the adjustment
@@ -273,6 +284,11 @@ class KnownInstructions:
         turned = kind == "adjustment" and self.adjustments[rows[best]] == adjustment and not as_voted   # the other way
         return rows[best] if cosines[best] >= (DIRECTION_SIMILARITY if turned else KNOWN_SIMILARITY) else None
 
+    def amount_of(self, row: int) -> float | None:
+        """The amount a row asks for, or None (not an adjustment, or a mirror image no case draws)."""
+        amount = float(self.asked_amounts[row])
+        return None if np.isnan(amount) else amount
+
     def reading_of(self, row: int) -> tuple[str, str, str, float]:
         """A row's kind, adjustment, what it asks for, and pace (1 within PACE_MIN of it)."""
         return self.kinds[row], self.adjustments[row], self.asks[row], _paced(float(self.paces[row]))
@@ -326,7 +342,8 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
                                 bool(sim[0] >= KNOWN_SIMILARITY),
                                 known.beyond_training(text, int(idx[0]) if row is None else row),
                                 adjustment, pace, asks,
-                                None if row is None else (known.texts[row], float(known.vectors[row] @ vector))))
+                                None if row is None else (known.texts[row], float(known.vectors[row] @ vector)),
+                                None if label is None else known.amount_of(label)))
     return readings
 
 
