@@ -104,6 +104,26 @@ def test_fine_success_needs_the_asked_direction_and_half_the_amount(walk10):
     assert not metrics.fine_success(AdjustmentSpec("speed", "", 0.5, (0, 30), 0.5), moving, faster)
 
 
+def test_part_success_needs_the_part_nearer_the_donors_pose_than_the_sources(walk10):
+    """A body-part edit reaches its action when the part's pose, on the frames the target leaves
+    the source, is nearer the target's than the source's: the target does, the source does not,
+    a blend past half way does and one short of it does not, the rest of the body aside; where
+    the body goes does not count (``pose_cm``)."""
+    arm = kp.part_mask("right_arm")
+    target = walk10.copy()
+    target[20:40, arm > 0] += np.array([0.0, 0.0, 0.4])
+    triplet = _triplet(walk10, target, arm, task="body_part")
+    assert metrics.part_success(triplet, target) and not metrics.part_success(triplet, walk10)
+    assert metrics.part_success(triplet, walk10 + 0.6 * (target - walk10))
+    assert not metrics.part_success(triplet, walk10 + 0.4 * (target - walk10))
+    others = walk10.copy()
+    others[:, arm == 0] += np.array([0.0, 0.0, 0.3])      # only the part counts
+    assert not metrics.part_success(triplet, others)
+    moved = target + np.array([0.5, 0.2, 0.0])           # the same motion elsewhere on the floor
+    moved[:, :, 2] = target[:, :, 2]
+    assert metrics.part_success(triplet, moved)
+
+
 def _triplet(source, target, mask=None, task="style"):
     mask = np.ones(kp.NUM_KEYPOINTS, np.float32) if mask is None else mask
     return Triplet(task, source.astype(np.float32), target.astype(np.float32), "walk like an old man", mask, False,

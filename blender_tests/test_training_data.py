@@ -774,3 +774,29 @@ def test_real_cache_style_paces_are_the_shipped_table_s(real_cache):
     assert amounts["move in slow motion"] == 0.5 and amounts["move a lot faster"] == 2.0
     assert all(p == 1.0 for t, p in shipped.items() if t not in per_text)
     assert min(per_text.values()) < 0.75 < 1.15 < max(per_text.values())
+
+
+def test_body_part_edits_of_held_out_segments_reach_the_donors_action(real_cache):
+    """evaluate_phrasings.py's body-part figure in small: test-split wave and raise segments,
+    each transplanted onto a base clip (``evaluation.body_part_triplet``), edited with a training
+    instruction of their action, mostly end nearer the donor's pose than the source's (measured
+    6 and 4 of 6); the target itself does, the source does not."""
+    from refit_addon.core import engine
+    from refit_addon.training.evaluation import body_part_triplet
+    from refit_addon.training.metrics import part_success
+    from refit_addon.training.sampler import WindowSampler
+
+    sampler = WindowSampler(real_cache, "test", mcm_ratio=0.0, seed=0, normalize=False)
+    rng = np.random.default_rng(0)
+    editor = engine.default_editor()
+    for action, side, text in (("wave", "right", "wave the right hand"), ("raise", "left", "raise the left hand")):
+        segments = [k for k, seg in enumerate(sampler.segments) if seg[3:] == (action, side)][:6]
+        reached = []
+        for k in segments:
+            triplet = body_part_triplet(sampler, k, rng, likeliest=True)
+            assert part_success(triplet, triplet.target) and not part_success(triplet, triplet.source)
+            assert (triplet.mask > 0).sum() < len(triplet.mask)      # a part, not the whole body
+            edited = editor.edit(triplet.source.astype(np.float32), 10.0, [(0, len(triplet.source) - 1, text)],
+                                 sampler="ddim")
+            reached.append(part_success(triplet, edited))
+        assert len(segments) == 6 and sum(reached) >= 4, (text, reached)

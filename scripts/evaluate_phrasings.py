@@ -20,6 +20,12 @@ and with every held-out phrasing, which names none either. Success is the benchm
 (``metrics.fine_success``): the quantity moved the asked way by at least half the default
 amount. Kick height is left out (its phrasings name no leg).
 
+Body parts: for each donor action and side with phrasings, ``--clips`` of the split's donor
+segments of it, each transplanted onto a base clip as the evaluation's body-part triplets are,
+edited over the window with ``--train-phrasings`` training instructions of it and with every
+phrasing of it; an edit reaches the action when the part's pose ends nearer the target's
+than the source's (``metrics.part_success``).
+
 Under each table: how often held-out edits reached their target where ReFit's reading named
 the edit asked for (``Reading.asks``) and where it named another.
 
@@ -27,7 +33,7 @@ the edit asked for (``Reading.asks``) and where it named another.
 held-out list's place: what a change to how instructions are read is chosen on, so the
 held-out list stays a test.
 
-    python scripts/evaluate_phrasings.py --cache ../cache/refit_data [--only styles|adjustments] [--out eval/]
+    python scripts/evaluate_phrasings.py --cache ../cache/refit_data [--only styles|adjustments|parts] [--out eval/]
 """
 
 from __future__ import annotations
@@ -60,9 +66,10 @@ from refit_addon.training.sampler import LOCOMOTION, WindowSampler  # noqa: E402
 from refit_addon.training.style_measure import FEATURE_GROUPS, STYLES, WALKS, StyleMeasure, walk_takes  # noqa: E402
 
 
-#: --phrasings -> (style phrasings, adjustment phrasings, each phrasing's edit) of that list.
-PHRASINGS = {"held-out": (heldout_phrasings.STYLE, heldout_phrasings.ADJUSTMENT, heldout_phrasings.edits),
-             "development": (heldout_phrasings.DEV_STYLE, heldout_phrasings.DEV_ADJUSTMENT,
+#: --phrasings -> (style phrasings, adjustment phrasings, body-part phrasings, each phrasing's edit) of that list.
+PHRASINGS = {"held-out": (heldout_phrasings.STYLE, heldout_phrasings.ADJUSTMENT, heldout_phrasings.PART,
+                          heldout_phrasings.edits),
+             "development": (heldout_phrasings.DEV_STYLE, heldout_phrasings.DEV_ADJUSTMENT, heldout_phrasings.DEV_PART,
                              heldout_phrasings.dev_edits)}
 
 
@@ -251,6 +258,54 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
     return table, results
 
 
+def part_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generator) -> tuple[list[str], list]:
+    """Each donor action and side with phrasings on ``--clips`` of the split's donor segments of
+    it, each transplanted onto a base clip as the evaluation's body-part triplets are
+    (``sampler.body_part_group``, the donor's likeliest part); training instructions of it
+    against the list's phrasings: the table's lines and the results."""
+    from refit_addon.training.evaluation import body_part_triplet
+    from refit_addon.training.instructions import instructions_for
+    from refit_addon.training.metrics import part_success
+
+    start = time.perf_counter()
+    sampler = WindowSampler(cache, args.split, mcm_ratio=0.0, seed=args.seed, normalize=False)
+    rows, results, absent = [], [], []
+    for (action, side), heldout in PHRASINGS[args.phrasings][2].items():
+        segments = [k for k, seg in enumerate(sampler.segments) if seg[3:] == (action, side)]
+        if not segments:
+            absent.append(f"{action} {side}".strip())
+            continue
+        known = instructions_for(("part", action, side))
+        shares = {"training": [], "held-out": []}
+        for k in rng.permutation(segments)[:args.clips]:
+            triplet = body_part_triplet(sampler, int(k), rng, likeliest=True)
+            source = triplet.source
+            drawn = [known[i] for i in rng.choice(len(known), min(args.train_phrasings, len(known)), replace=False)]
+            for group_name, phrasings in (("training", drawn), ("held-out", heldout)):
+                for text in phrasings:
+                    edited = editor.edit(source.astype(np.float32), 10.0, [(0, len(source) - 1, text)],
+                                         sampler=args.sampler, seed=args.seed)
+                    ok = part_success(triplet, edited)
+                    shares[group_name].append(ok)
+                    results.append(dict(action=action, side=side, group=group_name, text=text, success=bool(ok),
+                                        reading_right=group_name == "held-out" and read_right(editor, args, text)))
+        t, h = (100.0 * np.mean(shares[g]) for g in ("training", "held-out"))
+        rows.append(f"| {action} {side} | {t:.0f}% ({len(shares['training'])}) | {h:.0f}% ({len(shares['held-out'])}) "
+                    f"| {h - t:+.0f} |".replace("  |", " |"))
+    tg = [r["success"] for r in results if r["group"] == "training"]
+    hg = [r["success"] for r in results if r["group"] == "held-out"]
+    table = ["## Body parts", "",
+             "| donor action, side | training phrasings | held-out phrasings | difference |", "|---|---|---|---|", *rows,
+             f"| all | {100 * np.mean(tg):.1f}% | {100 * np.mean(hg):.1f}% | {100 * (np.mean(hg) - np.mean(tg)):+.1f} |",
+             "", "Reached: the part's pose (`metrics.pose_cm`, on the frames the target leaves the source) ends nearer "
+             "the target's (the base clip with the donor's part) than the source's (`metrics.part_success`).",
+             "", by_reading([(r["reading_right"], r["success"]) for r in results if r["group"] == "held-out"])]
+    if absent:
+        table += ["", f"No {args.split}-split donor segment for: {', '.join(absent)}."]
+    table += ["", f"{len(results)} edits in {time.perf_counter() - start:.0f} s."]
+    return table, results
+
+
 def read_right(editor: Editor, args, text: str) -> bool:
     """Whether ReFit reads the phrasing ``text`` (of ``--phrasings``' list) as asking for its
     edit (``Reading.asks``)."""
@@ -260,7 +315,7 @@ def read_right(editor: Editor, args, text: str) -> bool:
 @functools.cache
 def _asked(phrasings: str) -> dict[str, str]:
     """Each phrasing of the ``--phrasings`` list -> what it asks for, in a reading's words."""
-    return {t: words for t, (_, words) in PHRASINGS[phrasings][2]().items()}
+    return {t: words for t, (_, words) in PHRASINGS[phrasings][3]().items()}
 
 
 def by_reading(rows: list[tuple[bool, bool]]) -> str:
@@ -280,8 +335,9 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="test", choices=("test", "val", "train"),
                     help="train: whether the network fits the walks it was trained on")
     ap.add_argument("--sampler", default="ddim")
-    ap.add_argument("--only", choices=("styles", "adjustments"), help="one of the two tables (default both)")
-    ap.add_argument("--clips", type=int, default=6, help="adjustments: clips per kind and direction")
+    ap.add_argument("--only", choices=("styles", "adjustments", "parts"), help="one of the tables (default all)")
+    ap.add_argument("--clips", type=int, default=6,
+                    help="adjustments: clips per kind and direction; parts: donor segments per action and side")
     ap.add_argument("--walks", type=int, default=None, help="styles: the split's first this many normal walks")
     ap.add_argument("--train-phrasings", type=int, default=3, help="training instructions per clip (or walk and style)")
     ap.add_argument("--seed", type=int, default=0)
@@ -295,7 +351,7 @@ def main(argv=None) -> int:
     title = "Held-out" if args.phrasings == "held-out" else "Development (as held-out)"
     lines = [f"# {title} phrasings ({args.split} split, {args.sampler}, {args.weights.name})", ""]
     results = {}
-    for name, table in (("styles", style_table), ("adjustments", adjustment_table)):
+    for name, table in (("styles", style_table), ("adjustments", adjustment_table), ("parts", part_table)):
         if args.only in (None, name):
             part, results[name] = table(cache, editor, args, np.random.default_rng(args.seed))
             lines += part + [""]

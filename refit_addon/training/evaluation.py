@@ -75,20 +75,33 @@ def evaluation_triplets(cache: MotionCache, split: str = "test", n: int = 20, se
 
     for k in rng.choice(len(sampler.segments), min(n, len(sampler.segments)), replace=False,
                         p=sampler.segment_weights):
-        donor, begin, end, action, side = sampler.segments[k]
-        length = int(min(max(end - begin + 2 * CONTEXT, sampler.window), lengths[donor], max_frames))
-        donor_start = int(np.clip(begin - CONTEXT, 0, lengths[donor] - length))
-        bases = sampler.clip_ids[lengths[sampler.clip_ids] >= length]
-        base = int(rng.choice(bases))
-        base_start = int(rng.integers(0, lengths[base] - length + 1))
-        options = cutmix.donor_parts(action, side)
-        part = options[rng.choice(len(options), p=[p for _, p in options])][0]
-        add(sampler.body_part_group(np.array([base]), np.array([base_start]), [k], np.array([donor_start]),
-                                    [part], np.array([0.25]), length), "body_part", [(names[base], names[donor])])
+        out.append(body_part_triplet(sampler, int(k), rng, max_frames))
 
     for kind in sampler.fine_kinds:
         out += _fine_triplets(sampler, kind, n, max_frames, names)
     return out
+
+
+def body_part_triplet(sampler: WindowSampler, segment: int, rng: np.random.Generator, max_frames: int = 200,
+                      likeliest: bool = False) -> Triplet:
+    """The donor ``segment``'s action transplanted onto a base clip ``rng`` draws, over the action
+    and a context either side (at most ``max_frames``), with a part drawn as training draws it
+    (``cutmix.donor_parts``) or, ``likeliest``, its likeliest part."""
+    lengths = sampler.lengths
+    donor, begin, end, action, side = sampler.segments[segment]
+    length = int(min(max(end - begin + 2 * CONTEXT, sampler.window), lengths[donor], max_frames))
+    donor_start = int(np.clip(begin - CONTEXT, 0, lengths[donor] - length))
+    base = int(rng.choice(sampler.clip_ids[lengths[sampler.clip_ids] >= length]))
+    base_start = int(rng.integers(0, lengths[base] - length + 1))
+    options = cutmix.donor_parts(action, side)
+    part = max(options, key=lambda o: o[1])[0] if likeliest else options[rng.choice(len(options),
+                                                                                     p=[p for _, p in options])][0]
+    group = sampler.body_part_group(np.array([base]), np.array([base_start]), [segment], np.array([donor_start]),
+                                    [part], np.array([0.25]), length)
+    source = body.keypoints(group.source[0][0], group.source[1][0]).numpy()
+    target = body.keypoints(group.target[0][0], group.target[1][0]).numpy()
+    return Triplet("body_part", source, target, sampler.bank.strings[group.text[0]], group.mask[0], group.composed,
+                   (sampler.cache.clips[base].name, sampler.cache.clips[donor].name))
 
 
 def _fine_triplets(sampler: WindowSampler, kind: str, n: int, max_frames: int, names) -> list[Triplet]:

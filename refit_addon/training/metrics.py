@@ -80,6 +80,17 @@ def fine_success(spec: AdjustmentSpec, source: np.ndarray, edited: np.ndarray) -
     return bool(np.sign(achieved) == np.sign(asked) and abs(achieved) >= 0.5 * abs(asked))
 
 
+def part_success(triplet: Triplet, edited: np.ndarray) -> bool:
+    """Does a body-part edit look more like its donor's action than the source? The part's pose
+    (``pose_cm``, on the frames the target leaves the source) nearer the target's than the
+    source's: the network picks its own timing, so a per-frame distance within some share of the
+    source's would count a wave half a second late as a miss."""
+    frames = slice(edit_range(triplet)[0], edit_range(triplet)[1] + 1)
+    inside = triplet.mask > 0
+    return pose_cm(edited[frames], triplet.target[frames], inside) < pose_cm(edited[frames], triplet.source[frames],
+                                                                            inside)
+
+
 def explained_share(predicted, actual, context: int) -> float:
     """R² of a predicted residual (B, W, F) against the actual one on the new frames (after
     ``context``): 1 = the whole change, 0 = no nearer than the source (a zero residual)."""
