@@ -55,7 +55,7 @@ def test_the_reader_reads_the_training_instructions_as_their_edit(reader, senten
 def test_the_reader_reads_held_out_phrasings_better_than_the_nearest_known_instruction(reader, sentence_encoder,
                                                                                        known):
     """Worded as training never words them, the reader names the asked edit more often than the
-    nearest known instruction does (model card: 89% against 76% of 124)."""
+    nearest known instruction does (model card: 86% against 72% of 124)."""
     asked = heldout_phrasings.edits()
     by_nearest = nearest_accuracy(known, TextEncoder(), asked)
     by_reader = reading_accuracy(reader, sentence_encoder, asked)
@@ -63,10 +63,15 @@ def test_the_reader_reads_held_out_phrasings_better_than_the_nearest_known_instr
 
 
 def test_development_and_held_out_phrasings_are_apart_from_training_and_each_other(known):
+    """The lists share no string with each other or the table, and ask for the table's edits
+    but a punch, which no train-split donor has (model card, "Body-part actions worded otherwise")."""
     dev, held = set(heldout_phrasings.dev_edits()), set(heldout_phrasings.edits())
     assert len(dev) >= 60 and not dev & held
     assert not dev & set(known.texts)
-    assert set(heldout_phrasings.dev_edits().values()) <= set(zip(known.kinds, known.asks))
+    edits = set(zip(known.kinds, known.asks))
+    punch = ("body part", "a punch")
+    assert set(heldout_phrasings.dev_edits().values()) - edits == set(heldout_phrasings.edits().values()) - edits \
+        == {punch}
 
 
 def test_the_reader_s_own_wordings_are_apart_from_what_it_is_measured_on(known):

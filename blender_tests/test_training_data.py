@@ -753,8 +753,8 @@ def test_style_fit_sees_what_the_instruction_tells_the_shipped_network(real_cach
 def test_real_cache_style_paces_are_the_shipped_table_s(real_cache):
     """The styles' paces come from the split's real walks: elderly slower, active and youthful
     faster than normal; dataset-1's styles (one or two walks each) get none; the shipped
-    known-instruction table holds the paces, default-amount marks and amounts the export computes
-    from this cache (a speed's its rate: "move in slow motion" 0.5x)."""
+    known-instruction table holds the instructions, paces, default-amount marks and amounts the
+    export computes from this cache (a speed's its rate: "move in slow motion" 0.5x)."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
@@ -765,8 +765,9 @@ def test_real_cache_style_paces_are_the_shipped_table_s(real_cache):
     paces = style_paces(real_cache)
     assert paces["elderly"] < 0.75 and paces["active"] > 1.15 and paces["youthful"] > 1.05
     assert not {"sad", "proud", "old", "angry"} & set(paces)
-    _, per_text, _, defaults, amounts = known_instructions(REAL_CACHE)
+    kinds, per_text, _, defaults, amounts = known_instructions(REAL_CACHE)
     table = KnownInstructions.load()
+    assert set(table.texts) == set(kinds)      # what the train split draws, and nothing else
     shipped = dict(zip(table.texts, table.paces))
     assert all(shipped[t] == pytest.approx(p, rel=1e-6) for t, p in list(per_text.items())[::97])
     assert {t for t, d in zip(table.texts, table.defaults) if d} == defaults
@@ -800,3 +801,18 @@ def test_body_part_edits_of_held_out_segments_reach_the_donors_action(real_cache
                                  sampler="ddim")
             reached.append(part_success(triplet, edited))
         assert len(segments) == 6 and sum(reached) >= 4, (text, reached)
+
+
+def test_the_known_instructions_are_the_ones_the_train_split_draws(real_cache):
+    """The train split's sampler draws no punch (its only donors are test and val clips), so
+    the known-instruction table has none: ReFit does not claim to know an instruction its
+    network never trained on; the test split's sampler would draw one."""
+    from refit_addon.core.understanding import KnownInstructions
+    from refit_addon.training.sampler import WindowSampler
+
+    train = WindowSampler(real_cache, "train", normalize=False).drawn_cases()
+    test = WindowSampler(real_cache, "test", normalize=False).drawn_cases()
+    assert ("part", "punch", "left") in test and not any(c[:2] == ("part", "punch") for c in train)
+    assert ("part", "wave", "right") in train and ("keep",) in train
+    known = KnownInstructions.load()
+    assert "a punch" not in known.asks and "punch with the left arm" not in known.row

@@ -3,7 +3,9 @@
     python scripts/export_instructions.py [--cache /work/cache/refit_data]
 
 Every instruction the training sampler can draw from a prepared cache
-(``scripts/prepare_data.py``), labelled with its kind (a style, a body-part swap, an
+(``scripts/prepare_data.py``) on the train split (``WindowSampler.drawn_cases``: an
+instruction only a test or val clip's case asks for is one the network never trained on, and
+ReFit should not claim to know it), labelled with its kind (a style, a body-part swap, an
 adjustment, keep; which adjustment), what it asks for in words ("less arm swing",
 ``instructions.asked_edit``), for an adjustment whether it asks for its direction's default
 amount (what a wording that names none asks for: "look up a bit", not "look up a lot") and
@@ -36,22 +38,23 @@ KIND_OF_TASK = {"style": "style", "part": "body part", "fine": "adjustment", "ke
 
 def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dict[str, float], dict[str, str],
                                                  set[str], dict[str, float]]:
-    """Every training instruction -> its kind and, for an adjustment, which one ("arm_raise"),
-    mirror images included; the pace of each style instruction that asks for one style
-    (``style_paces``); what each asks for, in words (``asked_edit``); the adjustment
-    instructions drawn for their direction's default amount (``default_amount``); and the
-    amount each adjustment instruction is drawn for (one each; a mirror image no case draws
-    has none: a turn mirrored is the other way)."""
+    """Every instruction the train split's sampler draws (``WindowSampler.drawn_cases``) -> its
+    kind and, for an adjustment, which one ("arm_raise"), mirror images included; the pace of
+    each style instruction that asks for one style (``style_paces``); what each asks for, in
+    words (``asked_edit``); the adjustment instructions drawn for their direction's default
+    amount (``default_amount``); and the amount each adjustment instruction is drawn for (one
+    each; a mirror image no case draws has none: a turn mirrored is the other way)."""
     from refit_addon.core.text import mirror_text
     from refit_addon.training import instructions
-    from refit_addon.training.motion_cache import MotionCache, instruction_cases
+    from refit_addon.training.motion_cache import MotionCache
+    from refit_addon.training.sampler import WindowSampler
 
     cache = MotionCache.load(cache_dir)
     walk_paces = style_paces(cache)
     kinds: dict[str, tuple[str, str]] = {}
     asked: dict[str, set[str]] = {}          # style instruction -> the target styles it is used for
     cases: dict[str, list[tuple]] = {}       # instruction -> the cases that draw it
-    for case in sorted(instruction_cases(cache.clips, cache.pairs, cache.segments), key=repr):
+    for case in sorted(WindowSampler(cache, "train", normalize=False).drawn_cases(), key=repr):
         for text in instructions.instructions_for(case):
             cases.setdefault(text, []).append(case)
             for t in (text, mirror_text(text)):
