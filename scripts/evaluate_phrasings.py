@@ -261,7 +261,7 @@ def adjustment_table(cache: MotionCache, editor: Editor, args, rng: np.random.Ge
 def part_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generator) -> tuple[list[str], list]:
     """Each donor action and side with phrasings on ``--clips`` of the split's donor segments of
     it, each transplanted onto a base clip as the evaluation's body-part triplets are
-    (``sampler.body_part_group``, the donor's likeliest part); training instructions of it
+    (``evaluation.body_part_triplet``, the donor's likeliest part); training instructions of it
     against the list's phrasings: the table's lines and the results."""
     from refit_addon.training.evaluation import body_part_triplet
     from refit_addon.training.instructions import instructions_for
@@ -271,9 +271,10 @@ def part_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generato
     sampler = WindowSampler(cache, args.split, mcm_ratio=0.0, seed=args.seed, normalize=False)
     rows, results, absent = [], [], []
     for (action, side), heldout in PHRASINGS[args.phrasings][2].items():
+        name = f"{action} {side}".strip()
         segments = [k for k, seg in enumerate(sampler.segments) if seg[3:] == (action, side)]
         if not segments:
-            absent.append(f"{action} {side}".strip())
+            absent.append(name)
             continue
         known = instructions_for(("part", action, side))
         shares = {"training": [], "held-out": []}
@@ -290,8 +291,8 @@ def part_table(cache: MotionCache, editor: Editor, args, rng: np.random.Generato
                     results.append(dict(action=action, side=side, group=group_name, text=text, success=bool(ok),
                                         reading_right=group_name == "held-out" and read_right(editor, args, text)))
         t, h = (100.0 * np.mean(shares[g]) for g in ("training", "held-out"))
-        rows.append(f"| {action} {side} | {t:.0f}% ({len(shares['training'])}) | {h:.0f}% ({len(shares['held-out'])}) "
-                    f"| {h - t:+.0f} |".replace("  |", " |"))
+        rows.append(f"| {name} | {t:.0f}% ({len(shares['training'])}) | {h:.0f}% ({len(shares['held-out'])}) "
+                    f"| {h - t:+.0f} |")
     tg = [r["success"] for r in results if r["group"] == "training"]
     hg = [r["success"] for r in results if r["group"] == "held-out"]
     table = ["## Body parts", "",

@@ -85,8 +85,8 @@ def part_success(triplet: Triplet, edited: np.ndarray) -> bool:
     (``pose_cm``, on the frames the target leaves the source) nearer the target's than the
     source's: the network picks its own timing, so a per-frame distance within some share of the
     source's would count a wave half a second late as a miss."""
-    frames = slice(edit_range(triplet)[0], edit_range(triplet)[1] + 1)
-    inside = triplet.mask > 0
+    first, last = edit_range(triplet)
+    frames, inside = slice(first, last + 1), triplet.mask > 0
     return pose_cm(edited[frames], triplet.target[frames], inside) < pose_cm(edited[frames], triplet.source[frames],
                                                                             inside)
 
