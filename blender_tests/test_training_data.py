@@ -816,3 +816,22 @@ def test_the_known_instructions_are_the_ones_the_train_split_draws(real_cache):
     assert ("part", "wave", "right") in train and ("keep",) in train
     known = KnownInstructions.load()
     assert "a punch" not in known.asks and "punch with the left arm" not in known.row
+
+
+def test_evaluate_reports_held_out_phrasings_beside_training_ones(real_cache):
+    """scripts/evaluate.py --phrasings: evaluate_phrasings.py's tables, here the body parts on
+    one segment per action: a row per action the split has donors of, training against
+    held-out phrasings, and the actions it has none of named."""
+    import importlib.util
+
+    from refit_addon.core.engine import EDITOR_PATH
+
+    spec = importlib.util.spec_from_file_location("evaluate", Path(__file__).parents[1] / "scripts" / "evaluate.py")
+    evaluate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(evaluate)
+    lines, results = evaluate.held_out_phrasings(real_cache, EDITOR_PATH, "test", 0, "--only", "parts", "--clips", "1")
+    assert set(results) == {"parts"} and "## Body parts" in lines
+    rows = {line.split(" | ")[0][2:] for line in lines if line.startswith("| ") and "%" in line}
+    assert {"wave right", "raise left", "bow", "all"} <= rows
+    assert {r["group"] for r in results["parts"]} == {"training", "held-out"}
+    assert any("No test-split donor segment for: punch right" in line for line in lines)

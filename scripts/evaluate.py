@@ -15,6 +15,10 @@ body from its source's bones (``posefit.fit_edit``, as the add-on does); the emb
 retrieval and FID is the retrieval encoder (scripts/train_retrieval.py). Writes eval.md
 (tables) and eval.json (numbers, per-kind success, run times) to --out and prints the tables.
 
+``--phrasings`` adds the held-out-phrasing tables of ``scripts/evaluate_phrasings.py`` (styles
+reached by the style measure, adjustments' and body-part actions' success, training wordings
+against phrasings training never saw), to eval.md and eval.json.
+
 Run time of the default run (n=20: 240 triplets, ~11k frames at 10 fps; the shipped 3.59M-parameter
 wide model, one torch thread on 2 CPU cores shared with other work, 2026-12-25): ReFit ddpm
 about 510 s (100 steps per window), ReFit ddim and inpainting ddim 50-100 s each, embedding
@@ -197,6 +201,18 @@ def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str
     return "\n".join(lines) + "\n"
 
 
+def held_out_phrasings(cache: MotionCache, weights: Path, split: str, seed: int, *extra: str) -> tuple[list[str], dict]:
+    """``scripts/evaluate_phrasings.py``'s tables with its defaults (``extra``: more of its
+    options): held-out phrasings beside training ones, DDIM, one thread."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("evaluate_phrasings", ROOT / "scripts" / "evaluate_phrasings.py")
+    phrasing = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(phrasing)
+    args = phrasing.options(["--weights", str(weights), "--split", split, "--seed", str(seed), *extra])
+    return phrasing.phrasing_tables(cache, Editor(weights), args)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cache", type=Path, default=ROOT / "cache" / "refit_data", help="prepare_data.py output")
@@ -217,6 +233,9 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=32, help="retrieval batch size")
     ap.add_argument("--seed", type=int, default=0, help="triplets and retrieval shuffle")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument("--phrasings", action="store_true",
+                    help="also held-out phrasings against training ones (scripts/evaluate_phrasings.py's tables: "
+                         "styles, adjustments, body parts; about 6 minutes on one thread)")
     ap.add_argument("--out", type=Path, required=True, help="folder for eval.md and eval.json")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -256,12 +275,16 @@ def main(argv=None) -> int:
               ">= half the asked amount, asked way; Skate: foot-skating frames at 20 fps; Jitter: mean "
               "acceleration over the source's.\n\n")
     text = header + tables(results, timing, counts, args.batch) + "\n" + rig_table(rig_rows, counts)
+    phrasings = {}
+    if args.phrasings:
+        lines, phrasings = held_out_phrasings(cache, args.weights, args.split, args.seed)
+        text += "\n" + "\n".join(lines)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "eval.md").write_text(text)
     (args.out / "eval.json").write_text(json.dumps(
         {"weights": str(args.weights), "train_steps": steps, "split": args.split, "n": args.n, "seed": args.seed,
          "guidance": args.guidance, "threads": args.threads, "counts": counts, "seconds": timing,
-         "results": results, "rig_space": rig_rows}, indent=1, default=float))
+         "results": results, "rig_space": rig_rows, "phrasings": phrasings}, indent=1, default=float))
     print("\n" + text)
     return 0
 

@@ -329,14 +329,33 @@ def by_reading(rows: list[tuple[bool, bool]]) -> str:
             f"{share(True)} edits; those read as another edit, in {share(False)}.")
 
 
-def main(argv=None) -> int:
+#: --only -> the table it writes.
+TABLES = {"styles": style_table, "adjustments": adjustment_table, "parts": part_table}
+
+
+def phrasing_tables(cache: MotionCache, editor: Editor, args) -> tuple[list[str], dict]:
+    """The tables ``args`` asks for (all, or ``args.only``): their lines, printed as each ends,
+    and their results by name."""
+    title = "Held-out" if args.phrasings == "held-out" else "Development (as held-out)"
+    lines = [f"# {title} phrasings ({args.split} split, {args.sampler}, {args.weights.name})", ""]
+    results = {}
+    for name, table in TABLES.items():
+        if args.only in (None, name):
+            part, results[name] = table(cache, editor, args, np.random.default_rng(args.seed))
+            lines += part + [""]
+            print("\n".join(part) + "\n", flush=True)
+    return lines, results
+
+
+def options(argv=None) -> argparse.Namespace:
+    """The command line's options (``scripts/evaluate.py --phrasings`` takes the defaults)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cache", type=Path, default=ROOT.parent / "cache" / "refit_data", help="prepare_data.py output")
     ap.add_argument("--weights", type=Path, default=EDITOR_PATH, help="editing checkpoint")
     ap.add_argument("--split", default="test", choices=("test", "val", "train"),
                     help="train: whether the network fits the walks it was trained on")
     ap.add_argument("--sampler", default="ddim")
-    ap.add_argument("--only", choices=("styles", "adjustments", "parts"), help="one of the tables (default all)")
+    ap.add_argument("--only", choices=tuple(TABLES), help="one of the tables (default all)")
     ap.add_argument("--clips", type=int, default=6,
                     help="adjustments: clips per kind and direction; parts: donor segments per action and side")
     ap.add_argument("--walks", type=int, default=None, help="styles: the split's first this many normal walks")
@@ -345,18 +364,13 @@ def main(argv=None) -> int:
     ap.add_argument("--phrasings", default="held-out", choices=tuple(PHRASINGS),
                     help="development: the list changes to reading are chosen on, in the held-out list's place")
     ap.add_argument("--out", type=Path, help="write phrasings.md and phrasings.json here")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(1)
+    return ap.parse_args(argv)
 
-    cache, editor = MotionCache.load(args.cache), Editor(args.weights)
-    title = "Held-out" if args.phrasings == "held-out" else "Development (as held-out)"
-    lines = [f"# {title} phrasings ({args.split} split, {args.sampler}, {args.weights.name})", ""]
-    results = {}
-    for name, table in (("styles", style_table), ("adjustments", adjustment_table), ("parts", part_table)):
-        if args.only in (None, name):
-            part, results[name] = table(cache, editor, args, np.random.default_rng(args.seed))
-            lines += part + [""]
-            print("\n".join(part) + "\n", flush=True)
+
+def main(argv=None) -> int:
+    args = options(argv)
+    torch.set_num_threads(1)
+    lines, results = phrasing_tables(MotionCache.load(args.cache), Editor(args.weights), args)
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "phrasings.md").write_text("\n".join(lines))
