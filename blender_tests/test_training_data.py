@@ -824,12 +824,13 @@ def test_evaluate_reports_held_out_phrasings_beside_training_ones(real_cache):
     held-out phrasings, and the actions it has none of named."""
     import importlib.util
 
-    from refit_addon.core.engine import EDITOR_PATH
+    from refit_addon.core.engine import EDITOR_PATH, default_editor
 
     spec = importlib.util.spec_from_file_location("evaluate", Path(__file__).parents[1] / "scripts" / "evaluate.py")
     evaluate = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(evaluate)
-    lines, results = evaluate.held_out_phrasings(real_cache, EDITOR_PATH, "test", 0, "--only", "parts", "--clips", "1")
+    lines, results = evaluate.held_out_phrasings(real_cache, default_editor(), EDITOR_PATH, "test", 0,
+                                                 "--only", "parts", "--clips", "1")
     assert set(results) == {"parts"} and "## Body parts" in lines
     rows = {line.split(" | ")[0][2:] for line in lines if line.startswith("| ") and "%" in line}
     assert {"wave right", "raise left", "bow", "all"} <= rows

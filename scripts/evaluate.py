@@ -201,16 +201,17 @@ def tables(results: dict, timing: dict, triplet_counts: dict, batch: int) -> str
     return "\n".join(lines) + "\n"
 
 
-def held_out_phrasings(cache: MotionCache, weights: Path, split: str, seed: int, *extra: str) -> tuple[list[str], dict]:
+def held_out_phrasings(cache: MotionCache, editor: Editor, weights: Path, split: str, seed: int,
+                       *extra: str) -> tuple[list[str], dict]:
     """``scripts/evaluate_phrasings.py``'s tables with its defaults (``extra``: more of its
-    options): held-out phrasings beside training ones, DDIM, one thread."""
+    options) on ``editor`` (loaded from ``weights``): held-out phrasings beside training ones, DDIM."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("evaluate_phrasings", ROOT / "scripts" / "evaluate_phrasings.py")
     phrasing = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(phrasing)
     args = phrasing.options(["--weights", str(weights), "--split", split, "--seed", str(seed), *extra])
-    return phrasing.phrasing_tables(cache, Editor(weights), args)
+    return phrasing.phrasing_tables(cache, editor, args)
 
 
 def main(argv=None) -> int:
@@ -277,7 +278,7 @@ def main(argv=None) -> int:
     text = header + tables(results, timing, counts, args.batch) + "\n" + rig_table(rig_rows, counts)
     phrasings = {}
     if args.phrasings:
-        lines, phrasings = held_out_phrasings(cache, args.weights, args.split, args.seed)
+        lines, phrasings = held_out_phrasings(cache, editor, args.weights, args.split, args.seed)
         text += "\n" + "\n".join(lines)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "eval.md").write_text(text)

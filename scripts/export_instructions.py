@@ -68,12 +68,10 @@ def known_instructions(cache_dir: Path) -> tuple[dict[str, tuple[str, str]], dic
             for t, found in cases.items()}     # the cases of the kind it is labelled with
     for t, words in list(asks.items()):        # a mirror image asks for the mirrored edit
         asks.setdefault(mirror_text(t), mirror_text(words))
-    defaults = {t for t, found in cases.items()
-                if any(c[0] == "fine" and label_of(c) == kinds[t] and instructions.is_default_amount(c[1], c[2])
-                       for c in found)}
-    defaults |= {mirror_text(t) for t in defaults if kinds.get(mirror_text(t)) == kinds[t]}
     amounts = {t: float(c[2]) for t, found in cases.items() for c in found[:1]
                if c[0] == "fine" and label_of(c) == kinds[t]}
+    defaults = {t for t, amount in amounts.items() if instructions.is_default_amount(kinds[t][1], amount)}
+    defaults |= {mirror_text(t) for t in defaults if kinds.get(mirror_text(t)) == kinds[t]}
     return dict(sorted(kinds.items())), paces, asks, defaults, amounts
 
 

@@ -418,12 +418,11 @@ class Editor:
             progress(1.0)
         return out10, moves10
 
-    def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions, speeds=None):
+    def _finish(self, joints, fps, edits, source10, out10, moves10, options: EditOptions, speeds: dict):
         """Hold the parts not named, smooth the change, bring it to the input's frames, play
         the source at a speed's rate (``speeds``: text -> the rate of the known instruction it
         reads as, None for the network's): -> the unfaded edit, what each keypoint took of it,
         the fade, and (range, rate, in step) of each re-timed speed."""
-        speeds = speeds or {}
         if options.keep_other_parts:
             out10 = hold_parts(source10, out10, moves10)
         change10 = smooth_change(model_to_blender(out10) - model_to_blender(source10))

@@ -325,14 +325,15 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     own = [known.row.get(text.lower()) for text in texts]      # a known instruction reads as its own row
     labelled = [mine if mine is not None else known.follow(text, vector, vote[:3], edit)   # the row it reads as
                 for text, vector, vote, edit, mine in zip(texts, vectors, voted, read, own)]
-    labelled = _holding_the_parts(predictor, encoder, known, texts, voted, labelled, own)
     chosen = {asks: known.row[text] for asks, text in (styles or {}).items()   # a style: its chosen wording, one
               if text in known.row and known.asks[known.row[text]] == asks}    # the table lacks: its nearest
     labelled = [chosen.get(known.asks[row], row) if row is not None and known.kinds[row] == "style" else row
                 for row in labelled]
+    said = list(dict.fromkeys(texts + [known.texts[row] for row in labelled if row is not None]))
+    moves_of = dict(zip(said, read_instructions(predictor, encoder, said)[0]))   # the part reading, once each
+    labelled = _holding_the_parts(known, texts, voted, labelled, own, moves_of)
     follows = [row if row != mine else None for row, mine in zip(labelled, own)]   # a row in the text's place
-    moves, _ = read_instructions(predictor, encoder, [known.texts[f] if f is not None else t
-                                                      for t, f in zip(texts, follows)])
+    moves = [moves_of[known.texts[f] if f is not None else t] for t, f in zip(texts, follows)]
     readings = []
     for text, vector, idx, sim, move, vote, row, label in zip(texts, vectors, order, sims, moves, voted, follows,
                                                               labelled):
@@ -347,21 +348,18 @@ def understand(predictor, encoder, known: KnownInstructions, reader, texts: list
     return readings
 
 
-def _holding_the_parts(predictor, encoder, known: KnownInstructions, texts: list[str], voted, labelled, own):
+def _holding_the_parts(known: KnownInstructions, texts: list[str], voted, labelled, own, moves_of: dict):
     """``labelled`` without the follows of adjustments read as voted whose known instruction the
-    part predictor lets move a keypoint more than the text (by over PART_SLACK): such a follow
-    only changes the words, and "raise the right hand", nearest "raise the right hand higher",
-    is a body-part instruction too, freeing the spine (model card, "Adjustments worded otherwise")."""
-    as_voted = [i for i, (row, vote, mine) in enumerate(zip(labelled, voted, own))
-                if row is not None and row != mine and vote[0] == "adjustment"
-                and known.reading_of(row)[:3] == tuple(vote[:3])]
-    if not as_voted:
-        return labelled
-    moves, _ = read_instructions(predictor, encoder, [texts[i] for i in as_voted]
-                                 + [known.texts[labelled[i]] for i in as_voted])
-    freed = (moves[len(as_voted):] - moves[:len(as_voted)]).max(axis=1)
-    dropped = {i for i, f in zip(as_voted, freed) if f > PART_SLACK}
-    return [None if i in dropped else row for i, row in enumerate(labelled)]
+    part predictor (``moves_of``: text -> its part reading) lets move a keypoint more than the
+    text (by over PART_SLACK): such a follow only changes the words, and "raise the right hand",
+    nearest "raise the right hand higher", is a body-part instruction too, freeing the spine
+    (model card, "Adjustments worded otherwise")."""
+    def frees(text: str, row: int) -> bool:
+        return float((moves_of[known.texts[row]] - moves_of[text]).max()) > PART_SLACK
+
+    return [None if row is not None and row != mine and vote[0] == "adjustment"
+            and known.reading_of(row)[:3] == tuple(vote[:3]) and frees(text, row) else row
+            for text, vote, row, mine in zip(texts, voted, labelled, own)]
 
 
 def _vote(known: KnownInstructions, idx: np.ndarray, sim: np.ndarray, speed: float) -> tuple[str, str, str, float]:

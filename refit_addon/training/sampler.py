@@ -35,7 +35,7 @@ from ..core import keypoints as kp
 from ..core.canonical import NormalizationStats, blender_to_model, facing_angle, yaw_matrix
 from ..core.model import MAX_PROGRESS
 from . import adjustments, body, cutmix
-from .instructions import InstructionBank, fine_cases, style_key
+from .instructions import InstructionBank, style_key
 from .motion_cache import MotionCache, instruction_cases
 
 TASKS = ("style", "body_part", "fine", "keep")
@@ -146,11 +146,8 @@ class WindowSampler:
         """Every instruction case this sampler can draw: its split's style pairs and donor
         segments, its adjustment kinds, keep. A model trained on the train split's has seen
         these instructions and no others (a punch donor is only in the test and val splits)."""
-        clips = self.cache.clips
-        styles = {("style", clips[s].style, clips[t].style, clips[s].content)
-                  for s, t, _ in (self.cache.pairs[p] for p in self.pair_ids)}
-        parts = {("part", action, side) for *_, action, side in self.segments}
-        return {("keep",)} | styles | parts | {c for c in fine_cases() if c[1] in self.fine_kinds}
+        cases = instruction_cases(self.cache.clips, [self.cache.pairs[p] for p in self.pair_ids], self.segments)
+        return {c for c in cases if c[0] != "fine" or c[1] in self.fine_kinds}
 
     # -- drawing -----------------------------------------------------------------------------
 
